@@ -1,0 +1,11 @@
+#pragma once
+// Declarations of the per-concept binding functions called by module.cpp.
+#include <pybind11/pybind11.h>
+
+namespace phrod::bindings {
+
+void bind_params(pybind11::module_& module);
+void bind_statics(pybind11::module_& module);
+// Later concepts declare theirs below.
+
+}  // namespace phrod::bindings

@@ -1,0 +1,12 @@
+// phrod._core: the one compiled module. Each concept binds itself in bind_<concept>.cpp;
+// this file only calls them, in dependency order.
+#include <pybind11/pybind11.h>
+
+#include "bindings.hpp"
+
+PYBIND11_MODULE(_core, module) {
+  module.doc() = "phrod C++ core: port-Hamiltonian and classic Cosserat rods, SUNDIALS integrators";
+  phrod::bindings::bind_params(module);
+  phrod::bindings::bind_statics(module);
+  // Later concepts add one line each below.
+}

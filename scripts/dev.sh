@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# phrod's one entry point for a fresh Debian machine: installs what is missing, then runs.
+#
+#   bash scripts/dev.sh demo   # the main job (writes figures and a JSON summary to results/)
+#   bash scripts/dev.sh test   # every test: C++ (ctest) and Python (pytest)
+#
+# Idempotent: apt packages only when missing (and only as root, or with sudo), the virtual
+# environment in .venv only once, the Python dependencies once per pyproject.toml, the C++
+# build incremental in build/dev.
+set -euo pipefail
+
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$repo"
+job="${1:-}"
+case "$job" in
+  demo|test) ;;
+  *) echo "usage: bash scripts/dev.sh {demo|test}" >&2; exit 2 ;;
+esac
+shift || true
+
+say() { printf '== %s\n' "$*" >&2; }
+
+# ---- 1. System packages (Debian) ------------------------------------------------------------
+apt_packages=(libsundials-dev libeigen3-dev libgtest-dev)
+command -v g++ >/dev/null 2>&1 || apt_packages+=(g++)
+command -v python3 >/dev/null 2>&1 || apt_packages+=(python3 python3-dev)
+python3 -m venv --help >/dev/null 2>&1 || apt_packages+=(python3-venv)
+missing=()
+for package in "${apt_packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "install ok installed" \
+    || missing+=("$package")
+done
+if ((${#missing[@]})); then
+  if [ "$(id -u)" -eq 0 ]; then sudo=""; elif command -v sudo >/dev/null; then sudo="sudo"; else
+    echo "phrod: missing Debian packages: ${missing[*]}; run as root or install them." >&2
+    exit 1
+  fi
+  say "installing Debian packages: ${missing[*]}"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends \
+    "${missing[@]}" >/dev/null
+fi
+
+# ---- 2. Virtual environment and Python dependencies ------------------------------------------
+if [ ! -x .venv/bin/python ]; then
+  say "creating .venv"
+  python3 -m venv .venv
+fi
+python=.venv/bin/python
+deps_stamp=".venv/.phrod-deps-$(sha1sum pyproject.toml | cut -c1-12)"
+if [ ! -f "$deps_stamp" ]; then
+  say "installing Python build and test dependencies into .venv"
+  $python -m pip install -q --upgrade pip
+  $python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" cmake ninja \
+    "numpy>=1.22" "scipy>=1.9" "matplotlib>=3.5" "tqdm>=4.60" "pytest>=7"
+  rm -f .venv/.phrod-deps-*
+  touch "$deps_stamp"
+fi
+
+# ---- 3. The package: C++ core, module, C++ tests and benchmarks, in build/dev ------------------
+say "building phrod (incremental, build/dev)"
+export CMAKE_BUILD_PARALLEL_LEVEL="${CMAKE_BUILD_PARALLEL_LEVEL:-2}"
+$python -m pip install -q --no-build-isolation --no-deps -e . \
+  -Cbuild-dir=build/dev \
+  -Ccmake.define.PHROD_BUILD_TESTS=ON \
+  -Ccmake.define.PHROD_BUILD_BENCHMARKS=ON
+
+# ---- 4. The job ---------------------------------------------------------------------------------
+case "$job" in
+  test)
+    status=0
+    say "C++ tests (ctest)"
+    .venv/bin/ctest --test-dir build/dev --output-on-failure -j2 || status=1
+    say "Python tests (pytest)"
+    $python -m pytest tests/python "$@" || status=1
+    exit $status
+    ;;
+  demo)
+    mkdir -p results
+    say "main job: statics demo of the steel rod under a 5 N tip force"
+    .venv/bin/phrod statics --rod steel --tip-force 5 0 0 --points 100 \
+      --plot results/statics_steel_5N.png "$@"
+    ;;
+esac
