@@ -6,6 +6,8 @@ namespace phrod::bindings {
 
 void bind_params(pybind11::module_& module);
 void bind_statics(pybind11::module_& module);
+void bind_piezo(pybind11::module_& module);
+void bind_trajectory(pybind11::module_& module);
 // Later concepts declare theirs below.
 
 }  // namespace phrod::bindings

@@ -8,5 +8,7 @@ PYBIND11_MODULE(_core, module) {
   module.doc() = "phrod C++ core: port-Hamiltonian and classic Cosserat rods, SUNDIALS integrators";
   phrod::bindings::bind_params(module);
   phrod::bindings::bind_statics(module);
+  phrod::bindings::bind_piezo(module);
+  phrod::bindings::bind_trajectory(module);
   // Later concepts add one line each below.
 }
