@@ -7,4 +7,6 @@ Each module defines ``register(subparsers)``, which adds its subparser and sets
 # Order here is the order in ``phrod --help``. Later jobs add their module name.
 COMMAND_MODULES = [
     "statics",
+    "identify",
+    "synth",
 ]
