@@ -1,0 +1,61 @@
+// Benchmark: latency of one embedded controller step (eq. 61 with the velocity filter and the
+// safety checks), through the C API as firmware would call it. Prints the median and the worst
+// of 1e6 individually timed steps, and the mean over a batch (which hides the timer's cost).
+//
+//   bench_embedded_controller [--smoke]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include "phrod/c_api.h"
+
+int main(int argc, char** argv) {
+  long steps = 1000000;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--smoke") == 0) steps = 1000;
+  }
+  alignas(64) static unsigned char storage[4096];
+  phrod_controller_config config;
+  phrod_controller_default_config(&config);
+  phrod_controller* controller = nullptr;
+  if (phrod_controller_init(storage, sizeof(storage), &config, &controller) != PHROD_OK) {
+    std::fprintf(stderr, "init failed: %s\n", phrod_last_error());
+    return 1;
+  }
+  phrod_controller_set_target(controller, 4e-6);
+  using Clock = std::chrono::steady_clock;
+  std::vector<double> latency_ns(static_cast<size_t>(steps));
+  phrod_output out{};
+  double checksum = 0.0;
+  for (long k = 0; k < steps; ++k) {
+    const double t = k * 1e-4;
+    const phrod_sample tip{4e-6 + 1e-7 * std::sin(t), static_cast<uint32_t>(k)};
+    const phrod_sample actuator{3e-6 + 1e-7 * std::cos(t), static_cast<uint32_t>(k)};
+    const auto start = Clock::now();
+    phrod_controller_step(controller, tip, actuator, &out);
+    const auto stop = Clock::now();
+    latency_ns[static_cast<size_t>(k)] = std::chrono::duration<double, std::nano>(stop - start).count();
+    checksum += out.voltage;
+  }
+  const auto batch_start = Clock::now();
+  for (long k = 0; k < steps; ++k) {
+    const phrod_sample tip{4e-6, static_cast<uint32_t>(k)};
+    const phrod_sample actuator{3e-6, static_cast<uint32_t>(k)};
+    phrod_controller_step(controller, tip, actuator, &out);
+    checksum += out.voltage;
+  }
+  const double batch_ns =
+      std::chrono::duration<double, std::nano>(Clock::now() - batch_start).count() / steps;
+  std::vector<double> sorted = latency_ns;
+  std::sort(sorted.begin(), sorted.end());
+  std::printf("bench_embedded_controller: %ld steps through the C API\n", steps);
+  std::printf("  timed individually: median %.1f ns, 99.9%% %.1f ns, worst %.1f ns "
+              "(includes the clock's own cost)\n",
+              sorted[sorted.size() / 2], sorted[sorted.size() * 999 / 1000], sorted.back());
+  std::printf("  batch mean         %.1f ns per step\n", batch_ns);
+  std::printf("  (checksum %.3g)\n", checksum);
+  return 0;
+}

@@ -1,0 +1,91 @@
+/* phrod C API: the embedded IDA-PBC controller (thesis eq. 61) for C programs, S-functions and
+ * firmware. One axis per controller. Opaque handles, int status codes, no exceptions across the
+ * boundary; phrod_controller_step allocates nothing and takes no lock.
+ *
+ * Storage is the caller's: phrod_controller_init places a controller in a buffer of
+ * phrod_controller_size() bytes aligned to phrod_controller_alignment() (static memory on a
+ * target without a heap). phrod_controller_create/destroy are conveniences that use malloc,
+ * outside the control loop. Units: SI (m, s, V, N). */
+#ifndef PHROD_C_API_H
+#define PHROD_C_API_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct phrod_controller phrod_controller;
+
+/* Return codes of every function that returns int. */
+enum {
+  PHROD_OK = 0,
+  PHROD_ERROR_NULL_POINTER = -1,
+  PHROD_ERROR_INVALID_CONFIG = -2,
+  PHROD_ERROR_BUFFER_TOO_SMALL = -3,
+  PHROD_ERROR_INVALID_VALUE = -4,
+  PHROD_ERROR_OUT_OF_MEMORY = -5
+};
+
+/* Status bits of phrod_output.status. */
+#define PHROD_STATUS_SATURATED 0x1u
+#define PHROD_FAULT_NONFINITE_SAMPLE 0x2u
+#define PHROD_FAULT_SAMPLE_OUT_OF_RANGE 0x4u
+#define PHROD_FAULT_STALE_SAMPLE 0x8u
+#define PHROD_FAULT_LATCHED 0x10u
+
+typedef struct {
+  double sample_period;        /* s */
+  double stiffness;            /* tube K, N/m */
+  double damping;              /* tube b, N s/m */
+  double force_factor;         /* V/N */
+  double kt;                   /* N/m */
+  double bt;                   /* N s/m */
+  double velocity_cutoff_hz;   /* q_pzt filtered-derivative cut-off, Hz */
+  double voltage_min;          /* tube voltage limits, V */
+  double voltage_max;
+  double amplifier_gain;       /* tube voltage / DAC command */
+  double sensor_min;           /* valid sensor range, m */
+  double sensor_max;
+  int max_stale_steps;         /* steps without a new sample before a stale fault */
+  double bumpless_time_constant; /* s */
+  double safe_voltage;         /* output while a fault is latched, V */
+} phrod_controller_config;
+
+typedef struct {
+  double position;   /* m */
+  uint32_t sequence; /* advances with each new conversion */
+} phrod_sample;
+
+typedef struct {
+  double voltage;           /* tube voltage after clamping, V */
+  double command;           /* amplifier input, V */
+  double force;             /* beta before clamping, N */
+  double actuator_velocity; /* q_pzt estimate, m/s */
+  uint32_t status;          /* PHROD_STATUS_* and PHROD_FAULT_* bits */
+} phrod_output;
+
+/* Fills the defaults: Table 7 tube, the rig gains of §6.3 (kt 500, bt 1), 10 kHz. */
+void phrod_controller_default_config(phrod_controller_config* config);
+size_t phrod_controller_size(void);
+size_t phrod_controller_alignment(void);
+int phrod_controller_init(void* buffer, size_t size, const phrod_controller_config* config,
+                          phrod_controller** controller);
+int phrod_controller_create(const phrod_controller_config* config,
+                            phrod_controller** controller);
+/* Frees a controller made by phrod_controller_create; does nothing for one made by _init. */
+void phrod_controller_destroy(phrod_controller* controller);
+int phrod_controller_step(phrod_controller* controller, phrod_sample tip, phrod_sample actuator,
+                          phrod_output* output);
+int phrod_controller_set_gains(phrod_controller* controller, double kt, double bt);
+int phrod_controller_set_target(phrod_controller* controller, double target);
+int phrod_controller_reset(phrod_controller* controller);
+/* The sentence describing the last failed call on this thread ("" if none). */
+const char* phrod_last_error(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PHROD_C_API_H */

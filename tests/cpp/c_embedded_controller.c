@@ -1,0 +1,63 @@
+/* A plain C program that links the phrod C API: placement in a static buffer, a step checked
+ * against eq. (61) by hand, error codes, and a fault. Exit code 0 when every check passes. */
+#include <math.h>
+#include <stdio.h>
+
+#include "phrod/c_api.h"
+
+static int passed = 0, failed = 0;
+#define CHECK(condition)                                                  \
+  do {                                                                    \
+    if (condition) {                                                      \
+      ++passed;                                                           \
+    } else {                                                              \
+      ++failed;                                                           \
+      fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
+    }                                                                     \
+  } while (0)
+
+static _Alignas(64) unsigned char storage[4096];
+
+int main(void) {
+  phrod_controller_config config;
+  phrod_controller_default_config(&config);
+  CHECK(config.kt == 500.0 && config.bt == 1.0 && config.sample_period == 1e-4);
+  CHECK(phrod_controller_size() <= sizeof(storage));
+  CHECK(64 % phrod_controller_alignment() == 0);
+
+  phrod_controller* controller = NULL;
+  CHECK(phrod_controller_init(storage, sizeof(storage), &config, &controller) == PHROD_OK);
+  CHECK(phrod_controller_set_target(controller, 4e-6) == PHROD_OK);
+  phrod_sample tip = {1e-6, 1}, actuator = {2e-6, 1};
+  phrod_output out;
+  CHECK(phrod_controller_step(controller, tip, actuator, &out) == PHROD_OK);
+  /* First step: no velocity estimate yet. beta = Kt (p* - p) + K p_pzt. */
+  const double beta = 500.0 * (4e-6 - 1e-6) + 27.5713 * 2e-6;
+  CHECK(fabs(out.force - beta) < 1e-15);
+  CHECK(fabs(out.voltage - fmin(0.7557e6 * beta, 200.0)) < 1e-9);
+  CHECK((out.status & PHROD_STATUS_SATURATED) != 0); /* 1175 V wanted, 200 V allowed */
+
+  tip.position = NAN;
+  tip.sequence = 2;
+  actuator.sequence = 2;
+  CHECK(phrod_controller_step(controller, tip, actuator, &out) == PHROD_OK);
+  CHECK(out.voltage == 0.0 && (out.status & PHROD_FAULT_LATCHED));
+  CHECK(phrod_controller_reset(controller) == PHROD_OK);
+
+  CHECK(phrod_controller_set_gains(controller, -1.0, 1.0) == PHROD_ERROR_INVALID_VALUE);
+  CHECK(phrod_last_error()[0] != '\0');
+  CHECK(phrod_controller_step(NULL, tip, actuator, &out) == PHROD_ERROR_NULL_POINTER);
+  CHECK(phrod_controller_init(storage, 8, &config, &controller) == PHROD_ERROR_BUFFER_TOO_SMALL);
+
+  config.sample_period = -1.0;
+  phrod_controller* other = NULL;
+  CHECK(phrod_controller_create(&config, &other) == PHROD_ERROR_INVALID_CONFIG);
+  CHECK(other == NULL);
+  printf("%s\n", phrod_last_error());
+  phrod_controller_default_config(&config);
+  CHECK(phrod_controller_create(&config, &other) == PHROD_OK);
+  phrod_controller_destroy(other);
+
+  printf("%d passed, %d failed\n", passed, failed);
+  return failed == 0 ? 0 : 1;
+}
