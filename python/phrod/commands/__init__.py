@@ -9,4 +9,5 @@ COMMAND_MODULES = [
     "statics",
     "identify",
     "synth",
+    "sweep",
 ]

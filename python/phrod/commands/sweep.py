@@ -1,0 +1,56 @@
+"""``phrod sweep``: many independent simulations on local processes or a Dask cluster."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import scenarios, sweep
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "sweep", help="run a scenario over a parameter plan (local processes or Dask)",
+        description="Run a scenario over a parameter plan, one case per task, on local "
+        "processes (default) or a Dask cluster (--scheduler). Results go to one CSV table, "
+        "rewritten atomically; rerunning with the same --out skips finished cases.")
+    kinds = parser.add_subparsers(dest="scenario", required=True, metavar="SCENARIO")
+    identify = kinds.add_parser("identify", help="multi-start identification of the piezo tube",
+                                description="Fit the tube's K, b and force factor to a "
+                                "synthetic 200 V step from starts spread around Table 7.")
+    identify.add_argument("--starts", type=int, default=20, help="number of starts")
+    identify.add_argument("--spread", type=float, default=0.5,
+                          help="starts are log-uniform within a factor (1 + spread) of Table 7")
+    identify.add_argument("--seed", type=int, default=0, help="plan and noise seed")
+    _common(identify)
+    identify.set_defaults(handler=run_identify)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=None, help="local processes")
+    parser.add_argument("--scheduler", default=None, metavar="ADDR",
+                        help="Dask scheduler address, e.g. tcp://host:8786")
+    parser.add_argument("--out", default="results/sweep.csv", metavar="FILE")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run_identify(args: argparse.Namespace) -> int:
+    if args.starts < 1:
+        raise ValueError(f"--starts = {args.starts} is invalid: must be >= 1")
+    if not args.spread > 0:
+        raise ValueError(f"--spread = {args.spread} is invalid: must be > 0")
+    factor = 1.0 + args.spread
+    table = {"stiffness0": 27.5713, "damping0": 0.2821, "force_factor0": 0.7557e6}
+    bounds = {name: (value / factor, value * factor) for name, value in table.items()}
+    cases = sweep.latin_hypercube_plan(bounds, args.starts, seed=args.seed, log=bounds)
+    for case in cases:
+        case["seed"] = args.seed
+    rows = sweep.run_sweep(scenarios.identify_piezo, cases, args.out, workers=args.workers,
+                           scheduler=args.scheduler, progress=not args.no_progress)
+    ok = [row for row in rows if row["status"] == "ok"]
+    print(f"phrod sweep identify: {len(ok)} of {len(rows)} cases succeeded -> {args.out}")
+    if ok:
+        best = min(ok, key=lambda row: row["nrmse"])
+        print(f"  best NRMSE {best['nrmse']:.3e}: K = {best['fit_stiffness']:.6g} N/m, "
+              f"b = {best['fit_damping']:.6g} N s/m, force factor = "
+              f"{best['fit_force_factor']:.6g} V/N")
+    return 0 if len(ok) == len(rows) else 1

@@ -1,0 +1,265 @@
+"""Sweeps: many independent simulations over a parameter plan, on local processes or Dask.
+
+A sweep runs a *scenario* (a picklable function ``case -> metrics``, both plain dictionaries)
+over a list of cases (a grid, a random or a Latin-hypercube plan, seeded), one case per task.
+Results land in one CSV table: the case's inputs, its metrics, ``status`` (``ok`` or
+``error``), ``error`` (the message), ``wall_time_s`` and ``case_id`` (a hash of the inputs).
+The table is rewritten atomically (temporary file and rename) as cases finish, at most once a
+second, and at the end or on interruption; rerunning the same sweep with the same output file
+skips the cases already in it, so an interrupted sweep resumes. A failing case is recorded with
+its error and does not stop the sweep.
+
+Executors: local processes (``workers``, default: the number of cores) or a Dask cluster, by
+scheduler address (``scheduler="tcp://host:port"``) or a ``dask.distributed.Client``.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from .io import atomic_write_text
+
+__all__ = [
+    "case_id",
+    "grid_plan",
+    "latin_hypercube_plan",
+    "parse_range",
+    "random_plan",
+    "read_table",
+    "run_sweep",
+]
+
+Case = Dict[str, Any]
+Scenario = Callable[[Case], Mapping[str, Any]]
+
+
+def parse_range(text: str, *, log: bool = False) -> np.ndarray:
+    """``"start:stop:count"`` to ``count`` values from start to stop (inclusive), evenly spaced,
+    or logarithmically with ``log``. Raises ValueError with the text when malformed."""
+    parts = text.split(":")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise ValueError(f"range {text!r} is invalid: use start:stop:count, e.g. 1:100:20") \
+            from None
+    if count < 1 or not (math.isfinite(start) and math.isfinite(stop)):
+        raise ValueError(f"range {text!r} is invalid: count must be >= 1, bounds finite")
+    if log:
+        if start <= 0 or stop <= 0:
+            raise ValueError(f"range {text!r} is invalid for a log scale: bounds must be > 0")
+        return np.geomspace(start, stop, count)
+    return np.linspace(start, stop, count)
+
+
+def grid_plan(**axes: Sequence[float]) -> List[Case]:
+    """The Cartesian product of the axes, in order (last axis fastest)."""
+    names = list(axes)
+    return [dict(zip(names, (float(v) for v in values)))
+            for values in itertools.product(*(axes[name] for name in names))]
+
+
+def _check_bounds(bounds: Mapping[str, Sequence[float]], log: Iterable[str]) -> None:
+    for name, (low, high) in bounds.items():
+        if not (math.isfinite(low) and math.isfinite(high) and high > low):
+            raise ValueError(f"bounds of {name!r} = ({low}, {high}) are invalid: need finite "
+                             "low < high")
+        if name in log and low <= 0:
+            raise ValueError(f"bounds of {name!r} = ({low}, {high}) are invalid for a log "
+                             "scale: low must be > 0")
+
+
+def _scale(unit: np.ndarray, bounds: Mapping[str, Sequence[float]],
+           log: Iterable[str]) -> List[Case]:
+    log = set(log)
+    cases = []
+    for row in unit:
+        case = {}
+        for value, (name, (low, high)) in zip(row, bounds.items()):
+            if name in log:
+                case[name] = float(np.exp(np.log(low) + value * (np.log(high) - np.log(low))))
+            else:
+                case[name] = float(low + value * (high - low))
+        cases.append(case)
+    return cases
+
+
+def random_plan(bounds: Mapping[str, Sequence[float]], samples: int, *, seed: int = 0,
+                log: Iterable[str] = ()) -> List[Case]:
+    """Independent uniform samples (log-uniform for the names in ``log``), seeded."""
+    _check_bounds(bounds, log)
+    unit = np.random.default_rng(seed).random((samples, len(bounds)))
+    return _scale(unit, bounds, log)
+
+
+def latin_hypercube_plan(bounds: Mapping[str, Sequence[float]], samples: int, *, seed: int = 0,
+                         log: Iterable[str] = ()) -> List[Case]:
+    """A Latin hypercube (scipy.stats.qmc), seeded."""
+    from scipy.stats import qmc
+
+    _check_bounds(bounds, log)
+    unit = qmc.LatinHypercube(d=len(bounds), seed=seed).random(samples)
+    return _scale(unit, bounds, log)
+
+
+def case_id(case: Mapping[str, Any]) -> str:
+    """A stable identifier of a case's inputs (independent of key order)."""
+    text = json.dumps(case, sort_keys=True, default=repr)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def _run_case(scenario: Scenario, case: Case) -> Dict[str, Any]:
+    """Runs one case in a worker; never raises (a failure becomes a row)."""
+    started = time.perf_counter()
+    row: Dict[str, Any] = {"case_id": case_id(case), **case}
+    try:
+        metrics = scenario(dict(case))
+        row.update({key: value for key, value in metrics.items()})
+        row["status"] = "ok"
+        row["error"] = ""
+    except Exception as error:  # noqa: BLE001 - a failing case is data, not a crash
+        row["status"] = "error"
+        row["error"] = f"{type(error).__name__}: {error}"
+        row["traceback"] = traceback.format_exc(limit=3)
+    row["wall_time_s"] = time.perf_counter() - started
+    return row
+
+
+def _to_cell(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return str(value)
+
+
+def _from_cell(text: str) -> Any:
+    for convert in (int, float):
+        try:
+            return convert(text)
+        except ValueError:
+            pass
+    return text
+
+
+def write_table(path, rows: Sequence[Mapping[str, Any]]) -> None:
+    """All rows to one CSV (columns: the union of the rows' keys, first-seen order)."""
+    columns: List[str] = []
+    for row in rows:
+        for key in row:
+            if key not in columns and key != "traceback":
+                columns.append(key)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_to_cell(row.get(column, "")) for column in columns])
+    atomic_write_text(path, buffer.getvalue())
+
+
+def read_table(path) -> List[Dict[str, Any]]:
+    """The rows of a sweep table, numbers converted back."""
+    with open(path, newline="", encoding="utf-8") as stream:
+        return [{key: _from_cell(value) for key, value in row.items()}
+                for row in csv.DictReader(stream)]
+
+
+def _progress(total: int, done: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=done, unit="case", disable=not enabled, dynamic_ncols=True,
+                desc="sweep")
+
+
+def run_sweep(scenario: Scenario, cases: Sequence[Case], out, *, workers: Optional[int] = None,
+              scheduler: Any = None, progress: bool = True,
+              flush_seconds: float = 1.0) -> List[Dict[str, Any]]:
+    """Runs every case not already in ``out`` and returns all rows (old and new), in plan order.
+
+    Args:
+        scenario: picklable function (defined at module level) taking a case dict and returning
+            a dict of metrics.
+        cases: the plan (dicts of inputs).
+        out: the CSV table; read first to resume, rewritten atomically as cases finish.
+        workers: local processes (default: os.cpu_count()); ignored with a scheduler.
+        scheduler: None for local processes, a Dask scheduler address, or a
+            ``dask.distributed.Client``.
+        progress: show a tqdm bar (done/total, failures).
+
+    A KeyboardInterrupt writes the table with the finished cases and is re-raised.
+    """
+    out = Path(out)
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers = {workers} is invalid: must be >= 1")
+    identifiers = [case_id(case) for case in cases]
+    if len(set(identifiers)) != len(identifiers):
+        raise ValueError("the plan has duplicate cases")
+    finished: Dict[str, Dict[str, Any]] = {}
+    if out.exists():
+        for row in read_table(out):
+            if row.get("case_id") in set(identifiers):
+                finished[str(row["case_id"])] = row
+    pending = [case for case, key in zip(cases, identifiers) if key not in finished]
+    rows = dict(finished)
+    failures = sum(1 for row in rows.values() if row.get("status") == "error")
+    last_write = [time.monotonic()]
+
+    def ordered() -> List[Dict[str, Any]]:
+        return [rows[key] for key in identifiers if key in rows]
+
+    def record(row: Dict[str, Any], bar) -> None:
+        nonlocal failures
+        rows[row["case_id"]] = row
+        failures += row["status"] == "error"
+        bar.update(1)
+        bar.set_postfix(failed=failures)
+        if time.monotonic() - last_write[0] >= flush_seconds:
+            write_table(out, ordered())
+            last_write[0] = time.monotonic()
+
+    bar = _progress(len(cases), len(finished), progress)
+    try:
+        if not pending:
+            pass
+        elif scheduler is None:
+            with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+                futures = {pool.submit(_run_case, scenario, case) for case in pending}
+                try:
+                    while futures:
+                        done, futures = wait(futures, return_when=FIRST_COMPLETED)
+                        for future in done:
+                            record(future.result(), bar)
+                except BaseException:
+                    for future in futures:
+                        future.cancel()
+                    raise
+        else:
+            from dask.distributed import Client, as_completed
+
+            client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+            try:
+                futures = [client.submit(_run_case, scenario, case, pure=False)
+                           for case in pending]
+                for future in as_completed(futures):
+                    record(future.result(), bar)
+            finally:
+                if client is not scheduler:
+                    client.close()
+    finally:
+        bar.close()
+        write_table(out, ordered())
+    return ordered()
