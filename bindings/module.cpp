@@ -10,5 +10,8 @@ PYBIND11_MODULE(_core, module) {
   phrod::bindings::bind_statics(module);
   phrod::bindings::bind_piezo(module);
   phrod::bindings::bind_trajectory(module);
+  phrod::bindings::bind_rig(module);
+  phrod::bindings::bind_phs_rod(module);
+  phrod::bindings::bind_cosserat_dynamics(module);
   // Later concepts add one line each below.
 }

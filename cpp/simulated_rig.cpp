@@ -123,4 +123,28 @@ void SimulatedRig::set_disturbance(const Disturbance& disturbance) {
   disturbance_ = disturbance;
 }
 
+TrajectoryAxisSchedule::TrajectoryAxisSchedule(const Trajectory& trajectory, int axis)
+    : trajectory_(trajectory), axis_(axis) {
+  require_count("axis", axis, 0, 1);
+}
+
+LoopStatistics run_simulated_rig(RigPlant& plant, const Trajectory& target,
+                                 const RigRunOptions& options) {
+  require_positive("duration", options.duration, "s");
+  const char* problem = EmbeddedController::check(options.controller);
+  if (problem[0] != '\0') throw std::invalid_argument(problem);
+  if (options.log_path.empty()) {
+    throw std::invalid_argument("RigRunOptions.log_path is empty: a rig run always logs");
+  }
+  SimulatedRig rig(plant, options.controller.sample_period, options.tip_sensor,
+                   options.actuator_sensor, options.amplifier);
+  rig.set_disturbance(options.disturbance);
+  EmbeddedController controller(options.controller);
+  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(),
+                   rig.clock());
+  const TrajectoryAxisSchedule schedule(target, options.axis);
+  SampleLog log(options.log_path, options.flush_every);
+  return loop.run(options.duration, schedule, &log);
+}
+
 }  // namespace phrod

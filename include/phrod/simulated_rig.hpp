@@ -12,6 +12,7 @@
 
 #include "phrod/hardware_shim.hpp"
 #include "phrod/params.hpp"
+#include "phrod/trajectory.hpp"
 
 namespace phrod {
 
@@ -125,5 +126,36 @@ class SimulatedRig {
   Disturbance disturbance_;
   long next_tick_ = 1;  ///< Index of the next sensor conversion, at next_tick_ * period.
 };
+
+/// p*(t) for one axis of a Trajectory.
+class TrajectoryAxisSchedule final : public TargetSchedule {
+ public:
+  /// axis 0 = x, 1 = y; throws std::invalid_argument otherwise.
+  TrajectoryAxisSchedule(const Trajectory& trajectory, int axis);
+  double target(double time) const override { return trajectory_.position(time)[axis_]; }
+
+ private:
+  Trajectory trajectory_;
+  int axis_;
+};
+
+/// Everything a simulated rig run needs besides its plant.
+struct RigRunOptions {
+  double duration = 1.0;              ///< s.
+  EmbeddedControllerConfig controller;
+  SensorModel tip_sensor;
+  SensorModel actuator_sensor;
+  AmplifierModel amplifier;
+  Disturbance disturbance;
+  std::string log_path;               ///< Every period is logged here (required).
+  int flush_every = 1000;
+  int axis = 0;                       ///< Lateral axis of the trajectory to follow (0 = x).
+};
+
+/// Runs the embedded controller on the simulated rig around `plant` for options.duration,
+/// following one axis of `target`, logging to options.log_path. Throws std::invalid_argument
+/// for invalid options (the controller configuration included).
+LoopStatistics run_simulated_rig(RigPlant& plant, const Trajectory& target,
+                                 const RigRunOptions& options);
 
 }  // namespace phrod
