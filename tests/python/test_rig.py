@@ -1,0 +1,42 @@
+"""The simulated rig from Python: a run's log comes back as arrays, bad configurations raise."""
+
+import numpy as np
+import pytest
+
+from phrod import _core
+
+
+def test_rigid_fiber_rig_run_returns_its_log(tmp_path):
+    log_path = tmp_path / "rig.csv"
+    stats = _core.run_rigid_fiber_rig(target=_core.Trajectory.setpoint([4e-6, 0.0]),
+                                      duration=0.3, log_path=str(log_path))
+    assert stats.ticks == 3000 and stats.overruns == 0
+    log = _core.read_sample_log(str(log_path))
+    assert set(log) >= {"t_s", "tip_m", "actuator_m", "target_m", "voltage_V", "status"}
+    assert len(log["t_s"]) == 3000
+    np.testing.assert_allclose(np.diff(log["t_s"]), 1e-4, rtol=1e-9)
+    # Settled within the sensor noise (20 nm std, 10 nm quantum) over the last 0.1 s.
+    tail = log["tip_m"][-1000:]
+    assert abs(np.mean(tail) - 4e-6) < 10e-9
+    assert 10e-9 < np.std(tail) < 40e-9
+
+
+def test_rig_configuration_errors_name_the_field(tmp_path):
+    with pytest.raises(ValueError, match="EmbeddedControllerConfig.velocity_cutoff_hz"):
+        _core.EmbeddedControllerConfig(velocity_cutoff_hz=1e6)
+    with pytest.raises(ValueError, match="no field 'gain'"):
+        _core.EmbeddedControllerConfig(gain=2.0)
+    with pytest.raises(ValueError, match="SensorModel.latency_periods"):
+        _core.SensorModel(latency_periods=40)
+    with pytest.raises(ValueError, match="duration"):
+        _core.run_rigid_fiber_rig(target=_core.Trajectory.setpoint([0.0, 0.0]), duration=0.0,
+                                  log_path=str(tmp_path / "x.csv"))
+
+
+def test_embedded_controller_step_from_python():
+    controller = _core.EmbeddedController(_core.EmbeddedControllerConfig())
+    controller.set_target(4e-6)
+    out = controller.step(1e-6, 1, 2e-6, 1)
+    assert out["force"] == pytest.approx(500 * 3e-6 + 27.5713 * 2e-6, rel=1e-12)
+    fault = controller.step(float("nan"), 2, 0.0, 2)
+    assert fault["voltage"] == 0.0 and fault["status"] & 0x10
