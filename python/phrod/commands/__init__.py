@@ -9,5 +9,7 @@ COMMAND_MODULES = [
     "statics",
     "identify",
     "synth",
+    "stability",
+    "scan",
     "sweep",
 ]

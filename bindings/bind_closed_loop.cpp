@@ -1,0 +1,112 @@
+// Python bindings of closed_loop.hpp: the fibre, the tube and the IDA-PBC law in one system.
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "bindings.hpp"
+#include "phrod/closed_loop.hpp"
+
+namespace py = pybind11;
+
+namespace phrod::bindings {
+
+void bind_closed_loop(py::module_& module) {
+  py::enum_<Feedback>(module, "Feedback")
+      .value("TIP", Feedback::kTip, "eq. (61) with the tip position (the thesis's law)")
+      .value("ACTUATOR", Feedback::kActuator, "eq. (61) with p_pzt (collocated)");
+
+  py::class_<ClosedLoopOptions>(module, "ClosedLoopOptions")
+      .def(py::init([](int elements, const PiezoParams& piezo, const ControllerParams& gains,
+                       Feedback feedback) {
+             ClosedLoopOptions options{elements, piezo, gains, feedback};
+             options.validate();
+             return options;
+           }),
+           py::kw_only(), py::arg("elements") = 20, py::arg("piezo") = PiezoParams{},
+           py::arg("gains") = ControllerParams{}, py::arg("feedback") = Feedback::kTip)
+      .def_readwrite("elements", &ClosedLoopOptions::elements)
+      .def_readwrite("piezo", &ClosedLoopOptions::piezo)
+      .def_readwrite("gains", &ClosedLoopOptions::gains)
+      .def_readwrite("feedback", &ClosedLoopOptions::feedback);
+
+  py::class_<StabilityReport>(module, "StabilityReport")
+      .def_readonly("eigenvalues", &StabilityReport::eigenvalues, "1/s, by decreasing real part")
+      .def_readonly("max_real_part", &StabilityReport::max_real_part, "1/s")
+      .def_readonly("dominant_frequency_hz", &StabilityReport::dominant_frequency_hz)
+      .def_readonly("stable", &StabilityReport::stable);
+
+  py::class_<ClosedLoopResult>(module, "ClosedLoopResult", "Time series of a closed-loop run.")
+      .def_readonly("time", &ClosedLoopResult::time)
+      .def_readonly("tip", &ClosedLoopResult::tip)
+      .def_readonly("target", &ClosedLoopResult::target)
+      .def_readonly("actuator_position", &ClosedLoopResult::actuator_position)
+      .def_readonly("actuator_velocity", &ClosedLoopResult::actuator_velocity)
+      .def_readonly("voltage", &ClosedLoopResult::voltage)
+      .def_readonly("energy", &ClosedLoopResult::energy)
+      .def_readonly("desired_energy", &ClosedLoopResult::desired_energy)
+      .def_readonly("dissipated", &ClosedLoopResult::dissipated)
+      .def_readonly("supplied", &ClosedLoopResult::supplied)
+      .def_readonly("final_state", &ClosedLoopResult::final_state)
+      .def_readonly("wall_time_s", &ClosedLoopResult::wall_time_s)
+      .def_property_readonly("steps", [](const ClosedLoopResult& r) { return r.stats.steps; })
+      .def_property_readonly("stats", [](const ClosedLoopResult& r) {
+        py::dict stats;
+        stats["steps"] = r.stats.steps;
+        stats["rhs_evaluations"] = r.stats.rhs_evaluations;
+        stats["jacobian_evaluations"] = r.stats.jacobian_evaluations;
+        stats["linear_setups"] = r.stats.linear_setups;
+        stats["nonlinear_iterations"] = r.stats.nonlinear_iterations;
+        stats["error_test_failures"] = r.stats.error_test_failures;
+        stats["last_step"] = r.stats.last_step;
+        return stats;
+      });
+
+  py::class_<ClosedLoop>(module, "ClosedLoop",
+                         "Rod + piezo tube + IDA-PBC (thesis eq. 46, 55, 61).")
+      .def(py::init<const RodParams&, const ClosedLoopOptions&>(), py::arg("rod"),
+           py::arg("options") = ClosedLoopOptions{})
+      .def_property_readonly("state_size", &ClosedLoop::state_size)
+      .def_property_readonly("rod_state_size", &ClosedLoop::rod_state_size)
+      .def_property_readonly("options", &ClosedLoop::options)
+      .def(
+          "rhs",
+          [](const ClosedLoop& self, const Eigen::VectorXd& state, const Eigen::Vector2d& target) {
+            Eigen::VectorXd rate(self.state_size());
+            self.rhs(state, target, rate);
+            return rate;
+          },
+          py::arg("state"), py::arg("target"))
+      .def("linearization", &ClosedLoop::linearization, py::arg("target"))
+      .def("energy_scaling", &ClosedLoop::energy_scaling)
+      .def("stability", &ClosedLoop::stability, py::arg("target") = Eigen::Vector2d::Zero().eval(),
+           py::call_guard<py::gil_scoped_release>())
+      .def("equilibrium", &ClosedLoop::equilibrium, py::arg("target"))
+      .def("tip_position", &ClosedLoop::tip_position, py::arg("state"))
+      .def("energy", &ClosedLoop::energy, py::arg("state"))
+      .def("desired_energy", &ClosedLoop::desired_energy, py::arg("state"), py::arg("target"))
+      .def("dissipated_power", &ClosedLoop::dissipated_power, py::arg("state"))
+      .def("supplied_power", &ClosedLoop::supplied_power, py::arg("state"), py::arg("target"));
+
+  module.def(
+      "simulate_closed_loop",
+      [](const ClosedLoop& loop, const Trajectory& target, double duration, double output_dt,
+         const std::string& integrator, double rtol, double max_step, double midpoint_step,
+         int max_order, const Eigen::VectorXd& initial_state, double divergence_radius) {
+        IntegratorOptions options;
+        options.method = parse_integrator_method(integrator);
+        options.rtol = rtol;
+        options.max_step = max_step;
+        options.midpoint_step = midpoint_step;
+        options.max_order = max_order;
+        py::gil_scoped_release release;
+        return simulate_closed_loop(loop, target, duration, output_dt, options, initial_state,
+                                    divergence_radius);
+      },
+      py::arg("loop"), py::arg("target"), py::arg("duration"), py::kw_only(),
+      py::arg("output_dt") = 1e-3, py::arg("integrator") = "cvode", py::arg("rtol") = 1e-6,
+      py::arg("max_step") = 0.0, py::arg("midpoint_step") = 1e-4, py::arg("max_order") = 2,
+      py::arg("initial_state") = Eigen::VectorXd(), py::arg("divergence_radius") = 1e-3,
+      "Integrates the closed loop; raises RuntimeError with the solver's diagnostics.");
+}
+
+}  // namespace phrod::bindings

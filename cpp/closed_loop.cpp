@@ -1,0 +1,418 @@
+#include "phrod/closed_loop.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "phrod/validation.hpp"
+
+namespace phrod {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+// Central-difference steps: the tip position is nearly linear in the strains, so the
+// truncation error is negligible and round-off ~ eps |p| / step stays near 1e-9 relative.
+constexpr double kStrainStep = 1e-7;
+
+PhsRodOptions rod_options(const ClosedLoopOptions& options) {
+  PhsRodOptions rod;
+  rod.elements = options.elements;
+  return rod;
+}
+
+}  // namespace
+
+void ClosedLoopOptions::validate() const {
+  require_count("ClosedLoopOptions.elements", elements, 1, 10000);
+  piezo.validate();
+  gains.validate();
+}
+
+ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
+    : rod_params_(rod),
+      options_(options),
+      rod_((options.validate(), rod), rod_options(options)),
+      tube_(options.piezo),
+      controller_(options.piezo, options.gains) {
+  const int n_rod = rod_.state_size();
+  const int size = n_rod + 4;
+  rod_jacobian_ = rod_.jacobian_pattern();
+  scratch_.resize(n_rod);
+  // Pattern: the rod's; the tube's momentum acts on the rows of the first cell (base
+  // velocity); the tube's position row on its momentum; the tube's momentum rows on
+  // everything (the tip position depends on every strain).
+  std::vector<Eigen::Triplet<double>> entries;
+  const Eigen::SparseMatrix<double>& rod_pattern = rod_.jacobian_pattern();
+  for (int column = 0; column < rod_pattern.outerSize(); ++column) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(rod_pattern, column); it; ++it) {
+      entries.emplace_back(it.row(), it.col(), 1.0);
+    }
+  }
+  const int first_cell_rows = std::min(PhsRod::kBlock, n_rod);
+  for (int axis = 0; axis < 2; ++axis) {
+    for (int row = 0; row < first_cell_rows; ++row) entries.emplace_back(row, n_rod + 2 + axis, 1.0);
+    entries.emplace_back(n_rod + axis, n_rod + axis, 1.0);      // diagonal
+    entries.emplace_back(n_rod + axis, n_rod + 2 + axis, 1.0);  // p' = m / M
+    for (int column = 0; column < size; ++column) entries.emplace_back(n_rod + 2 + axis, column, 1.0);
+  }
+  pattern_.resize(size, size);
+  pattern_.setFromTriplets(entries.begin(), entries.end(), [](double a, double) { return a; });
+  pattern_.makeCompressed();
+  for (int k = 0; k < pattern_.nonZeros(); ++k) pattern_.valuePtr()[k] = 0.0;
+}
+
+PhsInput ClosedLoop::rod_input(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  PhsInput u = PhsInput::Zero();
+  // Eq. (43): the tube's velocity is the rod's base velocity e_0^2 (base frame = global: the
+  // tube translates the base without rotating it).
+  u.head<2>() = actuator_velocity(state);
+  return u;
+}
+
+Eigen::Vector2d ClosedLoop::actuator_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  return state.segment<2>(rod_.state_size());
+}
+
+Eigen::Vector2d ClosedLoop::actuator_velocity(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  return tube_.velocity(state.segment<2>(rod_.state_size() + 2));  // Eq. (40)
+}
+
+Eigen::Vector3d ClosedLoop::tip_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  if (state.size() != state_size()) {
+    throw std::invalid_argument("closed-loop state has size " + std::to_string(state.size()) +
+                                ", expected " + std::to_string(state_size()));
+  }
+  BasePose base;
+  base.position.head<2>() = actuator_position(state);
+  const PhsCentreline line =
+      rod_.centreline(state.head(rod_.state_size()), rod_input(state), base);
+  return line.position.row(line.position.rows() - 1).transpose();
+}
+
+Eigen::Vector2d ClosedLoop::feedback_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  if (options_.feedback == Feedback::kActuator) return actuator_position(state);
+  return tip_position(state).head<2>();
+}
+
+Eigen::Vector2d ClosedLoop::rod_base_force(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  // Eq. (45): the rod's output conjugate to the base velocity, y = g' grad H.
+  return rod_.output(state.head(rod_.state_size()), rod_input(state)).head<2>();
+}
+
+Eigen::Vector2d ClosedLoop::actuator_force(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                           const Eigen::Vector2d& target) const {
+  return controller_.force(feedback_position(state), target, actuator_position(state),
+                           actuator_velocity(state));  // Eq. (61)
+}
+
+Eigen::Vector2d ClosedLoop::voltage(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                    const Eigen::Vector2d& target) const {
+  return tube_.voltage_from_force(actuator_force(state, target));
+}
+
+void ClosedLoop::rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
+                     const Eigen::Vector2d& target, Eigen::Ref<Eigen::VectorXd> xdot) const {
+  const int n_rod = rod_.state_size();
+  if (state.size() != state_size() || xdot.size() != state_size()) {
+    throw std::invalid_argument("closed-loop state has size " + std::to_string(state.size()) +
+                                ", expected " + std::to_string(state_size()));
+  }
+  const PhsInput u = rod_input(state);
+  rod_.rhs(state.head(n_rod), u, xdot.head(n_rod));
+  const Eigen::Vector2d position = actuator_position(state);
+  const Eigen::Vector2d velocity = actuator_velocity(state);
+  Eigen::Vector2d position_rate, momentum_rate;
+  // Eq. (46)/(55): the tube driven by beta, loaded by the rod's base force.
+  tube_.derivative(position, state.segment<2>(n_rod + 2), actuator_force(state, target),
+                   rod_.output(state.head(n_rod), u).head<2>(), position_rate, momentum_rate);
+  xdot.segment<2>(n_rod) = position_rate;
+  xdot.segment<2>(n_rod + 2) = momentum_rate;
+  (void)velocity;
+}
+
+void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
+                          const Eigen::Vector2d& target,
+                          Eigen::SparseMatrix<double>& jacobian) const {
+  const int n_rod = rod_.state_size();
+  if (jacobian.rows() != state_size() || jacobian.nonZeros() != pattern_.nonZeros()) {
+    throw std::invalid_argument(
+        "the Jacobian passed to ClosedLoop::jacobian must be a copy of jacobian_pattern()");
+  }
+  for (int k = 0; k < jacobian.nonZeros(); ++k) jacobian.valuePtr()[k] = 0.0;
+  const PhsInput u = rod_input(state);
+  const Eigen::VectorXd x = state.head(n_rod);
+
+  // The rod block, analytic.
+  rod_.jacobian(x, u, rod_jacobian_);
+  for (int column = 0; column < rod_jacobian_.outerSize(); ++column) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(rod_jacobian_, column); it; ++it) {
+      jacobian.coeffRef(it.row(), it.col()) = it.value();
+    }
+  }
+  const double mass = options_.piezo.mass;
+  const int first_cell_rows = std::min(PhsRod::kBlock, n_rod);
+  // d f_rod / d m_pzt through the base velocity: f_rod is affine in u, so a difference is exact.
+  Eigen::VectorXd plus(n_rod), minus(n_rod);
+  for (int axis = 0; axis < 2; ++axis) {
+    const double step = 1e-6 * std::max(1.0, std::abs(u[axis]));
+    PhsInput up = u, down = u;
+    up[axis] += step;
+    down[axis] -= step;
+    rod_.rhs(x, up, plus);
+    rod_.rhs(x, down, minus);
+    for (int row = 0; row < first_cell_rows; ++row) {
+      jacobian.coeffRef(row, n_rod + 2 + axis) = (plus[row] - minus[row]) / (2.0 * step) / mass;
+    }
+    jacobian.coeffRef(n_rod + axis, n_rod + 2 + axis) = 1.0 / mass;  // p' = m / M
+  }
+
+  // The tube's momentum rows: m' = -K p - b m/M + beta(X) - y_q0(X).
+  const ControllerParams& gains = options_.gains;
+  const Eigen::Vector2d base_force = rod_.output(x, u).head<2>();
+  for (int axis = 0; axis < 2; ++axis) {
+    const int row = n_rod + 2 + axis;
+    // d/dp_pzt: -K + K (eq. 61's cancellation) - Kt (the fed-back position moves with the base).
+    jacobian.coeffRef(row, n_rod + axis) = -gains.Kt[axis];
+    // d/dm_pzt: (-b + (b - bt)) / M, and the base force's dependence on u (central difference).
+    PhsInput up = u, down = u;
+    const double step = 1e-6 * std::max(1.0, std::abs(u[axis]));
+    up[axis] += step;
+    down[axis] -= step;
+    const Eigen::Vector2d force_change =
+        (rod_.output(x, up).head<2>() - rod_.output(x, down).head<2>()) / (2.0 * step) / mass;
+    jacobian.coeffRef(row, n_rod + 2 + axis) += -gains.bt[axis] / mass - force_change[axis];
+    jacobian.coeffRef(n_rod + 2 + (1 - axis), n_rod + 2 + axis) += -force_change[1 - axis];
+  }
+  // -d y_q0 / d x_rod: the base force depends on the first cell only.
+  Eigen::VectorXd perturbed = x;
+  for (int column = 0; column < first_cell_rows; ++column) {
+    const double step = 1e-6 * std::max(1e-3, std::abs(x[column]));
+    perturbed[column] = x[column] + step;
+    const Eigen::Vector2d up = rod_.output(perturbed, u).head<2>();
+    perturbed[column] = x[column] - step;
+    const Eigen::Vector2d down = rod_.output(perturbed, u).head<2>();
+    perturbed[column] = x[column];
+    for (int axis = 0; axis < 2; ++axis) {
+      jacobian.coeffRef(n_rod + 2 + axis, column) -= (up[axis] - down[axis]) / (2.0 * step);
+    }
+  }
+  (void)base_force;
+  // -Kt d p_tip / d x_rod through the strains (non-collocated feedback only).
+  if (options_.feedback == Feedback::kTip) {
+    BasePose base;
+    base.position.head<2>() = actuator_position(state);
+    for (int k = 1; k <= rod_.elements(); ++k) {
+      for (int block : {0, 2}) {  // x1 (shear/extension) and x3 (bending/torsion)
+        for (int component = 0; component < 3; ++component) {
+          const int column = PhsRod::index(k, block) + component;
+          perturbed[column] = x[column] + kStrainStep;
+          const PhsCentreline up = rod_.centreline(perturbed, u, base);
+          perturbed[column] = x[column] - kStrainStep;
+          const PhsCentreline down = rod_.centreline(perturbed, u, base);
+          perturbed[column] = x[column];
+          const Eigen::Index tip = up.position.rows() - 1;
+          for (int axis = 0; axis < 2; ++axis) {
+            const double derivative =
+                (up.position(tip, axis) - down.position(tip, axis)) / (2.0 * kStrainStep);
+            jacobian.coeffRef(n_rod + 2 + axis, column) -= gains.Kt[axis] * derivative;
+          }
+        }
+      }
+    }
+  }
+}
+
+double ClosedLoop::energy(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  const int n_rod = rod_.state_size();
+  return rod_.hamiltonian(state.head(n_rod)) +
+         tube_.energy(actuator_position(state), state.segment<2>(n_rod + 2));
+}
+
+double ClosedLoop::desired_energy(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                  const Eigen::Vector2d& target) const {
+  const int n_rod = rod_.state_size();
+  return controller_.desired_hamiltonian(rod_.hamiltonian(state.head(n_rod)),
+                                         state.segment<2>(n_rod + 2), feedback_position(state),
+                                         target);  // Eq. (58)
+}
+
+double ClosedLoop::dissipated_power(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+  return rod_.dissipated_power(state.head(rod_.state_size())) +
+         options_.piezo.damping * actuator_velocity(state).squaredNorm();
+}
+
+double ClosedLoop::supplied_power(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                  const Eigen::Vector2d& target) const {
+  return actuator_force(state, target).dot(actuator_velocity(state));
+}
+
+Eigen::VectorXd ClosedLoop::equilibrium(const Eigen::Vector2d& target) const {
+  require_finite("target", target, "m");
+  Eigen::VectorXd state = Eigen::VectorXd::Zero(state_size());
+  state.segment<2>(rod_.state_size()) = target;  // the straight rod over the tube at p*
+  return state;
+}
+
+Eigen::MatrixXd ClosedLoop::linearization(const Eigen::Vector2d& target) const {
+  Eigen::SparseMatrix<double> jacobian_matrix = pattern_;
+  jacobian(equilibrium(target), target, jacobian_matrix);
+  return Eigen::MatrixXd(jacobian_matrix);
+}
+
+Eigen::VectorXd ClosedLoop::energy_scaling() const {
+  // sqrt of the Hessian of H_d per state: in these coordinates a port-Hamiltonian matrix
+  // (J - R) Q becomes Q^1/2 (J - R) Q^1/2, skew plus negative semi-definite, whose eigenvalues
+  // are well conditioned. Unscaled, the fibre's matrix spans 1e-16..1e16 and a dense
+  // eigen-solver returns eigenvalues off by 1e6 (measured).
+  const int n_rod = rod_.state_size();
+  const double h = rod_.spacing();
+  const Eigen::Vector3d shear = rod_params_.Kse().diagonal();
+  const Eigen::Vector3d bending = rod_params_.Kbt().diagonal();
+  const Eigen::Vector3d inertia = rod_params_.rotational_inertia_per_length().diagonal();
+  Eigen::VectorXd scaling(state_size());
+  for (int k = 1; k <= rod_.elements(); ++k) {
+    for (int c = 0; c < 3; ++c) {
+      scaling[PhsRod::index(k, 0) + c] = std::sqrt(h * shear[c]);
+      scaling[PhsRod::index(k, 1) + c] = std::sqrt(h / rod_params_.mass_per_length());
+      scaling[PhsRod::index(k, 2) + c] = std::sqrt(h * bending[c]);
+      scaling[PhsRod::index(k, 3) + c] = std::sqrt(h / inertia[c]);
+    }
+  }
+  for (int axis = 0; axis < 2; ++axis) {
+    scaling[n_rod + axis] = std::sqrt(options_.gains.Kt[axis] + options_.piezo.stiffness);
+    scaling[n_rod + 2 + axis] = std::sqrt(1.0 / options_.piezo.mass);
+  }
+  return scaling;
+}
+
+StabilityReport ClosedLoop::stability(const Eigen::Vector2d& target) const {
+  const Eigen::VectorXd scaling = energy_scaling();
+  const Eigen::MatrixXd A = scaling.asDiagonal() * linearization(target) *
+                            scaling.cwiseInverse().asDiagonal();  // same eigenvalues
+  Eigen::EigenSolver<Eigen::MatrixXd> solver(A, false);
+  if (solver.info() != Eigen::Success) {
+    throw std::runtime_error("stability: the eigenvalue iteration did not converge");
+  }
+  StabilityReport report;
+  std::vector<std::complex<double>> values(solver.eigenvalues().data(),
+                                           solver.eigenvalues().data() + A.rows());
+  std::sort(values.begin(), values.end(),
+            [](const auto& a, const auto& b) { return a.real() > b.real(); });
+  report.eigenvalues = Eigen::Map<Eigen::VectorXcd>(values.data(), values.size());
+  report.max_real_part = values.front().real();
+  report.dominant_frequency_hz = std::abs(values.front().imag()) / (2.0 * kPi);
+  double radius = 0.0;
+  for (const auto& value : values) radius = std::max(radius, std::abs(value));
+  report.stable = report.max_real_part < -1e-12 * radius;
+  return report;
+}
+
+ClosedLoopSystem::ClosedLoopSystem(const ClosedLoop& loop, const Trajectory& target)
+    : loop_(loop), target_(target) {}
+
+void ClosedLoopSystem::rhs(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
+                           Eigen::Ref<Eigen::VectorXd> xdot) {
+  loop_.rhs(x, target_.position(t), xdot);
+}
+
+void ClosedLoopSystem::jacobian(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
+                                Eigen::SparseMatrix<double>& jacobian) {
+  loop_.jacobian(x, target_.position(t), jacobian);
+}
+
+void ClosedLoopSystem::quadrature(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
+                                  Eigen::Ref<Eigen::VectorXd> qdot) {
+  qdot[0] = loop_.dissipated_power(x);
+  qdot[1] = loop_.supplied_power(x, target_.position(t));
+}
+
+ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& target,
+                                      double duration, double output_dt,
+                                      const IntegratorOptions& integrator,
+                                      const Eigen::VectorXd& initial_state,
+                                      double divergence_radius) {
+  require_positive("duration", duration, "s");
+  require_positive("divergence_radius", divergence_radius, "m");
+  require_positive("output_dt", output_dt, "s");
+  Eigen::VectorXd start = initial_state;
+  if (start.size() == 0) {
+    start = Eigen::VectorXd::Zero(loop.state_size());
+  } else if (start.size() != loop.state_size()) {
+    throw std::invalid_argument("initial_state has size " + std::to_string(start.size()) +
+                                ", expected " + std::to_string(loop.state_size()));
+  }
+  require_finite("initial_state", start, "");
+  const long outputs = static_cast<long>(std::floor(duration / output_dt + 1e-9));
+  std::vector<double> times;
+  times.reserve(static_cast<size_t>(outputs) + 1);
+  times.push_back(0.0);
+  for (long k = 1; k <= outputs; ++k) times.push_back(k * output_dt);
+  if (times.back() < duration - 1e-12 * duration) times.push_back(duration);
+
+  ClosedLoopResult result;
+  const Eigen::Index count = static_cast<Eigen::Index>(times.size());
+  result.time.resize(count);
+  result.tip.resize(count, 2);
+  result.target.resize(count, 2);
+  result.actuator_position.resize(count, 2);
+  result.actuator_velocity.resize(count, 2);
+  result.voltage.resize(count, 2);
+  result.energy.resize(count);
+  result.desired_energy.resize(count);
+  result.dissipated.resize(count);
+  result.supplied.resize(count);
+  Eigen::Index row = 0;
+  ClosedLoopSystem system(loop, target);
+  IntegratorOptions options = integrator;
+  if (options.atol.size() == 0) {
+    double radius = 1e-6;
+    for (Eigen::Index k = 0; k < target.points().rows(); ++k) {
+      radius = std::max(radius, target.points().row(k).norm());
+    }
+    const PiezoParams& piezo = loop.options().piezo;
+    const double energy = 0.5 * loop.options().gains.Kt.maxCoeff() * radius * radius;
+    const int n_rod = loop.rod_state_size();
+    options.atol.resize(loop.state_size());
+    options.atol.head(n_rod) = energy_scaled_atol(loop.rod_model(), options.rtol, energy);
+    options.atol.segment<2>(n_rod).setConstant(options.rtol * radius);
+    options.atol.segment<2>(n_rod + 2)
+        .setConstant(options.rtol * radius * std::sqrt(piezo.stiffness * piezo.mass));
+  }
+  Integrator solver(system, options);
+  const auto started = std::chrono::steady_clock::now();
+  result.final_state = solver.integrate(
+      0.0, start, times,
+      [&](double t, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
+        const Eigen::Vector2d goal = target.position(t);
+        result.time[row] = t;
+        result.tip.row(row) = loop.tip_position(x).head<2>().transpose();
+        const double error = (result.tip.row(row).transpose() - goal).norm();
+        if (!(error <= divergence_radius)) {
+          throw std::runtime_error(
+              "simulate_closed_loop: the closed loop diverged: tip error " + format_value(error) +
+              " m > divergence_radius " + format_value(divergence_radius) + " m at t = " +
+              format_value(t) + " s (an unstable gain? see phrod stability)");
+        }
+        result.target.row(row) = goal.transpose();
+        result.actuator_position.row(row) = loop.actuator_position(x).transpose();
+        result.actuator_velocity.row(row) = loop.actuator_velocity(x).transpose();
+        result.voltage.row(row) = loop.voltage(x, goal).transpose();
+        result.energy[row] = loop.energy(x);
+        result.desired_energy[row] = loop.desired_energy(x, goal);
+        result.dissipated[row] = q.size() > 0 ? q[0] : 0.0;
+        result.supplied[row] = q.size() > 1 ? q[1] : 0.0;
+        ++row;
+      });
+  if (row != count) {
+    throw std::runtime_error("simulate_closed_loop: the integrator reported " +
+                             std::to_string(row) + " outputs, expected " + std::to_string(count));
+  }
+  result.wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  result.stats = solver.stats();
+  return result;
+}
+
+}  // namespace phrod

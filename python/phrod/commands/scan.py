@@ -1,0 +1,92 @@
+"""``phrod scan``: closed-loop setpoint and spiral scans (thesis Figs. 27-29)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .. import scan
+from ..io import atomic_write_text
+from .stability import add_gain_arguments
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "scan", help="closed-loop setpoint or spiral scan of the fibre's tip",
+        description="Simulate the fibre driven by the tube under the IDA-PBC law (eq. 61).")
+    kinds = parser.add_subparsers(dest="kind", required=True, metavar="KIND")
+    setpoint = kinds.add_parser("setpoint", help="a step to a target (thesis Fig. 27)")
+    setpoint.add_argument("--target-um", nargs=2, type=float, metavar=("X", "Y"),
+                          default=[20.0, -20.0], help="target, µm (default 20 -20)")
+    setpoint.add_argument("--duration", type=float, default=3.0, help="s (default 3)")
+    _common(setpoint)
+    setpoint.set_defaults(handler=run_setpoint)
+    spiral = kinds.add_parser("spiral", help="the scanning spiral (thesis Figs. 28/29)")
+    spiral.add_argument("--final-um", nargs=2, type=float, metavar=("X", "Y"),
+                        default=[0.0, 10.0], help="final point, µm (default 0 10)")
+    spiral.add_argument("--points", type=int, default=100, help="points (default 100)")
+    spiral.add_argument("--turns", type=float, default=3.0, help="turns (default 3)")
+    spiral.add_argument("--duration", type=float, default=30.0,
+                        help="time to run the spiral, s (default 30; the thesis gives none)")
+    spiral.add_argument("--settle", type=float, default=2.0, help="hold at the end, s")
+    spiral.add_argument("--timing", choices=sorted(scan.TIMINGS), default="angular",
+                        help="constant angular or linear velocity")
+    spiral.add_argument("--interpolation", choices=sorted(scan.INTERPOLATIONS), default="cubic",
+                        help="between points: hold (setpoint sequence), linear or cubic")
+    _common(spiral)
+    spiral.set_defaults(handler=run_spiral)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    add_gain_arguments(parser)
+    parser.add_argument("--integrator", choices=["cvode", "ida", "midpoint"], default="cvode")
+    parser.add_argument("--rtol", type=float, default=1e-6)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
+    parser.add_argument("--plot", metavar="FILE", help="write the figure (.png/.pdf)")
+    parser.add_argument("--csv", metavar="FILE", help="write the time series (units in headers)")
+
+
+def _finish(args, run, metrics: dict) -> int:
+    summary = {"kind": run.kind, "gains": {"Kt": run.gains[0], "bt": run.gains[1]},
+               "feedback": run.feedback, "elements": run.elements, "steps": run.steps,
+               "wall_time_s": run.wall_time_s, **metrics}
+    summary = {key: (None if isinstance(value, float) and value != value or value == float("inf")
+                     else value) for key, value in summary.items()}
+    if args.csv:
+        scan.write_csv(run, args.csv)
+        summary["csv"] = args.csv
+    if args.plot:
+        scan.plot_scan(run, args.plot)
+        summary["plot"] = args.plot
+    text = json.dumps(summary)
+    if args.summary:
+        atomic_write_text(args.summary, text + "\n")
+    if args.json:
+        print(text)
+    else:
+        print(f"phrod scan {run.kind}: Kt = {run.gains[0]:g} N/m, bt = {run.gains[1]:g} N s/m, "
+              f"{run.feedback} feedback, n = {run.elements}")
+        for key, value in metrics.items():
+            print(f"  {key:22s} {value:.4g}" if isinstance(value, float) else f"  {key:22s} {value}")
+        print(f"  {run.steps} steps in {run.wall_time_s:.3f} s")
+        for key in ("csv", "plot"):
+            if key in summary:
+                print(f"  {key:22s} {summary[key]}")
+    return 0
+
+
+def run_setpoint(args: argparse.Namespace) -> int:
+    run = scan.run_setpoint([value * 1e-6 for value in args.target_um], args.duration,
+                            gains=tuple(args.gains), feedback=args.feedback,
+                            elements=args.elements, integrator=args.integrator, rtol=args.rtol)
+    return _finish(args, run, scan.setpoint_metrics(run))
+
+
+def run_spiral(args: argparse.Namespace) -> int:
+    run = scan.run_spiral([value * 1e-6 for value in args.final_um], points=args.points,
+                          turns=args.turns, duration=args.duration, settle=args.settle,
+                          timing=args.timing, interpolation=args.interpolation,
+                          gains=tuple(args.gains), feedback=args.feedback,
+                          elements=args.elements, integrator=args.integrator, rtol=args.rtol)
+    return _finish(args, run, scan.tracking_metrics(run))

@@ -1,0 +1,89 @@
+"""``phrod stability``: eigenvalues of the linearised closed loop, and a (Kt, bt) gain map."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from .. import stability
+from ..scan import DEFAULT_GAINS, THESIS_GAINS
+
+
+def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"),
+                       default=list(DEFAULT_GAINS),
+                       help=f"Kt (N/m) and bt (N s/m) of eq. (61); default {DEFAULT_GAINS[0]:g} "
+                       f"{DEFAULT_GAINS[1]:g}, stable on this plant (docs/validation.md)")
+    group.add_argument("--thesis-gains", action="store_const", dest="gains",
+                       const=list(THESIS_GAINS),
+                       help="the thesis's §6.2 gains, Kt = 50, bt = 1 (unstable with tip feedback)")
+    parser.add_argument("--feedback", choices=["tip", "actuator"], default="tip",
+                        help="tip: eq. (61) as printed (non-collocated); actuator: p -> p_pzt")
+    parser.add_argument("--elements", type=int, default=20, help="rod elements n (default 20)")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "stability", help="eigenvalues of the closed loop; gain map",
+        description="Linearise the closed loop (fibre + tube + eq. 61) about its equilibrium and "
+        "report its eigenvalues. With --map, also stability and settling time over a Kt x bt grid.")
+    add_gain_arguments(parser)
+    parser.add_argument("--map", metavar="FILE", help="write a (Kt, bt) gain map figure")
+    parser.add_argument("--kt", default="0.1:1000:9", help="map: Kt range start:stop:count, log")
+    parser.add_argument("--bt", default="0.01:100:9", help="map: bt range start:stop:count, log")
+    parser.add_argument("--map-elements", type=int, default=10, help="map: rod elements")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    kt, bt = args.gains
+    loop = stability.make_loop(kt, bt, elements=args.elements, feedback=args.feedback)
+    report = loop.stability()
+    eigenvalues = np.asarray(report.eigenvalues)
+    times = np.concatenate([[0.0], np.geomspace(1e-4, 60.0, 4000)])
+    settling = (stability.settling_time(times, stability.linear_step_response(loop, times)[:, 0],
+                                        1.0) if report.stable else float("inf"))
+    slowest_bending = eigenvalues[(np.abs(eigenvalues.imag) > 2 * np.pi * 1.0) &
+                                  (np.abs(eigenvalues.imag) < 2 * np.pi * 1e3)]
+    summary = {
+        "gains": {"Kt": kt, "bt": bt}, "feedback": args.feedback, "elements": args.elements,
+        "max_real_part": report.max_real_part,
+        "dominant_frequency_hz": report.dominant_frequency_hz,
+        "stable": bool(report.stable),
+        "settling_time_s": settling if np.isfinite(settling) else None,
+        "bending_modes": [{"real": float(v.real), "frequency_hz": float(abs(v.imag) / 2 / np.pi)}
+                          for v in slowest_bending[np.argsort(-slowest_bending.real)][:4:2]],
+    }
+    if args.map:
+        result = stability.gain_map(stability_range(args.kt), stability_range(args.bt),
+                                    elements=args.map_elements, feedback=args.feedback,
+                                    progress=not args.json)
+        stability.plot_gain_map(result, args.map, mark=[(kt, bt, "chosen"),
+                                                        (*THESIS_GAINS, "thesis")])
+        summary["map"] = args.map
+        summary["map_stable_fraction"] = float(result.stable.mean())
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        verdict = "STABLE" if report.stable else "UNSTABLE"
+        print(f"phrod stability: Kt = {kt:g} N/m, bt = {bt:g} N s/m, {args.feedback} feedback, "
+              f"n = {args.elements}: {verdict}")
+        print(f"  largest real part {report.max_real_part:+.4e} 1/s at "
+              f"{report.dominant_frequency_hz:.4g} Hz")
+        for mode in summary["bending_modes"]:
+            print(f"  bending mode {mode['frequency_hz']:.3f} Hz, real part {mode['real']:+.4e} 1/s")
+        if np.isfinite(settling):
+            print(f"  2 % settling time of a step (linear) {settling:.3f} s")
+        if args.map:
+            print(f"  gain map -> {args.map}")
+    return 0
+
+
+def stability_range(text: str) -> np.ndarray:
+    from ..sweep import parse_range
+
+    return parse_range(text, log=True)

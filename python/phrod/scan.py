@@ -1,0 +1,239 @@
+"""Closed-loop scans of the fibre's tip: a setpoint (thesis Fig. 27) and the spiral (Figs. 28/29).
+
+The simulation is the C++ closed loop (rod + tube + eq. 61); this module builds the
+trajectories, runs it, and computes the metrics, the CSV time series and the figures.
+SI inside; µm only in the metrics' names, the CSV columns and the plots.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from . import _core
+from .io import atomic_write_text, save_figure
+from .stability import make_loop
+
+__all__ = [
+    "DEFAULT_GAINS",
+    "THESIS_GAINS",
+    "ScanRun",
+    "plot_scan",
+    "run_setpoint",
+    "run_spiral",
+    "setpoint_metrics",
+    "tracking_metrics",
+    "write_csv",
+]
+
+#: Kt (N/m), bt (N s/m) used by default: stable on this plant with the tip feedback of eq. (61)
+#: (docs/validation.md: gain map, settling 0.52 s).
+DEFAULT_GAINS = (1.0, 0.1)
+#: The thesis's simulation gains (§6.2): unstable on this plant with tip feedback.
+THESIS_GAINS = (50.0, 1.0)
+
+INTERPOLATIONS = {"hold": _core.Interpolation.HOLD, "linear": _core.Interpolation.LINEAR,
+                  "cubic": _core.Interpolation.CUBIC}
+TIMINGS = {"angular": _core.SpiralTiming.CONSTANT_ANGULAR_VELOCITY,
+           "linear": _core.SpiralTiming.CONSTANT_LINEAR_VELOCITY}
+
+
+@dataclass
+class ScanRun:
+    """One closed-loop run, SI units; arrays over the output times (T,) or (T, 2)."""
+
+    kind: str
+    gains: tuple
+    feedback: str
+    elements: int
+    time: np.ndarray
+    tip: np.ndarray
+    target: np.ndarray
+    actuator_position: np.ndarray
+    actuator_velocity: np.ndarray
+    voltage: np.ndarray
+    energy: np.ndarray
+    desired_energy: np.ndarray
+    dissipated: np.ndarray
+    supplied: np.ndarray
+    wall_time_s: float
+    steps: int
+    trajectory_points: Optional[np.ndarray] = None
+    trajectory_end: float = 0.0
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def realtime_factor(self) -> float:
+        return float(self.time[-1] / self.wall_time_s) if self.wall_time_s > 0 else float("inf")
+
+    @property
+    def error(self) -> np.ndarray:
+        """|p - p*| per output, m."""
+        return np.linalg.norm(self.tip - self.target, axis=1)
+
+
+def _run(kind: str, trajectory: _core.Trajectory, duration: float, *, gains, feedback: str,
+         elements: int, integrator: str, rtol: float, output_dt: float,
+         trajectory_end: float, points=None) -> ScanRun:
+    kt, bt = gains
+    loop = make_loop(kt, bt, elements=elements, feedback=feedback)
+    result = _core.simulate_closed_loop(loop, trajectory, duration, output_dt=output_dt,
+                                        integrator=integrator, rtol=rtol)
+    return ScanRun(
+        kind=kind, gains=(float(kt), float(bt)), feedback=feedback, elements=elements,
+        time=np.asarray(result.time), tip=np.asarray(result.tip),
+        target=np.asarray(result.target),
+        actuator_position=np.asarray(result.actuator_position),
+        actuator_velocity=np.asarray(result.actuator_velocity),
+        voltage=np.asarray(result.voltage), energy=np.asarray(result.energy),
+        desired_energy=np.asarray(result.desired_energy),
+        dissipated=np.asarray(result.dissipated), supplied=np.asarray(result.supplied),
+        wall_time_s=float(result.wall_time_s), steps=int(result.steps),
+        trajectory_points=points, trajectory_end=trajectory_end, stats=dict(result.stats))
+
+
+def run_setpoint(target: Sequence[float], duration: float = 3.0, *, gains=DEFAULT_GAINS,
+                 feedback: str = "tip", elements: int = 20, integrator: str = "cvode",
+                 rtol: float = 1e-6, output_dt: float = 1e-3) -> ScanRun:
+    """A step of p* from the origin to ``target`` (m, (x, y)) at t = 0 (thesis Fig. 27)."""
+    target = np.asarray(target, dtype=float)
+    return _run("setpoint", _core.Trajectory.setpoint(target), duration, gains=gains,
+                feedback=feedback, elements=elements, integrator=integrator, rtol=rtol,
+                output_dt=output_dt, trajectory_end=0.0)
+
+
+def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100,
+               turns: float = 3.0, duration: float = 30.0, settle: float = 2.0,
+               timing: str = "angular", interpolation: str = "cubic", gains=DEFAULT_GAINS,
+               feedback: str = "tip", elements: int = 20, integrator: str = "cvode",
+               rtol: float = 1e-6, output_dt: float = 1e-3) -> ScanRun:
+    """The Archimedean spiral of thesis §6.2 (default [0, 10] µm, 100 points, 3 turns) over
+    ``duration`` s, then ``settle`` s holding the final point."""
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation = {interpolation!r} is invalid: use one of "
+                         f"{sorted(INTERPOLATIONS)}")
+    if timing not in TIMINGS:
+        raise ValueError(f"timing = {timing!r} is invalid: use one of {sorted(TIMINGS)}")
+    if not settle >= 0:
+        raise ValueError(f"settle = {settle} s is invalid: must be >= 0")
+    options = _core.SpiralOptions(final_point=np.asarray(final_point, dtype=float),
+                                  points=points, turns=turns, duration=duration,
+                                  timing=TIMINGS[timing],
+                                  interpolation=INTERPOLATIONS[interpolation])
+    trajectory = _core.Trajectory.spiral(options)
+    return _run("spiral", trajectory, duration + settle, gains=gains, feedback=feedback,
+                elements=elements, integrator=integrator, rtol=rtol, output_dt=output_dt,
+                trajectory_end=duration, points=np.asarray(trajectory.points))
+
+
+def setpoint_metrics(run: ScanRun, band: float = 0.02) -> dict:
+    """Final error, 2 % settling time and overshoot along the step direction."""
+    target = run.target[-1]
+    error = run.error
+    size = np.linalg.norm(target)
+    outside = np.flatnonzero(error > band * size)
+    if outside.size == 0:
+        settling = 0.0
+    elif outside[-1] == len(error) - 1:
+        settling = float("inf")
+    else:
+        settling = float(run.time[outside[-1] + 1])
+    direction = target / size if size > 0 else np.zeros(2)
+    overshoot = max(0.0, float(np.max((run.tip - target) @ direction)))
+    return {"final_error_um": float(error[-1] * 1e6), "settling_time_s": settling,
+            "overshoot_um": overshoot * 1e6, "realtime_factor": run.realtime_factor}
+
+
+def tracking_metrics(run: ScanRun) -> dict:
+    """RMS and maximum error over the trajectory (t <= its end), in µm and as a fraction of
+    the scan radius, and after the settling time."""
+    during = run.time <= run.trajectory_end + 1e-12
+    radius = float(np.max(np.linalg.norm(run.trajectory_points, axis=1))) \
+        if run.trajectory_points is not None else float(np.max(np.linalg.norm(run.target, axis=1)))
+    error = run.error
+    rms = float(np.sqrt(np.mean(error[during] ** 2)))
+    maximum = float(np.max(error[during]))
+    return {"rms_error_um": rms * 1e6, "max_error_um": maximum * 1e6,
+            "rms_error_fraction": rms / radius, "max_error_fraction": maximum / radius,
+            "final_error_um": float(error[-1] * 1e6), "scan_radius_um": radius * 1e6,
+            "realtime_factor": run.realtime_factor}
+
+
+def write_csv(run: ScanRun, path) -> None:
+    """The time series, units in the column names, written atomically."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["t_s", "tip_x_um", "tip_y_um", "target_x_um", "target_y_um",
+                     "actuator_x_um", "actuator_y_um", "actuator_vx_um_per_s",
+                     "actuator_vy_um_per_s", "voltage_x_V", "voltage_y_V", "energy_J",
+                     "desired_energy_J"])
+    for k in range(len(run.time)):
+        writer.writerow([repr(float(run.time[k])),
+                         *(repr(float(v * 1e6)) for v in run.tip[k]),
+                         *(repr(float(v * 1e6)) for v in run.target[k]),
+                         *(repr(float(v * 1e6)) for v in run.actuator_position[k]),
+                         *(repr(float(v * 1e6)) for v in run.actuator_velocity[k]),
+                         *(repr(float(v)) for v in run.voltage[k]),
+                         repr(float(run.energy[k])), repr(float(run.desired_energy[k]))])
+    atomic_write_text(path, buffer.getvalue())
+
+
+def plot_scan(run: ScanRun, path, *, title: str = "") -> None:
+    """Thesis Figs. 27-29: x and y against desired, the error, the actuator velocity, and (for
+    a spiral) the x-y path over the desired points."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    um = 1e6
+    spiral = run.trajectory_points is not None
+    figure = plt.figure(figsize=(13, 8) if spiral else (10, 8), constrained_layout=True)
+    grid = figure.add_gridspec(4, 2 if spiral else 1, width_ratios=[1.6, 1] if spiral else None)
+    axes_x = figure.add_subplot(grid[0, 0])
+    axes_y = figure.add_subplot(grid[1, 0], sharex=axes_x)
+    axes_error = figure.add_subplot(grid[2, 0], sharex=axes_x)
+    axes_velocity = figure.add_subplot(grid[3, 0], sharex=axes_x)
+    for axes, axis, name in ((axes_x, 0, "x"), (axes_y, 1, "y")):
+        axes.plot(run.time, run.target[:, axis] * um, "--", color="0.3", label=f"desired {name}")
+        axes.plot(run.time, run.tip[:, axis] * um, "-", color="C0", label=f"tip {name}")
+        axes.plot(run.time, run.actuator_position[:, axis] * um, ":", color="C1",
+                  label=f"tube {name}")
+        axes.set_ylabel(f"{name} (µm)")
+        axes.legend(loc="upper right", fontsize=8)
+        axes.grid(True, alpha=0.3)
+    axes_error.plot(run.time, (run.tip[:, 0] - run.target[:, 0]) * um, label="x error")
+    axes_error.plot(run.time, (run.tip[:, 1] - run.target[:, 1]) * um, label="y error")
+    axes_error.set_ylabel("error (µm)")
+    axes_error.legend(loc="upper right", fontsize=8)
+    axes_error.grid(True, alpha=0.3)
+    axes_velocity.plot(run.time, run.actuator_velocity[:, 0] * um, label="q_pzt x")
+    axes_velocity.plot(run.time, run.actuator_velocity[:, 1] * um, label="q_pzt y")
+    axes_velocity.set_ylabel("tube velocity (µm/s)")
+    axes_velocity.set_xlabel("time (s)")
+    axes_velocity.legend(loc="upper right", fontsize=8)
+    axes_velocity.grid(True, alpha=0.3)
+    if spiral:
+        path_axes = figure.add_subplot(grid[:, 1])
+        path_axes.plot(run.trajectory_points[:, 0] * um, run.trajectory_points[:, 1] * um, "o",
+                       color="0.5", markersize=3, label=f"{len(run.trajectory_points)} desired points")
+        during = run.time <= run.trajectory_end + 1e-12
+        path_axes.plot(run.target[during, 0] * um, run.target[during, 1] * um, "--",
+                       color="0.3", linewidth=0.8, label="desired path")
+        path_axes.plot(run.tip[:, 0] * um, run.tip[:, 1] * um, "-", color="C0", linewidth=1.0,
+                       label="tip")
+        path_axes.set_xlabel("x (µm)")
+        path_axes.set_ylabel("y (µm)")
+        path_axes.set_aspect("equal", adjustable="datalim")
+        path_axes.grid(True, alpha=0.3)
+        path_axes.legend(loc="lower right", fontsize=8)
+        path_axes.set_title("x-y path")
+    kt, bt = run.gains
+    figure.suptitle(title or f"closed-loop {run.kind}: eq. (61), {run.feedback} feedback, "
+                    f"Kt = {kt:g} N/m, bt = {bt:g} N s/m, n = {run.elements}")
+    save_figure(figure, path)
+    plt.close(figure)

@@ -1,0 +1,91 @@
+"""Closed-loop scans and stability from Python: zero steady-state error at a reachable setpoint,
+the linearised step response against the nonlinear simulation, the thesis's gains diagnosed
+unstable and stopped, and the commands' JSON and CSV."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from phrod import scan, stability
+from phrod.cli import main
+
+
+def test_setpoint_reaches_the_target_with_zero_steady_state_error():
+    run = scan.run_setpoint([20e-6, -20e-6], duration=4.0, elements=10)
+    metrics = scan.setpoint_metrics(run)
+    assert metrics["final_error_um"] < 1e-3 * np.hypot(20, 20)
+    assert 0.2 < metrics["settling_time_s"] < 2.0
+    # The energy balance of the closed loop along the run (CVODE, rtol 1e-6).
+    balance = run.energy - run.energy[0] + run.dissipated - run.supplied
+    assert np.max(np.abs(balance)) < 1e-3 * np.max(run.supplied)
+
+
+def test_linear_step_response_matches_the_nonlinear_simulation():
+    loop = stability.make_loop(*scan.DEFAULT_GAINS, elements=10)
+    run = scan.run_setpoint([1e-6, 0.0], duration=1.5, elements=10, rtol=1e-8)
+    linear = stability.linear_step_response(loop, run.time)[:, 0] * 1e-6
+    assert np.max(np.abs(run.tip[:, 0] - linear)) < 1e-3 * 1e-6
+
+
+def test_thesis_gains_are_unstable_and_a_scan_with_them_stops_cleanly():
+    report = stability.make_loop(*scan.THESIS_GAINS, elements=10).stability()
+    assert not report.stable
+    assert 20 < report.dominant_frequency_hz < 40  # the first bending mode, 30 Hz
+    with pytest.raises(RuntimeError, match="diverged"):
+        scan.run_setpoint([20e-6, -20e-6], duration=2.0, gains=scan.THESIS_GAINS, elements=10)
+
+
+def test_spiral_tracking_metrics():
+    run = scan.run_spiral(duration=20.0, settle=1.0, elements=10)
+    metrics = scan.tracking_metrics(run)
+    assert metrics["scan_radius_um"] == pytest.approx(10.0)
+    assert metrics["final_error_um"] < 0.05
+    assert metrics["max_error_um"] < 2.0
+    assert metrics["rms_error_um"] < metrics["max_error_um"]
+    np.testing.assert_allclose(run.trajectory_points[-1], [0.0, 10e-6], atol=1e-18)
+
+
+def test_stability_command_json(capsys):
+    assert main(["stability", "--gains", "1", "0.1", "--elements", "10", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["stable"] is True
+    assert summary["max_real_part"] < 0
+    for key in ("dominant_frequency_hz", "settling_time_s"):
+        assert key in summary
+    assert main(["stability", "--thesis-gains", "--elements", "10", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stable"] is False
+
+
+def test_gain_map_command(tmp_path, capsys):
+    figure = tmp_path / "map.png"
+    assert main(["stability", "--elements", "10", "--map", str(figure), "--kt", "0.5:50:3",
+                 "--bt", "0.1:1:2", "--map-elements", "6", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert 0 < summary["map_stable_fraction"] < 1
+    assert figure.stat().st_size > 10_000
+
+
+def test_scan_commands_write_json_csv_and_figures(tmp_path, capsys):
+    figure, series, summary_file = tmp_path / "s.png", tmp_path / "s.csv", tmp_path / "s.json"
+    assert main(["scan", "setpoint", "--target-um", "4", "0", "--duration", "1.5",
+                 "--elements", "8", "--json", "--plot", str(figure), "--csv", str(series)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("final_error_um", "settling_time_s", "overshoot_um", "realtime_factor"):
+        assert key in summary
+    with open(series) as stream:
+        header = next(csv.reader(stream))
+    assert header[:5] == ["t_s", "tip_x_um", "tip_y_um", "target_x_um", "target_y_um"]
+    assert figure.stat().st_size > 10_000
+    assert main(["scan", "spiral", "--duration", "5", "--settle", "0.5", "--elements", "8",
+                 "--json", "--summary", str(summary_file)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert json.loads(summary_file.read_text()) == printed
+    for key in ("rms_error_um", "max_error_um", "realtime_factor"):
+        assert key in printed
+
+
+def test_scan_with_unstable_gains_fails_with_a_message(capsys):
+    assert main(["scan", "setpoint", "--thesis-gains", "--elements", "8", "--duration", "2"]) == 2
+    assert "diverged" in capsys.readouterr().err
