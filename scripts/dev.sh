@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # phrod's one entry point for a fresh Debian machine: installs what is missing, then runs.
 #
-#   bash scripts/dev.sh demo   # the main job (writes figures and a JSON summary to results/)
+#   bash scripts/dev.sh demo   # the main job: the closed-loop spiral scan (results/spiral_scan.*)
 #   bash scripts/dev.sh test   # every test: C++ (ctest) and Python (pytest)
 #
 # Idempotent: apt packages only when missing (and only as root, or with sudo), the virtual
@@ -78,8 +78,8 @@ case "$job" in
     ;;
   demo)
     mkdir -p results
-    say "main job: statics demo of the steel rod under a 5 N tip force"
-    .venv/bin/phrod statics --rod steel --tip-force 5 0 0 --points 100 \
-      --plot results/statics_steel_5N.png "$@"
+    say "main job: closed-loop spiral scan (fibre + PT230.94 tube + IDA-PBC, thesis Figs. 28/29)"
+    .venv/bin/phrod scan spiral --plot results/spiral_scan.png --csv results/spiral_scan.csv \
+      --summary results/spiral_scan.json "$@"
     ;;
 esac

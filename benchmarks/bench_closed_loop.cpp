@@ -1,0 +1,50 @@
+// Benchmark: the closed-loop spiral scan (fibre, n = 20, both axes, IDA-PBC with the default
+// stable gains Kt = 1 N/m, bt = 0.1 N s/m, thesis spiral to [0, 10] µm in 3 turns over 30 s with
+// cubic interpolation, 2 s hold), CVODE rtol 1e-6. Prints the real-time factor and the solver
+// statistics, and the linearisation + eigenvalue time of `phrod stability`.
+//
+//   bench_closed_loop [--smoke]
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+
+#include "phrod/closed_loop.hpp"
+
+int main(int argc, char** argv) {
+  bool smoke = false;
+  for (int i = 1; i < argc; ++i) smoke = smoke || std::strcmp(argv[i], "--smoke") == 0;
+  phrod::ClosedLoopOptions options;
+  options.elements = smoke ? 6 : 20;
+  options.gains.Kt.setConstant(1.0);
+  options.gains.bt.setConstant(0.1);
+  const phrod::ClosedLoop loop(phrod::RodParams::fiber(), options);
+  phrod::SpiralOptions spiral;
+  spiral.duration = smoke ? 1.0 : 30.0;
+  spiral.interpolation = phrod::Interpolation::kCubic;
+  const double duration = spiral.duration + (smoke ? 0.1 : 2.0);
+  phrod::IntegratorOptions integrator;
+  integrator.rtol = 1e-6;
+  const phrod::ClosedLoopResult run = phrod::simulate_closed_loop(
+      loop, phrod::Trajectory::spiral(spiral), duration, 1e-3, integrator);
+  double max_error = 0.0;
+  for (Eigen::Index k = 0; k < run.time.size(); ++k) {
+    if (run.time[k] <= spiral.duration) {
+      max_error = std::max(max_error, (run.tip.row(k) - run.target.row(k)).norm());
+    }
+  }
+  const auto start = std::chrono::steady_clock::now();
+  const phrod::StabilityReport report = loop.stability();
+  const double eigen_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("bench_closed_loop: fibre n = %d, spiral %.0f s + hold, CVODE rtol 1e-6\n",
+              options.elements, spiral.duration);
+  std::printf("  wall %.3f s for %.1f s simulated: real-time factor %.1f (aim >= 20)\n",
+              run.wall_time_s, duration, duration / run.wall_time_s);
+  std::printf("  steps %ld, rhs %ld, Jacobians %ld, linear setups %ld, error-test failures %ld\n",
+              run.stats.steps, run.stats.rhs_evaluations, run.stats.jacobian_evaluations,
+              run.stats.linear_setups, run.stats.error_test_failures);
+  std::printf("  max tracking error %.3f um\n", max_error * 1e6);
+  std::printf("  stability (linearise + %d-state eigenvalues) %.3f s: max real part %.3e 1/s\n",
+              loop.state_size(), eigen_seconds, report.max_real_part);
+  return 0;
+}
