@@ -27,6 +27,10 @@ def atomic_write(path: PathLike, write: Callable[[str], None]) -> Path:
     os.close(handle)
     try:
         write(temporary)
+        # mkstemp creates the file private (0600); give the result the usual permissions.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
         os.replace(temporary, destination)
     except BaseException:
         if os.path.exists(temporary):
