@@ -6,6 +6,7 @@
 
 #include "bindings.hpp"
 #include "phrod/embedded_controller.hpp"
+#include "phrod/fiber_plant.hpp"
 #include "phrod/hardware_shim.hpp"
 #include "phrod/simulated_rig.hpp"
 
@@ -177,6 +178,33 @@ void bind_rig(py::module_& module) {
       py::arg("amplifier") = AmplifierModel{}, py::arg("disturbance") = Disturbance{},
       py::arg("log_path"), py::arg("axis") = 0,
       "The embedded controller on a simulated rig with a rigid fibre (tip = tube).");
+
+  module.def(
+      "run_fiber_rig",
+      [](const RodParams& rod, const PiezoParams& piezo, const Trajectory& target,
+         double duration, const EmbeddedControllerConfig& controller,
+         const SensorModel& tip_sensor, const SensorModel& actuator_sensor,
+         const AmplifierModel& amplifier, const Disturbance& disturbance,
+         const std::string& log_path, int elements) {
+        FiberRigPlant plant(rod, piezo, elements, controller.sample_period);
+        RigRunOptions options;
+        options.duration = duration;
+        options.controller = controller;
+        options.tip_sensor = tip_sensor;
+        options.actuator_sensor = actuator_sensor;
+        options.amplifier = amplifier;
+        options.disturbance = disturbance;
+        options.log_path = log_path;
+        py::gil_scoped_release release;
+        return run_simulated_rig(plant, target, options);
+      },
+      py::kw_only(), py::arg("rod") = RodParams::fiber(), py::arg("piezo") = PiezoParams{},
+      py::arg("target"), py::arg("duration"), py::arg("controller") = EmbeddedControllerConfig{},
+      py::arg("tip_sensor") = SensorModel{}, py::arg("actuator_sensor") = SensorModel{},
+      py::arg("amplifier") = AmplifierModel{}, py::arg("disturbance") = Disturbance{},
+      py::arg("log_path"), py::arg("elements") = 20,
+      "The embedded controller on a simulated rig around the port-Hamiltonian fibre on the "
+      "tube (x axis), integrated by the implicit midpoint rule between ticks.");
 }
 
 }  // namespace phrod::bindings

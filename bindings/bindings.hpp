@@ -10,6 +10,7 @@ void bind_piezo(pybind11::module_& module);
 void bind_trajectory(pybind11::module_& module);
 void bind_rig(pybind11::module_& module);
 void bind_phs_rod(pybind11::module_& module);
+void bind_cosserat_dynamics(pybind11::module_& module);
 void bind_closed_loop(pybind11::module_& module);
 // Later concepts declare theirs below.
 

@@ -112,36 +112,54 @@ Eigen::Vector2d ClosedLoop::voltage(const Eigen::Ref<const Eigen::VectorXd>& sta
   return tube_.voltage_from_force(actuator_force(state, target));
 }
 
-void ClosedLoop::rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
-                     const Eigen::Vector2d& target, Eigen::Ref<Eigen::VectorXd> xdot) const {
+PhsInput ClosedLoop::plant_input(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                 const Eigen::Vector3d& tip_force) const {
+  PhsInput u = rod_input(state);
+  if (!tip_force.isZero(0.0)) {
+    // The rod's tip input is a force in the tip's material frame: N_{n+1} = R(L)' F.
+    BasePose base;
+    base.position.head<2>() = actuator_position(state);
+    const PhsCentreline line = rod_.centreline(state.head(rod_.state_size()), u, base);
+    u.segment<3>(6) = line.rotation.back().transpose() * tip_force;
+  }
+  return u;
+}
+
+void ClosedLoop::plant_rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
+                           const Eigen::Vector2d& actuator_force,
+                           const Eigen::Vector3d& tip_force,
+                           Eigen::Ref<Eigen::VectorXd> xdot) const {
   const int n_rod = rod_.state_size();
   if (state.size() != state_size() || xdot.size() != state_size()) {
     throw std::invalid_argument("closed-loop state has size " + std::to_string(state.size()) +
                                 ", expected " + std::to_string(state_size()));
   }
-  const PhsInput u = rod_input(state);
+  const PhsInput u = plant_input(state, tip_force);
   rod_.rhs(state.head(n_rod), u, xdot.head(n_rod));
-  const Eigen::Vector2d position = actuator_position(state);
-  const Eigen::Vector2d velocity = actuator_velocity(state);
   Eigen::Vector2d position_rate, momentum_rate;
-  // Eq. (46)/(55): the tube driven by beta, loaded by the rod's base force.
-  tube_.derivative(position, state.segment<2>(n_rod + 2), actuator_force(state, target),
+  // Eq. (46)/(55): the tube driven by its actuation force, loaded by the rod's base force.
+  tube_.derivative(actuator_position(state), state.segment<2>(n_rod + 2), actuator_force,
                    rod_.output(state.head(n_rod), u).head<2>(), position_rate, momentum_rate);
   xdot.segment<2>(n_rod) = position_rate;
   xdot.segment<2>(n_rod + 2) = momentum_rate;
-  (void)velocity;
 }
 
-void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
-                          const Eigen::Vector2d& target,
-                          Eigen::SparseMatrix<double>& jacobian) const {
+void ClosedLoop::rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
+                     const Eigen::Vector2d& target, Eigen::Ref<Eigen::VectorXd> xdot) const {
+  plant_rhs(state, actuator_force(state, target), Eigen::Vector3d::Zero(), xdot);
+}
+
+void ClosedLoop::plant_jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                const Eigen::Vector3d& tip_force,
+                                Eigen::SparseMatrix<double>& jacobian) const {
   const int n_rod = rod_.state_size();
   if (jacobian.rows() != state_size() || jacobian.nonZeros() != pattern_.nonZeros()) {
     throw std::invalid_argument(
         "the Jacobian passed to ClosedLoop::jacobian must be a copy of jacobian_pattern()");
   }
   for (int k = 0; k < jacobian.nonZeros(); ++k) jacobian.valuePtr()[k] = 0.0;
-  const PhsInput u = rod_input(state);
+  // A push enters through R(L)' F; its dependence on the strains is left out (documented).
+  const PhsInput u = plant_input(state, tip_force);
   const Eigen::VectorXd x = state.head(n_rod);
 
   // The rod block, analytic.
@@ -167,22 +185,17 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
     }
     jacobian.coeffRef(n_rod + axis, n_rod + 2 + axis) = 1.0 / mass;  // p' = m / M
   }
-
-  // The tube's momentum rows: m' = -K p - b m/M + beta(X) - y_q0(X).
-  const ControllerParams& gains = options_.gains;
-  const Eigen::Vector2d base_force = rod_.output(x, u).head<2>();
+  // The tube's momentum rows: m' = -K p - b m/M + F - y_q0(X).
   for (int axis = 0; axis < 2; ++axis) {
     const int row = n_rod + 2 + axis;
-    // d/dp_pzt: -K + K (eq. 61's cancellation) - Kt (the fed-back position moves with the base).
-    jacobian.coeffRef(row, n_rod + axis) = -gains.Kt[axis];
-    // d/dm_pzt: (-b + (b - bt)) / M, and the base force's dependence on u (central difference).
+    jacobian.coeffRef(row, n_rod + axis) = -options_.piezo.stiffness;
     PhsInput up = u, down = u;
     const double step = 1e-6 * std::max(1.0, std::abs(u[axis]));
     up[axis] += step;
     down[axis] -= step;
     const Eigen::Vector2d force_change =
         (rod_.output(x, up).head<2>() - rod_.output(x, down).head<2>()) / (2.0 * step) / mass;
-    jacobian.coeffRef(row, n_rod + 2 + axis) += -gains.bt[axis] / mass - force_change[axis];
+    jacobian.coeffRef(row, n_rod + 2 + axis) += -options_.piezo.damping / mass - force_change[axis];
     jacobian.coeffRef(n_rod + 2 + (1 - axis), n_rod + 2 + axis) += -force_change[1 - axis];
   }
   // -d y_q0 / d x_rod: the base force depends on the first cell only.
@@ -198,9 +211,27 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
       jacobian.coeffRef(n_rod + 2 + axis, column) -= (up[axis] - down[axis]) / (2.0 * step);
     }
   }
-  (void)base_force;
+}
+
+void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
+                          const Eigen::Vector2d& /*target*/,
+                          Eigen::SparseMatrix<double>& jacobian) const {
+  plant_jacobian(state, Eigen::Vector3d::Zero(), jacobian);
+  const int n_rod = rod_.state_size();
+  const double mass = options_.piezo.mass;
+  const ControllerParams& gains = options_.gains;
+  // The controller's partials, eq. (61): d beta / d p_pzt = K - Kt (the fed-back position moves
+  // with the base in both feedbacks), d beta / d m_pzt = (b - bt) / M.
+  for (int axis = 0; axis < 2; ++axis) {
+    const int row = n_rod + 2 + axis;
+    jacobian.coeffRef(row, n_rod + axis) += options_.piezo.stiffness - gains.Kt[axis];
+    jacobian.coeffRef(row, n_rod + 2 + axis) += (options_.piezo.damping - gains.bt[axis]) / mass;
+  }
   // -Kt d p_tip / d x_rod through the strains (non-collocated feedback only).
   if (options_.feedback == Feedback::kTip) {
+    const PhsInput u = rod_input(state);
+    const Eigen::VectorXd x = state.head(n_rod);
+    Eigen::VectorXd perturbed = x;
     BasePose base;
     base.position.head<2>() = actuator_position(state);
     for (int k = 1; k <= rod_.elements(); ++k) {

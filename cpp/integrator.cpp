@@ -94,6 +94,17 @@ struct Integrator::Impl {
   sunindextype upper = 0, lower = 0;
   Eigen::Index nnz = 0;
   int aug_size = 0;
+  // Implicit midpoint state kept across integrate() calls: a caller that steps tick by tick (a
+  // simulated rig) reuses the factorisation and the predictor instead of redoing them per call.
+  bool midpoint_ready = false;
+  Eigen::SparseMatrix<double> midpoint_matrix;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> midpoint_lu;
+  bool midpoint_factored = false;
+  double midpoint_factored_step = 0.0;
+  Eigen::VectorXd midpoint_scaling, midpoint_increment, midpoint_end_state;
+  bool midpoint_have_increment = false;
+  double midpoint_last_dt = 1.0;
+  double midpoint_end_time = 0.0;
 
   Impl(OdeSystem& s, const IntegratorOptions& o) : system(s), options(o) {
     size = system.size();
@@ -461,16 +472,26 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
 
   // ---- Implicit midpoint with modified Newton ---------------------------------------------------
   Eigen::SparseMatrix<double>& jac = impl.jac;
-  Eigen::SparseMatrix<double> newton_matrix = jac;
-  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
-  lu.analyzePattern(newton_matrix);
-  bool factored = false;
-  double factored_step = 0.0;
+  if (!impl.midpoint_ready) {
+    impl.midpoint_matrix = jac;
+    impl.midpoint_lu.analyzePattern(impl.midpoint_matrix);
+    impl.midpoint_scaling = Eigen::VectorXd::Ones(size);
+    impl.midpoint_increment = Eigen::VectorXd::Zero(size);
+    impl.midpoint_ready = true;
+  }
+  Eigen::SparseMatrix<double>& newton_matrix = impl.midpoint_matrix;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>>& lu = impl.midpoint_lu;
+  bool& factored = impl.midpoint_factored;
+  double& factored_step = impl.midpoint_factored_step;
   Eigen::VectorXd next(size), mid(size), residual(size), delta(size), weights(size);
-  Eigen::VectorXd scaling = Eigen::VectorXd::Ones(size);
-  Eigen::VectorXd qdot(quad_size), increment(size);
-  bool have_increment = false;
-  double last_dt = 1.0;
+  Eigen::VectorXd& scaling = impl.midpoint_scaling;
+  Eigen::VectorXd qdot(quad_size);
+  Eigen::VectorXd& increment = impl.midpoint_increment;
+  // The predictor carries over only when this call continues the last one.
+  bool& have_increment = impl.midpoint_have_increment;
+  have_increment = have_increment && t0 == impl.midpoint_end_time &&
+                   impl.midpoint_end_state.size() == size && x0 == impl.midpoint_end_state;
+  double& last_dt = impl.midpoint_last_dt;
   const Eigen::VectorXd atol = options_.atol.size() == size
                                    ? options_.atol
                                    : Eigen::VectorXd::Constant(size, options_.atol_scalar);
@@ -590,6 +611,8 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
     }
     if (observer) observer(target_time, state, quad);
   }
+  impl.midpoint_end_time = t;
+  impl.midpoint_end_state = state;
   return state;
 }
 

@@ -73,6 +73,15 @@ class ClosedLoop {
   /// Xdot = F(X, p*). Shapes: X, xdot (state_size()), target (2).
   void rhs(const Eigen::Ref<const Eigen::VectorXd>& state, const Eigen::Vector2d& target,
            Eigen::Ref<Eigen::VectorXd> xdot) const;
+  /// The plant alone (rod + tube, no controller): Xdot for a given actuation force (N, per
+  /// axis) and a global tip force (N, a push; it enters the rod as R(L)' F).
+  void plant_rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
+                 const Eigen::Vector2d& actuator_force, const Eigen::Vector3d& tip_force,
+                 Eigen::Ref<Eigen::VectorXd> xdot) const;
+  /// d plant_rhs / dX at a fixed actuation force (the push's dependence on R(L) left out).
+  void plant_jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
+                      const Eigen::Vector3d& tip_force,
+                      Eigen::SparseMatrix<double>& jacobian) const;
   /// dF/dX, with the pattern of jacobian_pattern().
   void jacobian(const Eigen::Ref<const Eigen::VectorXd>& state, const Eigen::Vector2d& target,
                 Eigen::SparseMatrix<double>& jacobian) const;
@@ -117,6 +126,9 @@ class ClosedLoop {
   StabilityReport stability(const Eigen::Vector2d& target = Eigen::Vector2d::Zero()) const;
 
  private:
+  PhsInput plant_input(const Eigen::Ref<const Eigen::VectorXd>& state,
+                       const Eigen::Vector3d& tip_force) const;
+
   RodParams rod_params_;
   ClosedLoopOptions options_;
   PhsRod rod_;

@@ -40,3 +40,32 @@ def test_embedded_controller_step_from_python():
     assert out["force"] == pytest.approx(500 * 3e-6 + 27.5713 * 2e-6, rel=1e-12)
     fault = controller.step(float("nan"), 2, 0.0, 2)
     assert fault["voltage"] == 0.0 and fault["status"] & 0x10
+
+
+def test_fiber_rig_step_settles_within_the_sensor_noise():
+    from phrod import rig
+
+    run = rig.run_rig("step", duration=1.5, elements=8)
+    metrics = rig.rig_metrics(run)
+    assert metrics["overruns"] == 0 and metrics["faults"] == 0
+    # Steady-state error of the mean within the noise of the mean (20 nm sensors, 10 nm steps).
+    assert metrics["final_error_um"] < 0.05
+    assert metrics["noise_std_um"] < 0.1
+
+
+def test_fiber_rig_push_is_recovered():
+    from phrod import rig
+
+    run = rig.run_rig("push", duration=3.0, push_start=1.0, elements=8)
+    metrics = rig.rig_metrics(run)
+    assert metrics["lowest_tip_um"] < -10.0  # the push moved the tip far past zero
+    assert metrics["final_error_um"] < 0.05   # and the loop brought it back to 6 µm
+
+
+def test_fiber_rig_with_the_thesis_rig_gains_trips_the_safety():
+    from phrod import rig
+
+    run = rig.run_rig("step", duration=0.5, gains=rig.THESIS_RIG_GAINS, elements=8)
+    metrics = rig.rig_metrics(run)
+    assert metrics["faults"] != 0  # sensor out of range: output held at 0 V
+    assert np.all(run.log["voltage_V"][-100:] == 0.0)

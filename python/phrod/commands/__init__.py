@@ -11,5 +11,7 @@ COMMAND_MODULES = [
     "synth",
     "stability",
     "scan",
+    "rig",
     "sweep",
+    "release",
 ]

@@ -1,0 +1,772 @@
+#include "phrod/cosserat_dynamics.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "phrod/so3.hpp"
+#include "phrod/validation.hpp"
+
+namespace phrod {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+using Matrix36d = Eigen::Matrix<double, 3, 6>;
+
+void CosseratDynamicsOptions::validate() const {
+  require_count("CosseratDynamicsOptions.points", points, 2, 100000);
+  require_positive("CosseratDynamicsOptions.time_step", time_step, "s");
+  require_in_range("CosseratDynamicsOptions.alpha", alpha, -0.5, 0.0, "");
+  require_symmetric_psd("CosseratDynamicsOptions.kelvin_voigt_shear", kelvin_voigt_shear, "N s");
+  require_symmetric_psd("CosseratDynamicsOptions.kelvin_voigt_bending", kelvin_voigt_bending,
+                        "N m^2 s");
+  require_symmetric_psd("CosseratDynamicsOptions.drag", drag, "kg/m^2");
+  require_finite("CosseratDynamicsOptions.gravity", gravity, "m/s^2");
+  require_count("CosseratDynamicsOptions.max_iterations", max_iterations, 1, 1000);
+  require_in_range("CosseratDynamicsOptions.tolerance", tolerance, 1e-15, 1e-2, "");
+  if (spatial_scheme != SpatialScheme::kRk4 && spatial_scheme != SpatialScheme::kMidpoint &&
+      spatial_scheme != SpatialScheme::kEuler) {
+    throw std::invalid_argument(
+        "CosseratDynamicsOptions.spatial_scheme is invalid: it must be rk4, midpoint or euler");
+  }
+}
+
+namespace {
+
+/// A point of the shooting integration: p, R, n, m (global), q, w (local) of eq. (17).
+struct State {
+  Eigen::Vector3d p, n, m, q, w;
+  Eigen::Matrix3d R;
+};
+
+/// Derivative of a State along the six base-wrench directions (variational equations).
+struct Tangent {
+  Matrix36d dp, dn, dm, dq, dw;
+  Eigen::Matrix3d dR[6];
+};
+
+/// Constant data of one integration pass.
+struct Constants {
+  Eigen::Matrix3d se_solve, bt_solve;  // (Kse + c0 Bse)^-1, (Kbt + c0 Bbt)^-1
+  Eigen::Matrix3d Bse, Bbt, C, rhoJ;
+  Eigen::Vector3d Kse_vstar, Kbt_ustar, rhoA_g;
+  double rhoA, c0;
+  bool has_drag;
+};
+
+/// Eq. (17) with the BDF-alpha time derivatives y_t = c0 y + y_h; `out` receives v, u, q, w.
+template <class Values, class StageConstants>
+void evaluate(const Constants& k, const Values& history, const StageConstants& constants,
+              const State& y, State& ys, Values& out, const Tangent* dy, Tangent* dys) {
+  const Eigen::Matrix3d Rt = y.R.transpose();
+  // n = R (Kse (v - v*) + Bse v_t) solved for v, likewise m for u (Kelvin-Voigt, ref. [8]);
+  // constants.se = Kse v* - Bse v_h, constants.bt = Kbt u* - Bbt u_h.
+  const Eigen::Vector3d v = k.se_solve * (Rt * y.n + constants.se);
+  const Eigen::Vector3d u = k.bt_solve * (Rt * y.m + constants.bt);
+  const Eigen::Vector3d vt = k.c0 * v + history.v;
+  const Eigen::Vector3d ut = k.c0 * u + history.u;
+  const Eigen::Vector3d qt = k.c0 * y.q + history.q;
+  const Eigen::Vector3d wt = k.c0 * y.w + history.w;
+  const Eigen::Matrix3d u_hat = hat(u);
+  const Eigen::Vector3d drag = k.has_drag ? Eigen::Vector3d(k.C * y.q.cwiseProduct(y.q.cwiseAbs()))
+                                           : Eigen::Vector3d::Zero();
+  const Eigen::Vector3d Jw = k.rhoJ * y.w;
+  const Eigen::Vector3d linear = y.w.cross(y.q) + qt;
+  const Eigen::Vector3d angular = y.w.cross(Jw) + k.rhoJ * wt;
+  ys.p = y.R * v;                                            // Eq. (17): p_s = R v
+  ys.R = y.R * u_hat;                                        // Eq. (17): R_s = R u^
+  // f = rho A g - R C (q o |q|).
+  ys.n = y.R * (k.rhoA * linear + drag) - k.rhoA_g;          // Eq. (17): n_s
+  ys.m = y.R * angular - ys.p.cross(y.n);                    // Eq. (17): m_s (l = 0)
+  ys.q = vt - u.cross(y.q) + y.w.cross(v);                   // Eq. (17): q_s
+  ys.w = ut - u.cross(y.w);                                  // Eq. (17): w_s
+  out.v = v;
+  out.u = u;
+  out.q = y.q;
+  out.w = y.w;
+  if (!dy) return;
+  const Matrix36d Rt_dn = Rt * dy->dn;
+  const Matrix36d Rt_dm = Rt * dy->dm;
+  const Eigen::Vector3d two_abs_q = 2.0 * y.q.cwiseAbs();
+  for (int j = 0; j < 6; ++j) {
+    const Eigen::Matrix3d& dR = dy->dR[j];
+    const Eigen::Vector3d dq = dy->dq.col(j);
+    const Eigen::Vector3d dw = dy->dw.col(j);
+    const Eigen::Vector3d dn = dy->dn.col(j);
+    const Eigen::Vector3d dv = k.se_solve * (dR.transpose() * y.n + Rt_dn.col(j));
+    const Eigen::Vector3d du = k.bt_solve * (dR.transpose() * y.m + Rt_dm.col(j));
+    const Eigen::Vector3d dps = dR * v + y.R * dv;
+    dys->dp.col(j) = dps;
+    dys->dR[j] = dR * u_hat + y.R * hat(du);
+    const Eigen::Vector3d ddrag =
+        k.has_drag ? Eigen::Vector3d(k.C * two_abs_q.cwiseProduct(dq)) : Eigen::Vector3d::Zero();
+    const Eigen::Vector3d dlinear = dw.cross(y.q) + y.w.cross(dq) + k.c0 * dq;
+    dys->dn.col(j) = dR * (k.rhoA * linear + drag) + y.R * (k.rhoA * dlinear + ddrag);
+    const Eigen::Vector3d dJw = k.rhoJ * dw;
+    const Eigen::Vector3d dangular = dw.cross(Jw) + y.w.cross(dJw) + k.c0 * dJw;
+    dys->dm.col(j) = dR * angular + y.R * dangular - dps.cross(y.n) - ys.p.cross(dn);
+    dys->dq.col(j) = k.c0 * dv - du.cross(y.q) - u.cross(dq) + dw.cross(v) + y.w.cross(dv);
+    dys->dw.col(j) = k.c0 * du - du.cross(y.w) - u.cross(dw);
+  }
+}
+
+void axpy(const State& y, double step, const State& k, State& out) {
+  out.p = y.p + step * k.p;
+  out.R = y.R + step * k.R;
+  out.n = y.n + step * k.n;
+  out.m = y.m + step * k.m;
+  out.q = y.q + step * k.q;
+  out.w = y.w + step * k.w;
+}
+
+void axpy(const Tangent& y, double step, const Tangent& k, Tangent& out) {
+  out.dp = y.dp + step * k.dp;
+  for (int j = 0; j < 6; ++j) out.dR[j] = y.dR[j] + step * k.dR[j];
+  out.dn = y.dn + step * k.dn;
+  out.dm = y.dm + step * k.dm;
+  out.dq = y.dq + step * k.dq;
+  out.dw = y.dw + step * k.dw;
+}
+
+void add(State& y, double weight, const State& k) {
+  y.p += weight * k.p;
+  y.R += weight * k.R;
+  y.n += weight * k.n;
+  y.m += weight * k.m;
+  y.q += weight * k.q;
+  y.w += weight * k.w;
+}
+
+void add(Tangent& y, double weight, const Tangent& k) {
+  y.dp += weight * k.dp;
+  for (int j = 0; j < 6; ++j) y.dR[j] += weight * k.dR[j];
+  y.dn += weight * k.dn;
+  y.dm += weight * k.dm;
+  y.dq += weight * k.dq;
+  y.dw += weight * k.dw;
+}
+
+int stages_of(SpatialScheme scheme) {
+  switch (scheme) {
+    case SpatialScheme::kEuler: return 1;
+    case SpatialScheme::kMidpoint: return 2;
+    default: return 4;
+  }
+}
+
+std::string describe_time(double time) { return format_value(time) + " s"; }
+
+/// Newton contraction |r_new| / |r_old| above which the Broyden-updated Jacobian is replaced
+/// by a fresh variational one (measured on the steel release: 0.25 refreshes 0.7 times per
+/// step, 0.5 about 0.1 times, for ~10% fewer shots overall).
+constexpr double kSlowContraction = 0.5;
+
+/// Largest number of continuation substeps of the fallback (2, 4, ..., this).
+constexpr int kMaxContinuationSubsteps = 64;
+
+}  // namespace
+
+CosseratDynamics::CosseratDynamics(const RodParams& rod, const CosseratDynamicsOptions& options)
+    : rod_(rod), options_(options) {
+  rod_.validate();
+  options_.validate();
+  const double dt = options_.time_step;
+  const double alpha = options_.alpha;
+  c0_ = (1.5 + alpha) / (dt * (1.0 + alpha));  // BDF-alpha coefficients (ref. [8])
+  c1_ = -2.0 / dt;
+  c2_ = (0.5 + alpha) / (dt * (1.0 + alpha));
+  d1_ = alpha / (1.0 + alpha);
+  Kse_ = rod_.Kse();
+  Kbt_ = rod_.Kbt();
+  rhoJ_ = rod_.rotational_inertia_per_length();
+  rhoA_ = rod_.mass_per_length();
+  se_solve_ = (Kse_ + c0_ * options_.kelvin_voigt_shear).inverse();
+  bt_solve_ = (Kbt_ + c0_ * options_.kelvin_voigt_bending).inverse();
+  se_static_solve_ = Kse_.inverse();
+  bt_static_solve_ = Kbt_.inverse();
+  Kse_vstar_ = Kse_ * rod_.v_star;
+  Kbt_ustar_ = Kbt_ * rod_.u_star;
+
+  const int points = options_.points;
+  stages_per_interval_ = stages_of(options_.spatial_scheme);
+  const std::size_t stages =
+      static_cast<std::size_t>(stages_per_interval_) * static_cast<std::size_t>(points - 1);
+  // Quadrature weights of the stage values (sum 1 per interval): RK4 1,2,2,1 / 6; midpoint rule
+  // 0,1; left rectangle rule for Euler.
+  if (stages_per_interval_ == 4) {
+    stage_weights_ = {1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0};
+  } else if (stages_per_interval_ == 2) {
+    stage_weights_ = {0.0, 1.0};
+  } else {
+    stage_weights_ = {1.0};
+  }
+  const StageValues zero{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+                         Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  for (auto* values : {&trial_, &current_, &previous_, &rate_, &history_}) {
+    values->assign(stages, zero);
+  }
+  trial_stage_position_.assign(stages, Eigen::Vector3d::Zero());
+  constants_.assign(stages, StageConstants{Kse_vstar_, Kbt_ustar_});
+  has_drag_ = options_.drag.cwiseAbs().maxCoeff() > 0.0;
+  stage_position_.assign(stages, Eigen::Vector3d::Zero());
+  trial_position_.setZero(points, 3);
+  trial_force_.setZero(points, 3);
+  trial_moment_.setZero(points, 3);
+  trial_rotation_.assign(points, Eigen::Matrix3d::Identity());
+  position_ = trial_position_;
+  force_ = trial_force_;
+  moment_ = trial_moment_;
+  rotation_ = trial_rotation_;
+}
+
+Eigen::VectorXd CosseratDynamics::arclength() const {
+  const int points = options_.points;
+  Eigen::VectorXd s(points);
+  for (int i = 0; i < points; ++i) s[i] = rod_.length * i / (points - 1);
+  return s;
+}
+
+Eigen::Vector3d CosseratDynamics::tip_position() const {
+  return position_.row(position_.rows() - 1).transpose();
+}
+
+Eigen::Matrix3d CosseratDynamics::tip_rotation() const { return rotation_.back(); }
+
+void CosseratDynamics::set_tip_wrench(const Eigen::Vector3d& force,
+                                      const Eigen::Vector3d& moment) {
+  require_finite("tip_force", force, "N");
+  require_finite("tip_moment", moment, "N m");
+  tip_force_ = force;
+  tip_moment_ = moment;
+}
+
+void CosseratDynamics::set_base_state(const Eigen::Vector3d& position,
+                                      const Eigen::Matrix3d& rotation,
+                                      const Eigen::Vector3d& linear_velocity,
+                                      const Eigen::Vector3d& angular_velocity) {
+  BasePose pose{position, rotation};
+  pose.validate();
+  require_finite("base linear_velocity", linear_velocity, "m/s");
+  require_finite("base angular_velocity", angular_velocity, "rad/s");
+  base_position_ = position;
+  base_rotation_ = rotation;
+  base_velocity_ = linear_velocity;
+  base_angular_velocity_ = angular_velocity;
+}
+
+double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool at_rest) {
+  const int points = options_.points;
+  const double h = rod_.length / (points - 1);
+  Constants k;
+  k.se_solve = at_rest ? se_static_solve_ : se_solve_;
+  k.bt_solve = at_rest ? bt_static_solve_ : bt_solve_;
+  k.Bse = options_.kelvin_voigt_shear;
+  k.Bbt = options_.kelvin_voigt_bending;
+  k.C = options_.drag;
+  k.rhoJ = rhoJ_;
+  k.Kse_vstar = Kse_vstar_;
+  k.Kbt_ustar = Kbt_ustar_;
+  k.rhoA_g = rhoA_ * options_.gravity;
+  k.rhoA = rhoA_;
+  k.c0 = at_rest ? 0.0 : c0_;
+  k.has_drag = has_drag_;
+  const StageValues rest_history{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+                                 Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  const StageConstants rest_constants{Kse_vstar_, Kbt_ustar_};
+
+  State y;
+  y.p = base_position_;
+  y.R = base_rotation_;
+  y.n = wrench.head<3>();
+  y.m = wrench.tail<3>();
+  y.q = base_rotation_.transpose() * base_velocity_;
+  y.w = base_rotation_.transpose() * base_angular_velocity_;
+  Tangent dy;
+  Tangent* tangent = nullptr;
+  if (with_jacobian) {
+    dy.dp.setZero();
+    for (auto& dR : dy.dR) dR.setZero();
+    dy.dn.setZero();
+    dy.dm.setZero();
+    dy.dq.setZero();
+    dy.dw.setZero();
+    dy.dn.leftCols<3>().setIdentity();
+    dy.dm.rightCols<3>().setIdentity();
+    tangent = &dy;
+  }
+  auto record = [&](int index) {
+    trial_position_.row(index) = y.p.transpose();
+    trial_rotation_[index] = y.R;
+    trial_force_.row(index) = y.n.transpose();
+    trial_moment_.row(index) = y.m.transpose();
+  };
+  record(0);
+
+  State k1, k2, k3, k4, stage;
+  Tangent dk1, dk2, dk3, dk4, dstage;
+  Tangent* d1 = tangent ? &dk1 : nullptr;
+  Tangent* d2 = tangent ? &dk2 : nullptr;
+  Tangent* d3 = tangent ? &dk3 : nullptr;
+  Tangent* d4 = tangent ? &dk4 : nullptr;
+  const Tangent* ds = tangent ? &dstage : nullptr;
+  const int per_interval = stages_per_interval_;
+  for (int interval = 0; interval + 1 < points; ++interval) {
+    const std::size_t base = static_cast<std::size_t>(per_interval) * interval;
+    const StageValues* hist = at_rest ? nullptr : &history_[base];
+    const StageConstants* cst = at_rest ? nullptr : &constants_[base];
+    // Each stage has its own BDF-alpha history (the stage values are the unknowns of the time
+    // discretisation).
+    trial_stage_position_[base] = y.p;
+    evaluate(k, hist ? hist[0] : rest_history, cst ? cst[0] : rest_constants, y, k1,
+             trial_[base], tangent, d1);
+    if (per_interval == 1) {
+      // Explicit Euler (the scheme of the published examples of ref. [8]).
+      add(y, h, k1);
+      if (tangent) add(dy, h, dk1);
+    } else if (per_interval == 2) {
+      // Explicit midpoint rule: stages at s_i and s_i + h/2.
+      axpy(y, 0.5 * h, k1, stage);
+      if (tangent) axpy(dy, 0.5 * h, dk1, dstage);
+      trial_stage_position_[base + 1] = stage.p;
+      evaluate(k, hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
+               trial_[base + 1], ds, d2);
+      add(y, h, k2);
+      if (tangent) add(dy, h, dk2);
+    } else {
+      // Classic RK4.
+      axpy(y, 0.5 * h, k1, stage);
+      if (tangent) axpy(dy, 0.5 * h, dk1, dstage);
+      trial_stage_position_[base + 1] = stage.p;
+      evaluate(k, hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
+               trial_[base + 1], ds, d2);
+      axpy(y, 0.5 * h, k2, stage);
+      if (tangent) axpy(dy, 0.5 * h, dk2, dstage);
+      trial_stage_position_[base + 2] = stage.p;
+      evaluate(k, hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3,
+               trial_[base + 2], ds, d3);
+      axpy(y, h, k3, stage);
+      if (tangent) axpy(dy, h, dk3, dstage);
+      trial_stage_position_[base + 3] = stage.p;
+      evaluate(k, hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4,
+               trial_[base + 3], ds, d4);
+      const double weight = h / 6.0;
+      y.p += weight * (k1.p + 2.0 * k2.p + 2.0 * k3.p + k4.p);
+      y.R += weight * (k1.R + 2.0 * k2.R + 2.0 * k3.R + k4.R);
+      y.n += weight * (k1.n + 2.0 * k2.n + 2.0 * k3.n + k4.n);
+      y.m += weight * (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m);
+      y.q += weight * (k1.q + 2.0 * k2.q + 2.0 * k3.q + k4.q);
+      y.w += weight * (k1.w + 2.0 * k2.w + 2.0 * k3.w + k4.w);
+      if (tangent) {
+        dy.dp += weight * (dk1.dp + 2.0 * dk2.dp + 2.0 * dk3.dp + dk4.dp);
+        for (int j = 0; j < 6; ++j) {
+          dy.dR[j] += weight * (dk1.dR[j] + 2.0 * dk2.dR[j] + 2.0 * dk3.dR[j] + dk4.dR[j]);
+        }
+        dy.dn += weight * (dk1.dn + 2.0 * dk2.dn + 2.0 * dk3.dn + dk4.dn);
+        dy.dm += weight * (dk1.dm + 2.0 * dk2.dm + 2.0 * dk3.dm + dk4.dm);
+        dy.dq += weight * (dk1.dq + 2.0 * dk2.dq + 2.0 * dk3.dq + dk4.dq);
+        dy.dw += weight * (dk1.dw + 2.0 * dk2.dw + 2.0 * dk3.dw + dk4.dw);
+      }
+    }
+    // As StaticsSolver: project R back onto SO(3) so the grid matches the statics exactly.
+    y.R = orthonormalize(y.R);
+    record(interval + 1);
+  }
+  // Tip conditions n(L) = F_tip, m(L) = M_tip; moments scaled by 1/L to share the force unit.
+  const double L = rod_.length;
+  trial_residual_.head<3>() = y.n - tip_force_;
+  trial_residual_.tail<3>() = (y.m - tip_moment_) / L;
+  if (with_jacobian) {
+    trial_jacobian_.topRows<3>() = dy.dn;
+    trial_jacobian_.bottomRows<3>() = dy.dm / L;
+  }
+  ++stats_.shots;
+  if (with_jacobian) ++stats_.jacobian_evaluations;
+  return trial_residual_.norm();
+}
+
+bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobian, bool damped,
+                              int& iterations, double& residual_norm,
+                              double& correction_norm) {
+  const double tolerance = options_.tolerance * force_scale_;
+  const bool want_jacobian = fresh_jacobian || !has_jacobian_;
+  residual_norm = shoot(wrench, want_jacobian, at_rest);
+  if (want_jacobian && std::isfinite(residual_norm)) {
+    jacobian_ = trial_jacobian_;
+    jacobian_lu_.compute(jacobian_);
+    has_jacobian_ = true;
+  }
+  const double L = rod_.length;
+  auto scaled_norm = [L](const Vector6d& correction) {
+    return std::sqrt(correction.head<3>().squaredNorm() +
+                     correction.tail<3>().squaredNorm() / (L * L));
+  };
+  bool fresh = want_jacobian;  // the stored Jacobian is the exact one at `wrench`
+  for (int iteration = 0; iteration < options_.max_iterations; ++iteration) {
+    if (!std::isfinite(residual_norm)) return false;
+    const Vector6d old_residual = trial_residual_;
+    const double old_norm = residual_norm;
+    const Vector6d step = -jacobian_lu_.solve(old_residual);
+    if (!step.allFinite()) return false;
+    correction_norm = scaled_norm(step);
+    if (correction_norm <= tolerance) return true;
+    ++iterations;
+    ++stats_.newton_iterations;
+    double fraction = 1.0;
+    Vector6d trial = wrench + step;
+    residual_norm = shoot(trial, false, at_rest);
+    const bool increased = !(std::isfinite(residual_norm) && residual_norm < old_norm);
+    if (increased && !fresh) {
+      // The Broyden-updated Jacobian misled the step: re-linearise at the current iterate.
+      residual_norm = shoot(wrench, true, at_rest);
+      if (!std::isfinite(residual_norm)) return false;
+      jacobian_ = trial_jacobian_;
+      jacobian_lu_.compute(jacobian_);
+      fresh = true;
+      continue;
+    }
+    if (increased || (damped && residual_norm > (1.0 - 1e-4) * old_norm)) {
+      // Backtracking on |residual| along the exact Newton direction.
+      for (int halving = 0; halving < 12 && !(std::isfinite(residual_norm) &&
+                                               residual_norm < (1.0 - 1e-4 * fraction) * old_norm);
+           ++halving) {
+        fraction *= 0.5;
+        trial = wrench + fraction * step;
+        residual_norm = shoot(trial, false, at_rest);
+      }
+      if (!(std::isfinite(residual_norm) && residual_norm < old_norm)) {
+        // No decrease along the Newton direction: restore the state of `wrench` and stop.
+        residual_norm = shoot(wrench, false, at_rest);
+        return false;
+      }
+    }
+    wrench = trial;
+    if (residual_norm > kSlowContraction * old_norm) {
+      // Slow contraction: re-linearise at the new iterate.
+      residual_norm = shoot(wrench, true, at_rest);
+      if (!std::isfinite(residual_norm)) return false;
+      jacobian_ = trial_jacobian_;
+      fresh = true;
+    } else {
+      // Broyden's rank-one update along the step taken.
+      const Vector6d taken = fraction * step;
+      jacobian_ += (trial_residual_ - old_residual - jacobian_ * taken) * taken.transpose() /
+                   taken.squaredNorm();
+      fresh = false;
+    }
+    jacobian_lu_.compute(jacobian_);
+  }
+  correction_norm = scaled_norm(jacobian_lu_.solve(trial_residual_));
+  return correction_norm <= tolerance;
+}
+
+void CosseratDynamics::accept_trial() {
+  position_ = trial_position_;
+  rotation_ = trial_rotation_;
+  force_ = trial_force_;
+  moment_ = trial_moment_;
+  stage_position_.swap(trial_stage_position_);
+}
+
+double CosseratDynamics::compute_energy() const {
+  const double h = rod_.length / (options_.points - 1);
+  const Eigen::Vector3d rhoA_g = rhoA_ * options_.gravity;
+  double energy = 0.0;
+  for (std::size_t index = 0; index < current_.size(); ++index) {
+    const StageValues& y = current_[index];
+    const Eigen::Vector3d dv = y.v - rod_.v_star;
+    const Eigen::Vector3d du = y.u - rod_.u_star;
+    const double density = 0.5 * dv.dot(Kse_ * dv) + 0.5 * du.dot(Kbt_ * du) +
+                           0.5 * rhoA_ * y.q.squaredNorm() + 0.5 * y.w.dot(rhoJ_ * y.w) -
+                           rhoA_g.dot(stage_position_[index]);
+    energy += stage_weights_[index % stage_weights_.size()] * density;
+  }
+  return energy * h;
+}
+
+double CosseratDynamics::compute_dissipation() const {
+  const double h = rod_.length / (options_.points - 1);
+  double rate = 0.0;
+  for (std::size_t index = 0; index < current_.size(); ++index) {
+    const StageValues& y = current_[index];
+    const StageValues& yt = rate_[index];
+    const double density =
+        yt.v.dot(options_.kelvin_voigt_shear * yt.v) +
+        yt.u.dot(options_.kelvin_voigt_bending * yt.u) +
+        y.q.dot(options_.drag * y.q.cwiseProduct(y.q.cwiseAbs()));
+    rate += stage_weights_[index % stage_weights_.size()] * density;
+  }
+  return rate * h;
+}
+
+void CosseratDynamics::initialize_static(const Eigen::Vector3d& tip_force,
+                                         const Eigen::Vector3d& tip_moment,
+                                         const BasePose& base) {
+  require_finite("tip_force", tip_force, "N");
+  require_finite("tip_moment", tip_moment, "N m");
+  base.validate();
+  const double L = rod_.length;
+  force_scale_ = tip_force.norm() + tip_moment.norm() / L + rhoA_ * options_.gravity.norm() * L;
+  if (!(force_scale_ > 0.0)) {
+    force_scale_ = rod_.youngs_modulus * rod_.second_moment_of_area() / (L * L);
+  }
+  // The statics solver (load continuation included) gives the starting wrench; the same RK4
+  // grid is then polished with this class's own shooting, in its static mode.
+  StaticsOptions statics_options;
+  statics_options.points = options_.points;
+  StaticsSolver statics(rod_, statics_options);
+  StaticsLoads loads;
+  loads.tip_force = tip_force;
+  loads.tip_moment = tip_moment;
+  loads.gravity = options_.gravity;
+  const StaticsSolution solution = statics.solve(loads, base, false);
+
+  tip_force_ = tip_force;
+  tip_moment_ = tip_moment;
+  base_position_ = base.position;
+  base_rotation_ = base.rotation;
+  base_velocity_.setZero();
+  base_angular_velocity_.setZero();
+  time_ = 0.0;
+  stats_ = CosseratDynamicsStats{};
+  has_jacobian_ = false;
+  Vector6d wrench;
+  wrench << solution.base_force, solution.base_moment;
+  int iterations = 0;
+  double residual = 0.0;
+  double correction = 0.0;
+  if (!newton(wrench, true, true, true, iterations, residual, correction)) {
+    std::ostringstream message;
+    message << "CosseratDynamics: the initial static equilibrium did not converge: base wrench "
+               "correction "
+            << format_value(correction) << " N (tolerance "
+            << format_value(options_.tolerance * force_scale_) << " N), tip residual "
+            << format_value(residual) << " N, after " << iterations << " Newton iterations";
+    throw std::runtime_error(message.str());
+  }
+  // At rest: every stage value equals its previous two levels and its rate is zero, which makes
+  // the BDF-alpha derivative (c0 + c1 + c2) y = 0 exact.
+  current_ = trial_;
+  previous_ = trial_;
+  for (auto& rate : rate_) {
+    rate.v.setZero();
+    rate.u.setZero();
+    rate.q.setZero();
+    rate.w.setZero();
+  }
+  // The history that makes the rest state a solution: y_t = c0 y + y_h = 0.
+  last_history_ = current_;
+  for (auto& values : last_history_) {
+    values.v *= -c0_;
+    values.u *= -c0_;
+    values.q *= -c0_;
+    values.w *= -c0_;
+  }
+  last_tip_force_ = tip_force_;
+  last_tip_moment_ = tip_moment_;
+  last_base_position_ = base_position_;
+  last_base_rotation_ = base_rotation_;
+  last_base_velocity_ = base_velocity_;
+  last_base_angular_velocity_ = base_angular_velocity_;
+  accept_trial();
+  wrench_ = wrench_1_ = wrench_2_ = wrench;
+  accepted_wrenches_ = 1;
+  has_jacobian_ = false;  // the static Jacobian lacks the inertia terms
+  energy_ = compute_energy();
+  dissipation_rate_ = 0.0;
+  last_iterations_ = iterations;
+  initialized_ = true;
+}
+
+void CosseratDynamics::blend_problem(double theta, const std::vector<StageValues>& target,
+                                     const Boundary& boundary) {
+  for (std::size_t index = 0; index < history_.size(); ++index) {
+    const StageValues& a = last_history_[index];
+    const StageValues& b = target[index];
+    StageValues& out = history_[index];
+    out.v = a.v + theta * (b.v - a.v);
+    out.u = a.u + theta * (b.u - a.u);
+    out.q = a.q + theta * (b.q - a.q);
+    out.w = a.w + theta * (b.w - a.w);
+    constants_[index].se = Kse_vstar_ - options_.kelvin_voigt_shear * out.v;
+    constants_[index].bt = Kbt_ustar_ - options_.kelvin_voigt_bending * out.u;
+  }
+  tip_force_ = last_tip_force_ + theta * (boundary.tip_force - last_tip_force_);
+  tip_moment_ = last_tip_moment_ + theta * (boundary.tip_moment - last_tip_moment_);
+  base_position_ = last_base_position_ + theta * (boundary.base_position - last_base_position_);
+  const Eigen::Vector3d rotation_step =
+      log_so3(last_base_rotation_.transpose() * boundary.base_rotation);
+  base_rotation_ = last_base_rotation_ * exp_so3(theta * rotation_step);
+  base_velocity_ = last_base_velocity_ + theta * (boundary.base_velocity - last_base_velocity_);
+  base_angular_velocity_ =
+      last_base_angular_velocity_ +
+      theta * (boundary.base_angular_velocity - last_base_angular_velocity_);
+}
+
+bool CosseratDynamics::continuation(Vector6d& wrench, int& iterations, double& residual,
+                                    double& correction) {
+  // The last step's problem (history and boundary data) has the known solution wrench_; walk
+  // the problem data linearly to this step's in substeps, each Newton solve warm-started from
+  // the previous one. Allocates (fallback only).
+  const std::vector<StageValues> target = history_;
+  const Boundary boundary{tip_force_,    tip_moment_,    base_position_,
+                          base_rotation_, base_velocity_, base_angular_velocity_};
+  for (int substeps = 2; substeps <= kMaxContinuationSubsteps; substeps *= 2) {
+    ++stats_.retries;
+    Vector6d x = wrench_;
+    bool ok = true;
+    for (int k = 1; k <= substeps && ok; ++k) {
+      blend_problem(static_cast<double>(k) / substeps, target, boundary);
+      ok = newton(x, false, true, true, iterations, residual, correction);
+    }
+    if (ok) {
+      wrench = x;
+      return true;
+    }
+  }
+  blend_problem(1.0, target, boundary);
+  return false;
+}
+
+void CosseratDynamics::step() {
+  if (!initialized_) {
+    throw std::logic_error("CosseratDynamics::step called before initialize_static");
+  }
+  // History terms y_h = c1 y_{i-1} + c2 y_{i-2} + d1 y_t(t_{i-1}) of every stage value.
+  for (std::size_t index = 0; index < history_.size(); ++index) {
+    const StageValues& y1 = current_[index];
+    const StageValues& y2 = previous_[index];
+    const StageValues& yt = rate_[index];
+    StageValues& out = history_[index];
+    out.v = c1_ * y1.v + c2_ * y2.v + d1_ * yt.v;
+    out.u = c1_ * y1.u + c2_ * y2.u + d1_ * yt.u;
+    out.q = c1_ * y1.q + c2_ * y2.q + d1_ * yt.q;
+    out.w = c1_ * y1.w + c2_ * y2.w + d1_ * yt.w;
+    constants_[index].se = Kse_vstar_ - options_.kelvin_voigt_shear * out.v;
+    constants_[index].bt = Kbt_ustar_ - options_.kelvin_voigt_bending * out.u;
+  }
+  // Warm start: quadratic extrapolation of the last three converged base wrenches.
+  Vector6d wrench = wrench_;
+  if (accepted_wrenches_ >= 3) {
+    wrench = 3.0 * wrench_ - 3.0 * wrench_1_ + wrench_2_;
+  } else if (accepted_wrenches_ == 2) {
+    wrench = 2.0 * wrench_ - wrench_1_;
+  }
+  int iterations = 0;
+  double residual = 0.0;
+  double correction = 0.0;
+  bool converged = newton(wrench, false, false, false, iterations, residual, correction);
+  if (!converged) {
+    // Fallback: continuation from the last step's problem (whose solution is known) to this one.
+    converged = continuation(wrench, iterations, residual, correction);
+  }
+  if (!converged) {
+    std::ostringstream message;
+    message << "CosseratDynamics: Newton's method did not converge in the step to t = "
+            << describe_time(time_ + options_.time_step) << " (dt " << options_.time_step
+            << " s): base wrench correction " << format_value(correction) << " N (tolerance "
+            << format_value(options_.tolerance * force_scale_) << " N), tip residual "
+            << format_value(residual) << " N, after " << iterations
+            << " iterations (max_iterations " << options_.max_iterations
+            << " per attempt, continuation up to " << kMaxContinuationSubsteps << " substeps)";
+    throw std::runtime_error(message.str());
+  }
+  last_history_ = history_;
+  last_tip_force_ = tip_force_;
+  last_tip_moment_ = tip_moment_;
+  last_base_position_ = base_position_;
+  last_base_rotation_ = base_rotation_;
+  last_base_velocity_ = base_velocity_;
+  last_base_angular_velocity_ = base_angular_velocity_;
+  // Shift the time levels: y_{i-2} <- y_{i-1}, y_{i-1} <- y_i, y_t(t_i) = c0 y_i + y_h.
+  previous_.swap(current_);
+  current_.swap(trial_);
+  for (std::size_t index = 0; index < rate_.size(); ++index) {
+    const StageValues& y = current_[index];
+    const StageValues& hist = history_[index];
+    StageValues& out = rate_[index];
+    out.v = c0_ * y.v + hist.v;
+    out.u = c0_ * y.u + hist.u;
+    out.q = c0_ * y.q + hist.q;
+    out.w = c0_ * y.w + hist.w;
+  }
+  accept_trial();
+  wrench_2_ = wrench_1_;
+  wrench_1_ = wrench_;
+  wrench_ = wrench;
+  ++accepted_wrenches_;
+  time_ += options_.time_step;
+  energy_ = compute_energy();
+  dissipation_rate_ = compute_dissipation();
+  last_iterations_ = iterations;
+  ++stats_.steps;
+}
+
+CosseratReleaseResult simulate_cosserat_release(const RodParams& rod,
+                                                const CosseratDynamicsOptions& options,
+                                                const Eigen::Vector3d& hold_force,
+                                                double duration, int frame_count) {
+  require_positive("duration", duration, "s");
+  require_finite("hold_force", hold_force, "N");
+  require_count("frame_count", frame_count, 0, 100000);
+  CosseratDynamics model(rod, options);
+  const double steps_real = duration / options.time_step;
+  if (!(steps_real < 1e8)) {
+    throw std::invalid_argument("duration = " + format_value(duration) +
+                                " s is invalid: it must be below 1e8 time steps (dt = " +
+                                format_value(options.time_step) + " s)");
+  }
+  const long steps = std::max(1L, static_cast<long>(std::ceil(steps_real - 1e-9)));
+  model.initialize_static(hold_force);
+  model.set_tip_wrench(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+
+  CosseratReleaseResult result;
+  result.time.resize(steps + 1);
+  result.tip_position.resize(steps + 1, 3);
+  result.tip_rotation.resize(steps + 1);
+  result.energy.resize(steps + 1);
+  std::vector<long> frame_steps;
+  for (int f = 0; f < frame_count; ++f) {
+    const double position =
+        frame_count == 1 ? 0.0 : static_cast<double>(f) * steps / (frame_count - 1);
+    frame_steps.push_back(static_cast<long>(std::llround(position)));
+  }
+  result.frame_times.resize(frame_count);
+  std::size_t next_frame = 0;
+  auto store = [&](long k) {
+    result.time[k] = model.time();
+    result.tip_position.row(k) = model.tip_position().transpose();
+    result.tip_rotation[k] = model.tip_rotation();
+    result.energy[k] = model.energy();
+    while (next_frame < frame_steps.size() && frame_steps[next_frame] == k) {
+      result.frame_times[static_cast<Eigen::Index>(next_frame)] = model.time();
+      result.frames.push_back(model.centreline());
+      ++next_frame;
+    }
+  };
+  store(0);
+  const double initial_energy = model.energy();
+  double dissipated = 0.0;
+  double previous_rate = model.dissipation_rate();
+  double worst = 0.0;
+  const auto start = std::chrono::steady_clock::now();
+  for (long k = 1; k <= steps; ++k) {
+    model.step();
+    const double rate = model.dissipation_rate();
+    dissipated += 0.5 * options.time_step * (previous_rate + rate);
+    previous_rate = rate;
+    worst = std::max(worst, std::abs(model.energy() - initial_energy + dissipated));
+    store(k);
+  }
+  const auto stop = std::chrono::steady_clock::now();
+  result.wall_time_s = std::chrono::duration<double>(stop - start).count();
+  // Energy is measured from the released state's zero (the rod straight at rest has H = 0
+  // without gravity); normalise by the larger of |H(0)| and the elastic scale.
+  const double scale = std::abs(initial_energy) > 0.0 ? std::abs(initial_energy) : 1.0;
+  result.energy_balance_residual = worst / scale;
+  result.steps = steps;
+  result.stats = model.stats();
+  return result;
+}
+
+}  // namespace phrod

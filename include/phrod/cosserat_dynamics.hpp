@@ -1,0 +1,266 @@
+#pragma once
+/// @file cosserat_dynamics.hpp
+/// Classic Cosserat rod dynamics (thesis eq. 17, §2.5), solved as in its reference [8] (Till,
+/// Aloi, Rucker, IJRR 2019): the time derivatives are replaced by the implicit BDF-alpha formula
+/// and, at every time step, the resulting boundary-value problem in the arclength s is solved by
+/// shooting on the base wrench.
+///
+/// Along s in [0, L] the state is p, R, n, m (global) and q, w (local linear and angular
+/// velocity). With Kelvin-Voigt damping (strain-rate damping of ref. [8])
+/// @f[ n = R\,(K_{se}(v - v^*) + B_{se} v_t),\qquad m = R\,(K_{bt}(u - u^*) + B_{bt} u_t) @f]
+/// the equations integrated in s are (eq. 17)
+/// @f[ p_s = R v,\quad R_s = R\hat u,\quad n_s = \rho A R(\hat w q + q_t) - f, @f]
+/// @f[ m_s = \rho R(\hat w J w + J w_t) - \hat p_s n - l,\quad
+///     q_s = v_t - \hat u q + \hat w v,\quad w_s = u_t - \hat u w @f]
+/// with f = rho A g - R C (q o |q|) (gravity and square-law drag) and l = 0.
+///
+/// Time discretisation (BDF-alpha): for every y in {v, u, q, w} at time t_i,
+/// @f[ y_t(t_i) \approx c_0 y_i + c_1 y_{i-1} + c_2 y_{i-2} + d_1 y_t(t_{i-1}) @f]
+/// with c0 = (1.5 + alpha)/(dt (1 + alpha)), c1 = -2/dt, c2 = (0.5 + alpha)/(dt (1 + alpha)),
+/// d1 = alpha/(1 + alpha); alpha = -0.5 is the trapezoidal rule, alpha = 0 is BDF2.
+///
+/// Space discretisation: classic RK4 on `points - 1` equal intervals by default (the scheme of
+/// StaticsSolver, R projected back onto SO(3) after each interval), or the explicit midpoint
+/// rule or explicit Euler (SpatialScheme). The BDF-alpha history is stored at every stage, so a
+/// rod at rest reproduces its static solution exactly and the spatial order is the scheme's
+/// (see docs/notes_cosserat_dynamics.md, including the stage-difference mode that alpha = -0.5
+/// leaves undamped on coarse RK4 grids).
+///
+/// Boundary conditions: p(0), R(0), q(0) = R(0)' v_base, w(0) = R(0)' w_base are prescribed
+/// (clamped base, at rest or moving); n(L) = F_tip, m(L) = M_tip at the free tip. The unknown
+/// base wrench [n(0); m(0)] is found by Newton's method with the Jacobian from the variational
+/// equations (refreshed when convergence slows, Broyden-updated in between), warm-started by
+/// extrapolating the last converged wrenches; a step that fails from the warm start is retried
+/// by continuation from the previous step's problem (2, 4, ..., 64 substeps).
+
+#include <Eigen/Dense>
+#include <vector>
+
+#include "phrod/params.hpp"
+#include "phrod/statics.hpp"
+
+namespace phrod {
+
+/// Integration scheme along s of the shooting method.
+enum class SpatialScheme {
+  kRk4,      ///< Classic RK4, 4 stages per interval, 4th order; equals StaticsSolver at rest.
+  kMidpoint, ///< Explicit midpoint rule, 2 stages, 2nd order.
+  kEuler,    ///< Explicit Euler, 1 stage, 1st order (the published examples of ref. [8]).
+};
+
+/// Options of the classic Cosserat dynamics solver.
+///
+/// The Kelvin-Voigt matrices are a field of these options, not RodParams::Bse/Bbt: RodParams
+/// carries the port-Hamiltonian rod's velocity damping (Table 6, N s/m^2), a different model
+/// with different units, which this solver never reads.
+struct CosseratDynamicsOptions {
+  int points = 40;            ///< Grid points along s, both ends included; in [2, 100000].
+  double time_step = 2e-3;    ///< dt, s; > 0.
+  double alpha = -0.48;       ///< BDF-alpha parameter, in [-0.5, 0].
+  /// Kelvin-Voigt shear/extension damping Bse (strain-rate), N s; symmetric PSD.
+  Eigen::Matrix3d kelvin_voigt_shear = Eigen::Matrix3d::Zero();
+  /// Kelvin-Voigt bending/torsion damping Bbt (strain-rate), N m^2 s; symmetric PSD.
+  Eigen::Matrix3d kelvin_voigt_bending = Eigen::Matrix3d::Zero();
+  /// Square-law drag C (local frame): distributed force -R C (q o |q|), kg/m^2; symmetric PSD.
+  Eigen::Matrix3d drag = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d gravity = Eigen::Vector3d::Zero();  ///< g, m/s^2 (adds rho A g).
+  int max_iterations = 25;    ///< Newton iterations per time step, in [1, 1000].
+  /// Integration along s. Only kRk4 reproduces StaticsSolver (RK4) exactly at rest; the
+  /// initial state of the others is their own static solution.
+  SpatialScheme spatial_scheme = SpatialScheme::kRk4;
+  /// Convergence: the Newton correction of the base wrench, |[dn(0); dm(0)/L]| (2-norm, N),
+  /// is <= tolerance * force scale, the force scale being fixed at initialisation (see
+  /// force_scale()). The tip residual itself is up to ~1e4 times larger (the shooting map is
+  /// ill-conditioned: c0^2 rho A L amplifies), so it is not the test.
+  double tolerance = 1e-9;
+
+  /// Throws std::invalid_argument naming the first invalid field, its value and its range.
+  void validate() const;
+};
+
+/// Newton statistics, summed since initialisation.
+struct CosseratDynamicsStats {
+  long steps = 0;                 ///< Time steps taken.
+  long newton_iterations = 0;     ///< Newton corrections.
+  long shots = 0;                 ///< Integrations along s (residual evaluations).
+  long jacobian_evaluations = 0;  ///< Shots that also integrated the variational equations.
+  /// Continuation passes of the fallback (a step whose Newton failed from the warm start is
+  /// re-solved by walking the problem data from the last step's in 2, 4, ... substeps).
+  long retries = 0;
+};
+
+/// Classic Cosserat rod dynamics with BDF-alpha in time and shooting in s.
+///
+/// Usage: construct, `initialize_static` (the rod held at rest by a tip wrench), set the tip
+/// wrench (and the base state) that hold at the next time level, `step()`, read the outputs.
+class CosseratDynamics {
+ public:
+  /// Throws std::invalid_argument if the rod or the options are invalid.
+  CosseratDynamics(const RodParams& rod, const CosseratDynamicsOptions& options = {});
+
+  /// Puts the rod at rest in static equilibrium under `tip_force` (N) and `tip_moment` (N m,
+  /// global frame), the options' gravity and the given clamped base pose, at time t = 0. The
+  /// tip wrench stays applied until set_tip_wrench changes it. Throws std::invalid_argument for
+  /// invalid input and std::runtime_error when the statics does not converge.
+  void initialize_static(const Eigen::Vector3d& tip_force,
+                         const Eigen::Vector3d& tip_moment = Eigen::Vector3d::Zero(),
+                         const BasePose& base = {});
+
+  /// Tip force F_tip (N) and moment M_tip (N m), global frame, that hold from the next step on
+  /// (they are evaluated at the new time level). Throws std::invalid_argument when not finite.
+  void set_tip_wrench(const Eigen::Vector3d& force, const Eigen::Vector3d& moment);
+
+  /// Base pose and velocity (global frame: position m, rotation, linear velocity m/s, angular
+  /// velocity rad/s) at the next time level. The caller keeps pose and velocity consistent.
+  /// Throws std::invalid_argument for a non-rotation or non-finite input.
+  void set_base_state(const Eigen::Vector3d& position, const Eigen::Matrix3d& rotation,
+                      const Eigen::Vector3d& linear_velocity,
+                      const Eigen::Vector3d& angular_velocity);
+
+  /// Advances one time step dt. Throws std::logic_error before initialize_static and
+  /// std::runtime_error (time, residual, iterations) when Newton does not converge.
+  void step();
+
+  double time() const { return time_; }                      ///< t, s.
+  Eigen::Vector3d tip_position() const;                        ///< p(L), m.
+  Eigen::Matrix3d tip_rotation() const;                        ///< R(L).
+  /// Centreline p(s_k) at the grid points, m, shape (points, 3).
+  const Eigen::Matrix<double, Eigen::Dynamic, 3>& centreline() const { return position_; }
+  /// Rotations R(s_k) at the grid points.
+  const std::vector<Eigen::Matrix3d>& rotations() const { return rotation_; }
+  /// Internal force n(s_k), N, shape (points, 3), global frame.
+  const Eigen::Matrix<double, Eigen::Dynamic, 3>& internal_force() const { return force_; }
+  /// Internal moment m(s_k), N m, shape (points, 3), global frame.
+  const Eigen::Matrix<double, Eigen::Dynamic, 3>& internal_moment() const { return moment_; }
+  /// Base wrench [n(0); m(0)] of the current state.
+  Eigen::Matrix<double, 6, 1> base_wrench() const { return wrench_; }
+  /// Total energy, J: elastic (1/2 (v - v*)' Kse (v - v*) + 1/2 (u - u*)' Kbt (u - u*)),
+  /// kinetic (1/2 rho A q'q + 1/2 w' rho J w) and gravitational (-rho A g'p), integrated along s
+  /// with the RK4 weights. The work of tip loads and of a moving base is not included.
+  double energy() const { return energy_; }
+  /// Power dissipated by Kelvin-Voigt damping and drag at the current state, W:
+  /// int v_t' Bse v_t + u_t' Bbt u_t + q' C (q o |q|) ds.
+  double dissipation_rate() const { return dissipation_rate_; }
+  /// Newton iterations of the last step.
+  int last_iterations() const { return last_iterations_; }
+  /// The force scale of the convergence test, N: |F| + |M|/L + rho A |g| L of the holding loads
+  /// at initialisation, or EI/L^2 when all vanish.
+  double force_scale() const { return force_scale_; }
+  const CosseratDynamicsStats& stats() const { return stats_; }
+  const RodParams& rod() const { return rod_; }
+  const CosseratDynamicsOptions& options() const { return options_; }
+  /// Arclength of the grid points, m, shape (points).
+  Eigen::VectorXd arclength() const;
+
+ private:
+  struct StageValues {
+    Eigen::Vector3d v, u, q, w;
+  };
+  /// Per-stage constants of one time step: Kse v* - Bse v_h and Kbt u* - Bbt u_h.
+  struct StageConstants {
+    Eigen::Vector3d se, bt;
+  };
+  double shoot(const Eigen::Matrix<double, 6, 1>& wrench, bool with_jacobian, bool at_rest);
+  bool newton(Eigen::Matrix<double, 6, 1>& wrench, bool at_rest, bool fresh_jacobian,
+              bool damped, int& iterations, double& residual_norm,
+              double& correction_norm);
+  /// Boundary data of one time level.
+  struct Boundary {
+    Eigen::Vector3d tip_force, tip_moment, base_position;
+    Eigen::Matrix3d base_rotation;
+    Eigen::Vector3d base_velocity, base_angular_velocity;
+  };
+  void blend_problem(double theta, const std::vector<StageValues>& target,
+                     const Boundary& boundary);
+  bool continuation(Eigen::Matrix<double, 6, 1>& wrench, int& iterations, double& residual,
+                    double& correction);
+  void accept_trial();
+  double compute_energy() const;
+  double compute_dissipation() const;
+
+  RodParams rod_;
+  CosseratDynamicsOptions options_;
+  bool initialized_ = false;
+  double time_ = 0.0;
+  double c0_ = 0.0, c1_ = 0.0, c2_ = 0.0, d1_ = 0.0;
+  Eigen::Matrix3d Kse_, Kbt_, rhoJ_;
+  double rhoA_ = 0.0;
+  Eigen::Matrix3d se_solve_, bt_solve_;  // (Kse + c0 Bse)^-1, (Kbt + c0 Bbt)^-1
+  Eigen::Matrix3d se_static_solve_, bt_static_solve_;  // Kse^-1, Kbt^-1
+  Eigen::Vector3d Kse_vstar_, Kbt_ustar_;
+  double force_scale_ = 1.0;
+
+  // Boundary data at the new time level.
+  Eigen::Vector3d tip_force_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d tip_moment_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d base_position_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d base_rotation_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d base_velocity_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d base_angular_velocity_ = Eigen::Vector3d::Zero();
+
+  // Per RK4 stage (4 per interval): values of the last shot, the accepted values, their
+  // previous two time levels, the time derivative at the last level, and the history term.
+  std::vector<StageValues> trial_, current_, previous_, rate_, history_;
+  std::vector<Eigen::Vector3d> trial_stage_position_, stage_position_;  // p at each stage
+  std::vector<StageConstants> constants_;
+  // The history and boundary data of the last accepted step (continuation fallback).
+  std::vector<StageValues> last_history_;
+  Eigen::Vector3d last_tip_force_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d last_tip_moment_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d last_base_position_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d last_base_rotation_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d last_base_velocity_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d last_base_angular_velocity_ = Eigen::Vector3d::Zero();
+  bool has_drag_ = false;
+  int stages_per_interval_ = 4;
+  std::vector<double> stage_weights_;
+  // Grid outputs of the last shot (trial_) and of the accepted state.
+  Eigen::Matrix<double, Eigen::Dynamic, 3> trial_position_, trial_force_, trial_moment_;
+  std::vector<Eigen::Matrix3d> trial_rotation_;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> position_, force_, moment_;
+  std::vector<Eigen::Matrix3d> rotation_;
+  double trial_energy_ = 0.0, trial_dissipation_ = 0.0;
+  double energy_ = 0.0, dissipation_rate_ = 0.0;
+
+  // Newton state.
+  Eigen::Matrix<double, 6, 1> trial_residual_;
+  Eigen::Matrix<double, 6, 6> trial_jacobian_;
+  Eigen::Matrix<double, 6, 6> jacobian_;
+  Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> jacobian_lu_;
+  bool has_jacobian_ = false;
+  Eigen::Matrix<double, 6, 1> wrench_ = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Matrix<double, 6, 1> wrench_1_ = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Matrix<double, 6, 1> wrench_2_ = Eigen::Matrix<double, 6, 1>::Zero();
+  int accepted_wrenches_ = 0;
+  int last_iterations_ = 0;
+  CosseratDynamicsStats stats_;
+};
+
+/// Result of simulate_cosserat_release. Row k of the time series is t_k = k dt, k = 0..steps.
+struct CosseratReleaseResult {
+  Eigen::VectorXd time;                                   ///< s, shape (T).
+  Eigen::Matrix<double, Eigen::Dynamic, 3> tip_position;  ///< m, shape (T, 3).
+  std::vector<Eigen::Matrix3d> tip_rotation;              ///< T rotations.
+  Eigen::VectorXd energy;                                 ///< J, shape (T).
+  /// max_k |H_k - H_0 + D_k| / H_0, D_k the dissipated energy (trapezoidal rule on the
+  /// dissipation rate). Not a solver-tolerance quantity: it contains the BDF-alpha numerical
+  /// dissipation (zero only for alpha = -0.5 on a linear rod).
+  double energy_balance_residual = 0.0;
+  Eigen::VectorXd frame_times;                                    ///< s, shape (F).
+  std::vector<Eigen::Matrix<double, Eigen::Dynamic, 3>> frames;  ///< F centrelines (N, 3), m.
+  long steps = 0;
+  double wall_time_s = 0.0;  ///< Wall time of the stepping loop, s.
+  CosseratDynamicsStats stats;
+};
+
+/// The release test of thesis §2.5: the rod at rest under `hold_force` (N, global) with the
+/// options' gravity, the force removed at t = 0, simulated for `duration` s
+/// (ceil(duration/dt) steps). `frame_count` centreline frames are stored at evenly spaced steps
+/// (0 for none). Throws std::invalid_argument for bad input, std::runtime_error when a step
+/// fails.
+CosseratReleaseResult simulate_cosserat_release(const RodParams& rod,
+                                                const CosseratDynamicsOptions& options,
+                                                const Eigen::Vector3d& hold_force,
+                                                double duration, int frame_count = 0);
+
+}  // namespace phrod
