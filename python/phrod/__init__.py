@@ -6,6 +6,12 @@ analysis and plots. SI units throughout.
 
 from ._core import (
     BasePose,
+    ClosedLoop,
+    ClosedLoopOptions,
+    Feedback,
+    IdaPbcController,
+    PiezoTube,
+    Trajectory,
     ControllerParams,
     PiezoParams,
     RodParams,
@@ -20,6 +26,12 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BasePose",
+    "ClosedLoop",
+    "ClosedLoopOptions",
+    "Feedback",
+    "IdaPbcController",
+    "PiezoTube",
+    "Trajectory",
     "ControllerParams",
     "PiezoParams",
     "RodParams",

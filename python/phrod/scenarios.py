@@ -9,7 +9,7 @@ from typing import Any, Dict
 
 from . import _core, identification
 
-__all__ = ["SCENARIOS", "identify_piezo"]
+__all__ = ["SCENARIOS", "identify_piezo", "stability_point"]
 
 
 def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
@@ -27,7 +27,29 @@ def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
     return metrics
 
 
+def stability_point(case: Dict[str, Any]) -> Dict[str, float]:
+    """One point of the (Kt, bt) gain map: the closed loop's largest real part, its frequency,
+    the verdict, and the linear step response's 2 % settling time (inf when unstable)."""
+    import numpy as np
+
+    from . import stability
+
+    loop = stability.make_loop(float(case["kt"]), float(case["bt"]),
+                               elements=int(case.get("elements", 10)),
+                               feedback=str(case.get("feedback", "tip")))
+    report = loop.stability()
+    settling = float("inf")
+    if report.stable:
+        times = np.concatenate([[0.0], np.geomspace(1e-4, 60.0, 4000)])
+        settling = stability.settling_time(times, stability.linear_step_response(loop, times)[:, 0],
+                                           1.0)
+    return {"max_real_part": report.max_real_part,
+            "dominant_frequency_hz": report.dominant_frequency_hz,
+            "stable": int(report.stable), "settling_time_s": settling}
+
+
 #: Scenario name (as on the command line) to function.
 SCENARIOS = {
     "identify-piezo": identify_piezo,
+    "stability": stability_point,
 }

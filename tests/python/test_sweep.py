@@ -84,3 +84,18 @@ def test_sweep_identify_command(tmp_path, capsys):
                  "--no-progress"]) == 0
     assert "4 of 4 cases succeeded" in capsys.readouterr().out
     assert len(sweep.read_table(out)) == 4
+
+
+def test_sweep_stability_command_gives_the_gain_map_table(tmp_path, capsys):
+    out = tmp_path / "map.csv"
+    figure = tmp_path / "map.png"
+    assert main(["sweep", "stability", "--kt", "0.5:50:3", "--bt", "0.1:1:2", "--log",
+                 "--elements", "6", "--workers", "2", "--out", str(out), "--no-progress",
+                 "--plot", str(figure)]) == 0
+    rows = sweep.read_table(out)
+    assert len(rows) == 6
+    by_gain = {(row["kt"], row["bt"]): row for row in rows}
+    # Kt = 0.5 N/m is stable at both bt; the thesis-like Kt = 50 N/m at bt = 0.1 is not.
+    assert all(by_gain[(0.5, bt)]["stable"] == 1 for bt in (0.1, 1.0))
+    assert by_gain[(50.0, 0.1)]["stable"] == 0
+    assert figure.stat().st_size > 10_000

@@ -23,6 +23,17 @@ def register(subparsers) -> None:
     identify.add_argument("--seed", type=int, default=0, help="plan and noise seed")
     _common(identify)
     identify.set_defaults(handler=run_identify)
+    stability = kinds.add_parser("stability", help="the (Kt, bt) stability and settling map",
+                                 description="Eigenvalues and settling time of the closed loop "
+                                 "over a Kt x bt grid, one case per point.")
+    stability.add_argument("--kt", default="0.1:1000:20", help="start:stop:count, N/m")
+    stability.add_argument("--bt", default="0.01:100:20", help="start:stop:count, N s/m")
+    stability.add_argument("--log", action="store_true", help="log-spaced ranges")
+    stability.add_argument("--elements", type=int, default=10)
+    stability.add_argument("--feedback", choices=["tip", "actuator"], default="tip")
+    stability.add_argument("--plot", metavar="FILE", help="gain-map figure from the table")
+    _common(stability)
+    stability.set_defaults(handler=run_stability)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -53,4 +64,33 @@ def run_identify(args: argparse.Namespace) -> int:
         print(f"  best NRMSE {best['nrmse']:.3e}: K = {best['fit_stiffness']:.6g} N/m, "
               f"b = {best['fit_damping']:.6g} N s/m, force factor = "
               f"{best['fit_force_factor']:.6g} V/N")
+    return 0 if len(ok) == len(rows) else 1
+
+
+def run_stability(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .. import stability as stability_module
+
+    kt = sweep.parse_range(args.kt, log=args.log)
+    bt = sweep.parse_range(args.bt, log=args.log)
+    cases = sweep.grid_plan(kt=kt, bt=bt)
+    for case in cases:
+        case.update(elements=args.elements, feedback=args.feedback)
+    rows = sweep.run_sweep(scenarios.stability_point, cases, args.out, workers=args.workers,
+                           scheduler=args.scheduler, progress=not args.no_progress)
+    ok = [row for row in rows if row["status"] == "ok"]
+    print(f"phrod sweep stability: {len(ok)} of {len(rows)} points, "
+          f"{sum(int(row['stable']) for row in ok)} stable -> {args.out}")
+    if args.plot and len(ok) == len(rows):
+        shape = (len(kt), len(bt))
+        grid = {key: np.array([row[key] for row in rows], dtype=float).reshape(shape)
+                for key in ("max_real_part", "dominant_frequency_hz", "stable",
+                            "settling_time_s")}
+        result = stability_module.GainMap(kt, bt, grid["max_real_part"],
+                                          grid["dominant_frequency_hz"],
+                                          grid["stable"].astype(bool), grid["settling_time_s"],
+                                          args.feedback, args.elements)
+        stability_module.plot_gain_map(result, args.plot)
+        print(f"  gain map -> {args.plot}")
     return 0 if len(ok) == len(rows) else 1
