@@ -15,6 +15,22 @@ namespace py = pybind11;
 namespace phrod::bindings {
 namespace {
 
+RigRunOptions rig_options(double duration, const EmbeddedControllerConfig& controller,
+                          const SensorModel& tip_sensor, const SensorModel& actuator_sensor,
+                          const AmplifierModel& amplifier, const Disturbance& disturbance,
+                          const std::string& log_path, int axis) {
+  RigRunOptions options;
+  options.duration = duration;
+  options.controller = controller;
+  options.tip_sensor = tip_sensor;
+  options.actuator_sensor = actuator_sensor;
+  options.amplifier = amplifier;
+  options.disturbance = disturbance;
+  options.log_path = log_path;
+  options.axis = axis;
+  return options;
+}
+
 EmbeddedControllerConfig checked(const EmbeddedControllerConfig& config) {
   const char* problem = EmbeddedController::check(config);
   if (problem[0] != '\0') throw std::invalid_argument(problem);
@@ -160,15 +176,9 @@ void bind_rig(py::module_& module) {
          const SensorModel& actuator_sensor, const AmplifierModel& amplifier,
          const Disturbance& disturbance, const std::string& log_path, int axis) {
         RigidFiberPlant plant(piezo);
-        RigRunOptions options;
-        options.duration = duration;
-        options.controller = controller;
-        options.tip_sensor = tip_sensor;
-        options.actuator_sensor = actuator_sensor;
-        options.amplifier = amplifier;
-        options.disturbance = disturbance;
-        options.log_path = log_path;
-        options.axis = axis;
+        const RigRunOptions options = rig_options(duration, controller, tip_sensor,
+                                                  actuator_sensor, amplifier, disturbance,
+                                                  log_path, axis);
         py::gil_scoped_release release;
         return run_simulated_rig(plant, target, options);
       },
@@ -187,14 +197,9 @@ void bind_rig(py::module_& module) {
          const AmplifierModel& amplifier, const Disturbance& disturbance,
          const std::string& log_path, int elements) {
         FiberRigPlant plant(rod, piezo, elements, controller.sample_period);
-        RigRunOptions options;
-        options.duration = duration;
-        options.controller = controller;
-        options.tip_sensor = tip_sensor;
-        options.actuator_sensor = actuator_sensor;
-        options.amplifier = amplifier;
-        options.disturbance = disturbance;
-        options.log_path = log_path;
+        const RigRunOptions options = rig_options(duration, controller, tip_sensor,
+                                                  actuator_sensor, amplifier, disturbance,
+                                                  log_path, 0);
         py::gil_scoped_release release;
         return run_simulated_rig(plant, target, options);
       },

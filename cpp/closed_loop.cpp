@@ -292,6 +292,19 @@ Eigen::MatrixXd ClosedLoop::linearization(const Eigen::Vector2d& target) const {
   return Eigen::MatrixXd(jacobian_matrix);
 }
 
+Eigen::VectorXd ClosedLoop::scaled_atol(double rtol, double stroke, double stiffness) const {
+  require_positive("rtol", rtol, "");
+  require_positive("stroke", stroke, "m");
+  require_positive("stiffness", stiffness, "N/m");
+  const PiezoParams& piezo = options_.piezo;
+  const int n_rod = rod_.state_size();
+  Eigen::VectorXd atol(state_size());
+  atol.head(n_rod) = energy_scaled_atol(rod_, rtol, 0.5 * stiffness * stroke * stroke);
+  atol.segment<2>(n_rod).setConstant(rtol * stroke);
+  atol.segment<2>(n_rod + 2).setConstant(rtol * stroke * std::sqrt(piezo.stiffness * piezo.mass));
+  return atol;
+}
+
 Eigen::VectorXd ClosedLoop::energy_scaling() const {
   // sqrt of the Hessian of H_d per state: in these coordinates a port-Hamiltonian matrix
   // (J - R) Q becomes Q^1/2 (J - R) Q^1/2, skew plus negative semi-definite, whose eigenvalues
@@ -402,14 +415,7 @@ ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& 
     for (Eigen::Index k = 0; k < target.points().rows(); ++k) {
       radius = std::max(radius, target.points().row(k).norm());
     }
-    const PiezoParams& piezo = loop.options().piezo;
-    const double energy = 0.5 * loop.options().gains.Kt.maxCoeff() * radius * radius;
-    const int n_rod = loop.rod_state_size();
-    options.atol.resize(loop.state_size());
-    options.atol.head(n_rod) = energy_scaled_atol(loop.rod_model(), options.rtol, energy);
-    options.atol.segment<2>(n_rod).setConstant(options.rtol * radius);
-    options.atol.segment<2>(n_rod + 2)
-        .setConstant(options.rtol * radius * std::sqrt(piezo.stiffness * piezo.mass));
+    options.atol = loop.scaled_atol(options.rtol, radius, loop.options().gains.Kt.maxCoeff());
   }
   Integrator solver(system, options);
   const auto started = std::chrono::steady_clock::now();

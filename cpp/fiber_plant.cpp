@@ -47,16 +47,8 @@ FiberRigPlant::FiberRigPlant(const RodParams& rod, const PiezoParams& piezo, int
   options.method = IntegratorMethod::kImplicitMidpoint;
   options.midpoint_step = max_step;
   options.rtol = 1e-6;
-  // Newton's weights: the rod's components scaled to the energy of a 10 µm deflection of the
-  // tube (energy_scaled_atol), the tube's to 10 µm and its momentum at its natural frequency.
-  const double stroke = 10e-6;
-  const double energy = 0.5 * piezo.stiffness * stroke * stroke;
-  const int n_rod = model_.rod_state_size();
-  options.atol.resize(model_.state_size());
-  options.atol.head(n_rod) = energy_scaled_atol(model_.rod_model(), options.rtol, energy);
-  options.atol.segment<2>(n_rod).setConstant(options.rtol * stroke);
-  options.atol.segment<2>(n_rod + 2)
-      .setConstant(options.rtol * stroke * std::sqrt(piezo.stiffness * piezo.mass));
+  // Newton's weights scaled to a 10 µm deflection of the tube.
+  options.atol = model_.scaled_atol(options.rtol, 10e-6, piezo.stiffness);
   integrator_ = std::make_unique<Integrator>(*system_, options);
   state_ = model_.equilibrium(Eigen::Vector2d::Zero());
 }

@@ -120,6 +120,10 @@ class ClosedLoop {
   Eigen::VectorXd equilibrium(const Eigen::Vector2d& target) const;
   /// dF/dX at the equilibrium, dense.
   Eigen::MatrixXd linearization(const Eigen::Vector2d& target) const;
+  /// Absolute tolerances per state for a motion of size `stroke` (m) against a spring
+  /// `stiffness` (N/m): the rod's by energy_scaled_atol at the energy stiffness stroke^2 / 2,
+  /// the tube's position by rtol stroke and its momentum by rtol stroke sqrt(K M).
+  Eigen::VectorXd scaled_atol(double rtol, double stroke, double stiffness) const;
   /// sqrt of the diagonal of H_d's Hessian: the similarity scaling used for eigenvalues.
   Eigen::VectorXd energy_scaling() const;
   /// Eigenvalues of the linearisation, computed on the energy-scaled matrix.

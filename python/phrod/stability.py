@@ -37,15 +37,14 @@ def make_loop(kt: float, bt: float, *, elements: int = 20, feedback: str = "tip"
 
 def _output_and_input_maps(loop: _core.ClosedLoop):
     """C = d tip_xy / d X and B = d Xdot / d p* at the equilibrium, by central differences
-    (both maps are smooth; steps 1e-9 of the scales)."""
+    (both maps are smooth; steps 1e-10 in the states, 1e-9 m in the target)."""
     target = np.zeros(2)
     state = np.asarray(loop.equilibrium(target))
     size = loop.state_size
     scaling = np.asarray(loop.energy_scaling())
     C = np.zeros((2, size))
+    step = 1e-10  # strains, momenta and tube states alike: the tip is linear at this scale
     for column in range(size):
-        step = 1e-9 / scaling[column] * scaling.max() ** 0 if scaling[column] > 0 else 1e-9
-        step = 1e-9 * max(1.0, 1.0 / scaling[column]) if False else 1e-10
         plus, minus = state.copy(), state.copy()
         plus[column] += step
         minus[column] -= step
