@@ -65,6 +65,8 @@ class ScanRun:
     trajectory_points: Optional[np.ndarray] = None
     trajectory_end: float = 0.0
     stats: dict = field(default_factory=dict)
+    reference: Optional[np.ndarray] = None  # what the loop was given (the shaped r, or p*)
+    trajectory_start: float = 0.0
 
     @property
     def realtime_factor(self) -> float:
@@ -78,22 +80,27 @@ class ScanRun:
 
 def _run(kind: str, trajectory: _core.Trajectory, duration: float, *, gains, feedback: str,
          elements: int, integrator: str, rtol: float, output_dt: float,
-         trajectory_end: float, points=None) -> ScanRun:
+         trajectory_end: float, points=None, desired: Optional[_core.Trajectory] = None,
+         trajectory_start: float = 0.0) -> ScanRun:
     kt, bt = gains
     loop = make_loop(kt, bt, elements=elements, feedback=feedback)
     result = _core.simulate_closed_loop(loop, trajectory, duration, output_dt=output_dt,
                                         integrator=integrator, rtol=rtol)
+    # With reference shaping the loop follows r(t); the tip is judged against the desired path.
+    target = np.asarray(result.target) if desired is None else \
+        np.asarray(desired.positions(np.asarray(result.time)))
     return ScanRun(
         kind=kind, gains=(float(kt), float(bt)), feedback=feedback, elements=elements,
         time=np.asarray(result.time), tip=np.asarray(result.tip),
-        target=np.asarray(result.target),
+        target=target, reference=np.asarray(result.target),
         actuator_position=np.asarray(result.actuator_position),
         actuator_velocity=np.asarray(result.actuator_velocity),
         voltage=np.asarray(result.voltage), energy=np.asarray(result.energy),
         desired_energy=np.asarray(result.desired_energy),
         dissipated=np.asarray(result.dissipated), supplied=np.asarray(result.supplied),
         wall_time_s=float(result.wall_time_s), steps=int(result.steps),
-        trajectory_points=points, trajectory_end=trajectory_end, stats=dict(result.stats))
+        trajectory_points=points, trajectory_end=trajectory_end, stats=dict(result.stats),
+        trajectory_start=trajectory_start)
 
 
 def run_setpoint(target: Sequence[float], duration: float = 3.0, *, gains=DEFAULT_GAINS,
@@ -110,9 +117,14 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
                turns: float = 3.0, duration: float = 30.0, settle: float = 2.0,
                timing: str = "angular", interpolation: str = "cubic", gains=DEFAULT_GAINS,
                feedback: str = "tip", elements: int = 20, integrator: str = "cvode",
-               rtol: float = 1e-6, output_dt: float = 1e-3) -> ScanRun:
+               rtol: float = 1e-6, output_dt: float = 1e-3, feedforward: bool = False,
+               lead_in: float = 0.5) -> ScanRun:
     """The Archimedean spiral of thesis §6.2 (default [0, 10] µm, 100 points, 3 turns) over
-    ``duration`` s, then ``settle`` s holding the final point."""
+    ``duration`` s, then ``settle`` s holding the final point.
+
+    With ``feedforward`` the loop is given the reference shaped by inverting its linearised
+    tip transfer (phrod.feedforward; the spiral then starts after ``lead_in`` s at rest, during
+    which the shaped reference may already move), and the tip is judged against the spiral."""
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation = {interpolation!r} is invalid: use one of "
                          f"{sorted(INTERPOLATIONS)}")
@@ -124,10 +136,28 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
                                   points=points, turns=turns, duration=duration,
                                   timing=TIMINGS[timing],
                                   interpolation=INTERPOLATIONS[interpolation])
-    trajectory = _core.Trajectory.spiral(options)
-    return _run("spiral", trajectory, duration + settle, gains=gains, feedback=feedback,
-                elements=elements, integrator=integrator, rtol=rtol, output_dt=output_dt,
-                trajectory_end=duration, points=np.asarray(trajectory.points))
+    if not feedforward:
+        trajectory = _core.Trajectory.spiral(options)
+        return _run("spiral", trajectory, duration + settle, gains=gains, feedback=feedback,
+                    elements=elements, integrator=integrator, rtol=rtol, output_dt=output_dt,
+                    trajectory_end=duration, points=np.asarray(trajectory.points))
+    from .feedforward import shaped_reference
+
+    if not lead_in >= 0:
+        raise ValueError(f"lead_in = {lead_in} s is invalid: must be >= 0")
+    options.start_time = lead_in
+    desired = _core.Trajectory.spiral(options)
+    total = lead_in + duration + settle
+    times = np.arange(0.0, total + 0.5 * output_dt, output_dt)
+    # The linearisation for the inversion uses a coarser rod (10 elements): the bending modes
+    # it must respect are converged there (docs/validation.md) and it is 8x cheaper.
+    linear = make_loop(gains[0], gains[1], elements=min(elements, 10), feedback=feedback)
+    reference = shaped_reference(linear, times, np.asarray(desired.positions(times)))
+    shaped = _core.Trajectory.from_samples(times, reference, _core.Interpolation.CUBIC)
+    return _run("spiral", shaped, total, gains=gains, feedback=feedback, elements=elements,
+                integrator=integrator, rtol=rtol, output_dt=output_dt,
+                trajectory_end=lead_in + duration, points=np.asarray(desired.points),
+                desired=desired, trajectory_start=lead_in)
 
 
 def setpoint_metrics(run: ScanRun, band: float = 0.02) -> dict:
@@ -151,7 +181,7 @@ def setpoint_metrics(run: ScanRun, band: float = 0.02) -> dict:
 def tracking_metrics(run: ScanRun) -> dict:
     """RMS and maximum error over the trajectory (t <= its end), in µm and as a fraction of
     the scan radius, and after the settling time."""
-    during = run.time <= run.trajectory_end + 1e-12
+    during = (run.time >= run.trajectory_start - 1e-12) & (run.time <= run.trajectory_end + 1e-12)
     radius = float(np.max(np.linalg.norm(run.trajectory_points, axis=1))) \
         if run.trajectory_points is not None else float(np.max(np.linalg.norm(run.target, axis=1)))
     error = run.error

@@ -89,3 +89,37 @@ def test_scan_commands_write_json_csv_and_figures(tmp_path, capsys):
 def test_scan_with_unstable_gains_fails_with_a_message(capsys):
     assert main(["scan", "setpoint", "--thesis-gains", "--elements", "8", "--duration", "2"]) == 2
     assert "diverged" in capsys.readouterr().err
+
+
+def test_reference_shaping_makes_a_fast_spiral_track():
+    # A 3 s spiral with the thesis's law at the default gains: far too fast for the loop alone
+    # (bandwidth ~10 rad/s); with the reference shaped by inverting its linearised tip transfer
+    # the tip follows the spiral itself.
+    plain = scan.tracking_metrics(scan.run_spiral(duration=3.0, settle=0.3, elements=10))
+    shaped = scan.tracking_metrics(scan.run_spiral(duration=3.0, settle=0.3, elements=10,
+                                                   feedforward=True))
+    assert plain["max_error_fraction"] > 0.3
+    assert shaped["max_error_fraction"] < 0.02
+    assert shaped["rms_error_fraction"] < plain["rms_error_fraction"] / 50
+
+
+def test_tip_transfer_is_one_at_zero_frequency_and_matches_a_simulated_sine():
+    from phrod import feedforward
+
+    loop = stability.make_loop(*scan.DEFAULT_GAINS, elements=8)
+    transfer = feedforward.tip_transfer(loop, np.array([0.0, 1.0]))
+    assert transfer[0] == pytest.approx(1.0, abs=1e-6)
+    # Independent check: the nonlinear loop driven by a small 1 Hz sine, steady state.
+    times = np.linspace(0.0, 12.0, 12001)
+    sine = np.column_stack([1e-7 * np.sin(2 * np.pi * times), np.zeros_like(times)])
+    from phrod import _core
+
+    run = _core.simulate_closed_loop(loop, _core.Trajectory.from_samples(
+        times, sine, _core.Interpolation.CUBIC), 12.0, output_dt=1e-3, rtol=1e-8)
+    t = np.asarray(run.time)
+    tip = np.asarray(run.tip)[:, 0]
+    window = t > 6.0
+    basis = np.column_stack([np.sin(2 * np.pi * t[window]), np.cos(2 * np.pi * t[window])])
+    sin_part, cos_part = np.linalg.lstsq(basis, tip[window], rcond=None)[0] / 1e-7
+    measured = complex(sin_part, cos_part)  # response = Re(T) sin + Im(T) cos
+    assert abs(measured - transfer[1]) < 2e-3 * abs(transfer[1])

@@ -33,6 +33,9 @@ def register(subparsers) -> None:
                         help="constant angular or linear velocity")
     spiral.add_argument("--interpolation", choices=sorted(scan.INTERPOLATIONS), default="cubic",
                         help="between points: hold (setpoint sequence), linear or cubic")
+    spiral.add_argument("--feedforward", action="store_true",
+                        help="shape the reference by inverting the loop's linearised tip "
+                        "transfer below its bending modes (eq. 61 unchanged)")
     _common(spiral)
     spiral.set_defaults(handler=run_spiral)
 
@@ -88,5 +91,6 @@ def run_spiral(args: argparse.Namespace) -> int:
                           turns=args.turns, duration=args.duration, settle=args.settle,
                           timing=args.timing, interpolation=args.interpolation,
                           gains=tuple(args.gains), feedback=args.feedback,
-                          elements=args.elements, integrator=args.integrator, rtol=args.rtol)
+                          elements=args.elements, integrator=args.integrator, rtol=args.rtol,
+                          feedforward=args.feedforward)
     return _finish(args, run, scan.tracking_metrics(run))

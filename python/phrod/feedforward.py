@@ -1,0 +1,70 @@
+"""Reference shaping by model inversion: the reference r(t) that makes the linearised closed
+loop's tip follow a desired path d(t).
+
+With T(i w) the closed loop's transfer from the reference p* to the tip (per axis, computed from
+the energy-scaled linearisation of the C++ closed loop, any feedback), the shaped reference is
+R(w) = D(w) / T(i w) on the FFT grid of d. The path is made periodic without a jump by
+mirroring it (d on [0, T] followed by d(2T - t)); a path that starts and ends at rest then has
+no kink at the seams. Frequencies above ``cutoff_hz`` (default: half the first closed-loop
+bending frequency) are not inverted but passed through a raised-cosine roll-off, so the shaping
+never excites the lightly damped modes. The nonlinear closed loop then runs with r(t) as its
+(cubic-interpolated) target: this is a feedforward on the reference only; eq. (61) is unchanged.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from . import _core
+from .stability import _output_and_input_maps
+
+__all__ = ["shaped_reference", "tip_transfer"]
+
+
+def tip_transfer(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
+    """T(i w): tip x per unit reference x of the linearised loop, shape (F,), complex."""
+    scaling = np.asarray(loop.energy_scaling())
+    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
+    C, B = _output_and_input_maps(loop)
+    c = C[0] / scaling
+    b = scaling * B[:, 0]
+    values, vectors = np.linalg.eig(A)
+    left = c @ vectors
+    right = np.linalg.solve(vectors, b)
+    s = 2j * np.pi * np.asarray(frequencies_hz, dtype=float)
+    # Modal sum: T(s) = sum_k (c v_k)(w_k b) / (s - lambda_k).
+    return np.sum((left * right)[None, :] / (s[:, None] - values[None, :]), axis=1)
+
+
+def shaped_reference(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray,
+                     cutoff_hz: Optional[float] = None) -> np.ndarray:
+    """r(t) at ``times`` (uniform, s) for the desired ``path`` (m, shape (T, 2))."""
+    times = np.asarray(times, dtype=float)
+    path = np.asarray(path, dtype=float)
+    if times.ndim != 1 or path.shape != (times.size, 2) or times.size < 4:
+        raise ValueError("times must be (T,) with T >= 4 and path (T, 2)")
+    step = np.diff(times)
+    if not np.allclose(step, step[0], rtol=1e-9, atol=0.0) or step[0] <= 0:
+        raise ValueError("times must be uniformly spaced and increasing")
+    if cutoff_hz is None:
+        report = loop.stability()
+        eigenvalues = np.asarray(report.eigenvalues)
+        bending = np.abs(eigenvalues.imag[(np.abs(eigenvalues.imag) > 2 * np.pi) &
+                                          (np.abs(eigenvalues.real) < np.abs(eigenvalues.imag))])
+        cutoff_hz = 0.5 * (bending.min() / (2 * np.pi) if bending.size else 10.0)
+    if not cutoff_hz > 0:
+        raise ValueError(f"cutoff_hz = {cutoff_hz} is invalid: must be > 0")
+    mirrored = np.concatenate([path, path[-2:0:-1]], axis=0)  # periodic, no jump at the seams
+    count = mirrored.shape[0]
+    frequencies = np.fft.rfftfreq(count, d=step[0])
+    transfer = tip_transfer(loop, frequencies)
+    weight = np.ones_like(frequencies)
+    band = (frequencies > cutoff_hz) & (frequencies < 2 * cutoff_hz)
+    weight[band] = 0.5 * (1 + np.cos(np.pi * (frequencies[band] - cutoff_hz) / cutoff_hz))
+    weight[frequencies >= 2 * cutoff_hz] = 0.0
+    # Invert below the cut-off, pass through (shaping factor 1) above, blending in between.
+    factor = weight / transfer + (1.0 - weight)
+    shaped = np.fft.irfft(np.fft.rfft(mirrored, axis=0) * factor[:, None], n=count, axis=0)
+    return shaped[: times.size]
