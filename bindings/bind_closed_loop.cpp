@@ -17,17 +17,19 @@ void bind_closed_loop(py::module_& module) {
 
   py::class_<ClosedLoopOptions>(module, "ClosedLoopOptions")
       .def(py::init([](int elements, const PiezoParams& piezo, const ControllerParams& gains,
-                       Feedback feedback) {
-             ClosedLoopOptions options{elements, piezo, gains, feedback};
+                       Feedback feedback, std::optional<PiezoParams> controller_piezo) {
+             ClosedLoopOptions options{elements, piezo, gains, feedback, controller_piezo};
              options.validate();
              return options;
            }),
            py::kw_only(), py::arg("elements") = 20, py::arg("piezo") = PiezoParams{},
-           py::arg("gains") = ControllerParams{}, py::arg("feedback") = Feedback::kTip)
+           py::arg("gains") = ControllerParams{}, py::arg("feedback") = Feedback::kTip,
+           py::arg("controller_piezo") = py::none())
       .def_readwrite("elements", &ClosedLoopOptions::elements)
       .def_readwrite("piezo", &ClosedLoopOptions::piezo)
       .def_readwrite("gains", &ClosedLoopOptions::gains)
-      .def_readwrite("feedback", &ClosedLoopOptions::feedback);
+      .def_readwrite("feedback", &ClosedLoopOptions::feedback)
+      .def_readwrite("controller_piezo", &ClosedLoopOptions::controller_piezo);
 
   py::class_<StabilityReport>(module, "StabilityReport")
       .def_readonly("eigenvalues", &StabilityReport::eigenvalues, "1/s, by decreasing real part")

@@ -28,6 +28,7 @@ void ClosedLoopOptions::validate() const {
   require_count("ClosedLoopOptions.elements", elements, 1, 10000);
   piezo.validate();
   gains.validate();
+  if (controller_piezo) controller_piezo->validate();
 }
 
 ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
@@ -35,7 +36,7 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
       options_(options),
       rod_((options.validate(), rod), rod_options(options)),
       tube_(options.piezo),
-      controller_(options.piezo, options.gains) {
+      controller_(options.believed_piezo(), options.gains) {
   const int n_rod = rod_.state_size();
   const int size = n_rod + 4;
   rod_jacobian_ = rod_.jacobian_pattern();
@@ -224,8 +225,9 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
   // with the base in both feedbacks), d beta / d m_pzt = (b - bt) / M.
   for (int axis = 0; axis < 2; ++axis) {
     const int row = n_rod + 2 + axis;
-    jacobian.coeffRef(row, n_rod + axis) += options_.piezo.stiffness - gains.Kt[axis];
-    jacobian.coeffRef(row, n_rod + 2 + axis) += (options_.piezo.damping - gains.bt[axis]) / mass;
+    const PiezoParams& believed = options_.believed_piezo();
+    jacobian.coeffRef(row, n_rod + axis) += believed.stiffness - gains.Kt[axis];
+    jacobian.coeffRef(row, n_rod + 2 + axis) += (believed.damping - gains.bt[axis]) / mass;
   }
   // -Kt d p_tip / d x_rod through the strains (non-collocated feedback only).
   if (options_.feedback == Feedback::kTip) {

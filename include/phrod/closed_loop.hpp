@@ -25,6 +25,7 @@
 
 #include <Eigen/Dense>
 #include <Eigen/Sparse>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -45,11 +46,15 @@ enum class Feedback {
 
 struct ClosedLoopOptions {
   int elements = 20;  ///< n of the port-Hamiltonian rod.
-  PiezoParams piezo;
+  PiezoParams piezo;  ///< The tube as it is (the plant).
   ControllerParams gains;
   Feedback feedback = Feedback::kTip;
+  /// The tube as the controller believes it to be (its K and b cancel in eq. 61, its force
+  /// factor makes the voltage); unset: the plant's. For robustness studies.
+  std::optional<PiezoParams> controller_piezo;
 
   void validate() const;
+  const PiezoParams& believed_piezo() const { return controller_piezo ? *controller_piezo : piezo; }
 };
 
 /// Eigenvalues of the closed loop linearised about its equilibrium at a target.

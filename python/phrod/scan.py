@@ -81,9 +81,12 @@ class ScanRun:
 def _run(kind: str, trajectory: _core.Trajectory, duration: float, *, gains, feedback: str,
          elements: int, integrator: str, rtol: float, output_dt: float,
          trajectory_end: float, points=None, desired: Optional[_core.Trajectory] = None,
-         trajectory_start: float = 0.0) -> ScanRun:
+         trajectory_start: float = 0.0, plant_rod: Optional[_core.RodParams] = None,
+         plant_piezo: Optional[_core.PiezoParams] = None) -> ScanRun:
     kt, bt = gains
-    loop = make_loop(kt, bt, elements=elements, feedback=feedback)
+    # The controller always believes in the nominal tube (Table 7); the plant may differ.
+    loop = make_loop(kt, bt, elements=elements, feedback=feedback, rod=plant_rod,
+                     piezo=plant_piezo, controller_piezo=_core.PiezoParams.pt230_94())
     result = _core.simulate_closed_loop(loop, trajectory, duration, output_dt=output_dt,
                                         integrator=integrator, rtol=rtol)
     # With reference shaping the loop follows r(t); the tip is judged against the desired path.
@@ -118,13 +121,16 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
                timing: str = "angular", interpolation: str = "cubic", gains=DEFAULT_GAINS,
                feedback: str = "tip", elements: int = 20, integrator: str = "cvode",
                rtol: float = 1e-6, output_dt: float = 1e-3, feedforward: bool = False,
-               lead_in: float = 0.5) -> ScanRun:
+               lead_in: float = 0.5, plant_rod: Optional[_core.RodParams] = None,
+               plant_piezo: Optional[_core.PiezoParams] = None) -> ScanRun:
     """The Archimedean spiral of thesis §6.2 (default [0, 10] µm, 100 points, 3 turns) over
     ``duration`` s, then ``settle`` s holding the final point.
 
     With ``feedforward`` the loop is given the reference shaped by inverting its linearised
     tip transfer (phrod.feedforward; the spiral then starts after ``lead_in`` s at rest, during
-    which the shaped reference may already move), and the tip is judged against the spiral."""
+    which the shaped reference may already move), and the tip is judged against the spiral.
+    ``plant_rod``/``plant_piezo`` replace the plant while the controller and the feedforward keep
+    the nominal model (robustness)."""
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation = {interpolation!r} is invalid: use one of "
                          f"{sorted(INTERPOLATIONS)}")
@@ -140,7 +146,8 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
         trajectory = _core.Trajectory.spiral(options)
         return _run("spiral", trajectory, duration + settle, gains=gains, feedback=feedback,
                     elements=elements, integrator=integrator, rtol=rtol, output_dt=output_dt,
-                    trajectory_end=duration, points=np.asarray(trajectory.points))
+                    trajectory_end=duration, points=np.asarray(trajectory.points),
+                    plant_rod=plant_rod, plant_piezo=plant_piezo)
     from .feedforward import shaped_reference
 
     if not lead_in >= 0:
@@ -157,7 +164,8 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
     return _run("spiral", shaped, total, gains=gains, feedback=feedback, elements=elements,
                 integrator=integrator, rtol=rtol, output_dt=output_dt,
                 trajectory_end=lead_in + duration, points=np.asarray(desired.points),
-                desired=desired, trajectory_start=lead_in)
+                desired=desired, trajectory_start=lead_in, plant_rod=plant_rod,
+                plant_piezo=plant_piezo)
 
 
 def setpoint_metrics(run: ScanRun, band: float = 0.02) -> dict:

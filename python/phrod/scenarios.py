@@ -9,7 +9,7 @@ from typing import Any, Dict
 
 from . import _core, identification
 
-__all__ = ["SCENARIOS", "identify_piezo", "stability_point"]
+__all__ = ["SCENARIOS", "identify_piezo", "robustness", "stability_point"]
 
 
 def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
@@ -48,8 +48,45 @@ def stability_point(case: Dict[str, Any]) -> Dict[str, float]:
             "stable": int(report.stable), "settling_time_s": settling}
 
 
+def robustness(case: Dict[str, Any]) -> Dict[str, float]:
+    """The spiral scan on a plant that differs from the controller's model: the fibre's E, its
+    damping (Bse, Bbt together) and its length, and the tube's K and b scaled by the factors
+    ``e_factor``, ``damping_factor``, ``length_factor``, ``k_factor``, ``b_factor`` (1 =
+    nominal). The controller, and the feedforward when ``feedforward`` is 1, keep the nominal
+    model. Returns the tracking metrics and whether the perturbed loop is stable."""
+    import numpy as np
+
+    from . import scan, stability
+
+    rod = _core.RodParams.fiber()
+    rod.youngs_modulus = rod.youngs_modulus * float(case.get("e_factor", 1.0))
+    rod.length = rod.length * float(case.get("length_factor", 1.0))
+    damping = float(case.get("damping_factor", 1.0))
+    rod.Bse = np.asarray(rod.Bse) * damping
+    rod.Bbt = np.asarray(rod.Bbt) * damping
+    piezo = _core.PiezoParams(stiffness=27.5713 * float(case.get("k_factor", 1.0)),
+                              damping=0.2821 * float(case.get("b_factor", 1.0)))
+    gains = (float(case.get("kt", scan.DEFAULT_GAINS[0])), float(case.get("bt", scan.DEFAULT_GAINS[1])))
+    feedback = str(case.get("feedback", "tip"))
+    elements = int(case.get("elements", 10))
+    report = stability.make_loop(*gains, elements=elements, feedback=feedback, rod=rod,
+                                 piezo=piezo,
+                                 controller_piezo=_core.PiezoParams.pt230_94()).stability()
+    result = {"stable": int(report.stable), "max_real_part": report.max_real_part}
+    if not report.stable:
+        return {**result, "max_error_fraction": float("inf"), "rms_error_fraction": float("inf")}
+    run = scan.run_spiral(duration=float(case.get("duration", 3.0)), settle=0.3, gains=gains,
+                          feedback=feedback, elements=elements,
+                          feedforward=bool(int(case.get("feedforward", 1))), plant_rod=rod,
+                          plant_piezo=piezo)
+    metrics = scan.tracking_metrics(run)
+    return {**result, "max_error_fraction": metrics["max_error_fraction"],
+            "rms_error_fraction": metrics["rms_error_fraction"]}
+
+
 #: Scenario name (as on the command line) to function.
 SCENARIOS = {
     "identify-piezo": identify_piezo,
     "stability": stability_point,
+    "robustness": robustness,
 }

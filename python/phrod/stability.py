@@ -24,14 +24,17 @@ FEEDBACKS = {"tip": _core.Feedback.TIP, "actuator": _core.Feedback.ACTUATOR}
 
 def make_loop(kt: float, bt: float, *, elements: int = 20, feedback: str = "tip",
               rod: Optional[_core.RodParams] = None,
-              piezo: Optional[_core.PiezoParams] = None) -> _core.ClosedLoop:
+              piezo: Optional[_core.PiezoParams] = None,
+              controller_piezo: Optional[_core.PiezoParams] = None) -> _core.ClosedLoop:
     """The fibre (default) with the tube and eq. (61), gains Kt (N/m) and bt (N s/m) on both
-    axes, feedback ``"tip"`` (thesis) or ``"actuator"`` (collocated)."""
+    axes, feedback ``"tip"`` (thesis) or ``"actuator"`` (collocated). ``controller_piezo``: the
+    tube the controller believes in (default: the plant's)."""
     if feedback not in FEEDBACKS:
         raise ValueError(f"feedback = {feedback!r} is invalid: use 'tip' or 'actuator'")
     gains = _core.ControllerParams(Kt=[kt, kt], bt=[bt, bt])
     options = _core.ClosedLoopOptions(elements=elements, piezo=piezo or _core.PiezoParams(),
-                                      gains=gains, feedback=FEEDBACKS[feedback])
+                                      gains=gains, feedback=FEEDBACKS[feedback],
+                                      controller_piezo=controller_piezo)
     return _core.ClosedLoop(rod or _core.RodParams.fiber(), options)
 
 

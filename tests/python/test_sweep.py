@@ -99,3 +99,17 @@ def test_sweep_stability_command_gives_the_gain_map_table(tmp_path, capsys):
     assert all(by_gain[(0.5, bt)]["stable"] == 1 for bt in (0.1, 1.0))
     assert by_gain[(50.0, 0.1)]["stable"] == 0
     assert figure.stat().st_size > 10_000
+
+
+def test_robustness_scenario_nominal_plant_matches_the_plain_scan_and_a_soft_tube_is_flagged():
+    nominal = scenarios.robustness({"elements": 6, "duration": 2.0, "feedforward": 1})
+    from phrod import scan
+
+    direct = scan.tracking_metrics(scan.run_spiral(duration=2.0, settle=0.3, elements=6,
+                                                   feedforward=True))
+    assert nominal["stable"] == 1
+    assert nominal["max_error_fraction"] == pytest.approx(direct["max_error_fraction"], rel=1e-9)
+    # Eq. (61) cancels the tube's K as the controller believes it: a tube 20 % softer leaves a
+    # negative spring of 5.5 N/m against Kt = 1 N/m, and the loop is unstable.
+    soft = scenarios.robustness({"elements": 6, "k_factor": 0.8})
+    assert soft["stable"] == 0 and soft["max_real_part"] > 0

@@ -34,6 +34,22 @@ def register(subparsers) -> None:
     stability.add_argument("--plot", metavar="FILE", help="gain-map figure from the table")
     _common(stability)
     stability.set_defaults(handler=run_stability)
+    robust = kinds.add_parser("robustness", help="Monte-Carlo of the spiral scan on perturbed "
+                              "plants", description="The spiral scan when the fibre's E, damping "
+                              "and length and the tube's K and b each differ from the model by "
+                              "up to +-spread (Latin hypercube), the controller and the "
+                              "feedforward keeping the nominal model.")
+    robust.add_argument("--controller", choices=["ida-pbc", "collocated"], default="ida-pbc",
+                        help="eq. (61) with tip (ida-pbc) or tube (collocated) feedback")
+    robust.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None)
+    robust.add_argument("--no-feedforward", action="store_true")
+    robust.add_argument("--samples", type=int, default=50)
+    robust.add_argument("--spread", type=float, default=0.2)
+    robust.add_argument("--duration", type=float, default=3.0, help="spiral duration, s")
+    robust.add_argument("--elements", type=int, default=10)
+    robust.add_argument("--seed", type=int, default=0)
+    _common(robust)
+    robust.set_defaults(handler=run_robustness)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -93,4 +109,34 @@ def run_stability(args: argparse.Namespace) -> int:
                                           args.feedback, args.elements)
         stability_module.plot_gain_map(result, args.plot)
         print(f"  gain map -> {args.plot}")
+    return 0 if len(ok) == len(rows) else 1
+
+
+def run_robustness(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    if args.samples < 1:
+        raise ValueError(f"--samples = {args.samples} is invalid: must be >= 1")
+    if not 0 < args.spread < 1:
+        raise ValueError(f"--spread = {args.spread} is invalid: must lie in (0, 1)")
+    bounds = {name: (1 - args.spread, 1 + args.spread)
+              for name in ("e_factor", "damping_factor", "length_factor", "k_factor", "b_factor")}
+    cases = sweep.latin_hypercube_plan(bounds, args.samples, seed=args.seed)
+    feedback = "tip" if args.controller == "ida-pbc" else "actuator"
+    gains = args.gains or ([1.0, 0.1] if feedback == "tip" else [50.0, 1.0])
+    for case in cases:
+        case.update(feedback=feedback, kt=gains[0], bt=gains[1], elements=args.elements,
+                    duration=args.duration, feedforward=0 if args.no_feedforward else 1)
+    rows = sweep.run_sweep(scenarios.robustness, cases, args.out, workers=args.workers,
+                           scheduler=args.scheduler, progress=not args.no_progress)
+    ok = [row for row in rows if row["status"] == "ok"]
+    stable = [row for row in ok if int(row["stable"]) == 1]
+    print(f"phrod sweep robustness: {args.controller}, Kt = {gains[0]:g}, bt = {gains[1]:g}, "
+          f"spread {args.spread:g}: {len(stable)} of {len(rows)} plants stable -> {args.out}")
+    if stable:
+        worst = np.array([float(row["max_error_fraction"]) for row in stable])
+        rms = np.array([float(row["rms_error_fraction"]) for row in stable])
+        print(f"  max error / radius: median {np.median(worst):.3%}, 95th percentile "
+              f"{np.percentile(worst, 95):.3%}, worst {worst.max():.3%}")
+        print(f"  RMS error / radius: median {np.median(rms):.3%}, worst {rms.max():.3%}")
     return 0 if len(ok) == len(rows) else 1
