@@ -6,10 +6,15 @@ singular values, rank and condition number, the parameters' standard errors and 
 and a per-parameter verdict ``identifiable`` (its relative standard error below
 ``IDENTIFIABLE_RELATIVE_ERROR``). A parameter the data cannot determine is flagged, not returned
 as a confident number. Simulations come from the C++ core; this module only fits.
+
+Two experiments: the piezo tube's voltage step (``fit_piezo``, Table 7) and the optical fibre's
+free decay after a release (``fit_fiber``: damping entries of the port-Hamiltonian rod, Table
+6); ``synthesize_piezo_step`` and ``synthesize_fiber_release`` make synthetic records of both.
 """
 
 from __future__ import annotations
 
+import copy
 import time as _time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence
@@ -18,15 +23,23 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from . import _core
-from .records import Record, nrmse
+from .phs_rod import simulate_release
+from .records import Record, nrmse, trim_record
 
 __all__ = [
+    "FIBER_PARAMETERS",
     "FitResult",
     "IDENTIFIABLE_RELATIVE_ERROR",
     "PIEZO_PARAMETERS",
+    "fiber_damping",
+    "fit_fiber",
     "fit_piezo",
+    "simulate_fiber_record",
     "simulate_piezo_record",
+    "synthesize_fiber_release",
     "synthesize_piezo_step",
+    "tip_force_for_deflection",
+    "tube_stroke",
 ]
 
 #: A parameter counts as identifiable when its standard error is below this fraction of it.
@@ -44,6 +57,10 @@ PARAMETER_UNITS = {
 
 PIEZO_PARAMETERS = ("stiffness", "damping", "force_factor", "mass")
 
+#: The fibre's damping entries a fit may free: diagonals of Bse (N s/m^2) and Bbt (N s), the
+#: velocity damping per unit length of the port-Hamiltonian rod (thesis Table 6).
+FIBER_PARAMETERS = ("bse_x", "bse_y", "bse_z", "bbt_x", "bbt_y", "bbt_z")
+
 
 @dataclass
 class FitResult:
@@ -60,7 +77,8 @@ class FitResult:
         condition_number: largest over smallest singular value.
         nrmse: record source to normalised RMS error (fit and validation records).
         nuisance: nuisance parameters estimated alongside (offsets, initial deflections).
-        evaluations: model evaluations by the optimiser.
+        evaluations: model evaluations by the optimiser (not counting its finite differences).
+        simulations: every simulation run (optimiser, its Jacobians, the sensitivity, scoring).
         wall_time_s: the whole fit; simulation_time_s: the part spent simulating.
         fitted: record source to the simulated signal at the optimum, m.
     """
@@ -76,6 +94,7 @@ class FitResult:
     nrmse: Dict[str, float]
     nuisance: Dict[str, float] = field(default_factory=dict)
     evaluations: int = 0
+    simulations: int = 0
     wall_time_s: float = 0.0
     simulation_time_s: float = 0.0
     fitted: Dict[str, np.ndarray] = field(default_factory=dict)
@@ -94,23 +113,27 @@ class FitResult:
                                  for j, b in enumerate(self.names)}
                              for i, a in enumerate(self.names)},
             "evaluations": self.evaluations,
+            "simulations": self.simulations,
             "wall_time_s": self.wall_time_s,
             "simulation_time_s": self.simulation_time_s,
         }
 
 
-def uncertainty(jacobian_log: np.ndarray, residuals: np.ndarray, values: np.ndarray):
+def uncertainty(jacobian_log: np.ndarray, residuals: np.ndarray, values: np.ndarray,
+                floor: float = 0.0):
     """Standard errors, correlations, singular values and rank from the sensitivity matrix.
 
     ``jacobian_log`` is d residual / d log(parameter), shape (N, P); the covariance of the log
     parameters is s^2 (J'J)^+ with s^2 = |r|^2 / (N - P), through the SVD so that a singular
-    direction gives an infinite error rather than a number.
+    direction gives an infinite error rather than a number. Singular values at or below
+    ``RANK_TOLERANCE`` times the largest, or at or below ``floor``, count as zero.
     """
     samples, count = jacobian_log.shape
     dof = max(samples - count, 1)
     variance = float(residuals @ residuals) / dof
     _, singular, right = np.linalg.svd(jacobian_log, full_matrices=False)
     threshold = singular[0] * RANK_TOLERANCE if singular.size and singular[0] > 0 else 0.0
+    threshold = max(threshold, floor)
     rank = int(np.sum(singular > threshold))
     with np.errstate(divide="ignore"):
         inverse_squares = np.where(singular > threshold, 1.0 / singular**2, np.inf)
@@ -147,8 +170,13 @@ def sensitivity(residuals: Callable, point: np.ndarray, count: int,
 
 
 def _fit(names: Sequence[str], initial: Dict[str, float], residual_of: Callable,
-         nuisance_initial: np.ndarray, nuisance_names: Sequence[str]) -> tuple:
-    """Levenberg-Marquardt-type trust-region fit in log-parameters plus linear nuisances."""
+         nuisance_initial: np.ndarray, nuisance_names: Sequence[str], *,
+         sensitivity_step: float = 1e-5, **solver_options) -> tuple:
+    """Levenberg-Marquardt-type trust-region fit in log-parameters plus linear nuisances.
+
+    ``solver_options`` override the ``least_squares`` defaults used here (tolerances 1e-12,
+    ``max_nfev`` 400, ``x_scale`` "jac", ``diff_step`` None); ``sensitivity_step`` is the
+    central-difference step in log-parameters of the sensitivity matrix at the optimum."""
     count = len(names)
     start = np.concatenate([np.log([initial[name] for name in names]), nuisance_initial])
 
@@ -156,11 +184,12 @@ def _fit(names: Sequence[str], initial: Dict[str, float], residual_of: Callable,
         values = dict(zip(names, np.exp(z[:count])))
         return residual_of(values, z[count:])
 
-    solution = least_squares(residuals, start, method="trf", x_scale="jac", jac="2-point",
-                             xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+    options = {"xtol": 1e-12, "ftol": 1e-12, "gtol": 1e-12, "max_nfev": 400, "x_scale": "jac",
+               **solver_options}
+    solution = least_squares(residuals, start, method="trf", jac="2-point", **options)
     values = np.exp(solution.x[:count])
     errors, _, correlations, singular, rank, condition = uncertainty(
-        sensitivity(residuals, solution.x, count), solution.fun, values)
+        sensitivity(residuals, solution.x, count, step=sensitivity_step), solution.fun, values)
     return solution, values, errors, correlations, singular, rank, condition
 
 
@@ -184,7 +213,7 @@ def fit_piezo(record: Record, *, free_mass: bool = False,
     initial = initial or _core.PiezoParams.pt230_94()
     names = ["stiffness", "damping", "force_factor"] + (["mass"] if free_mass else [])
     start = {name: getattr(initial, name) for name in PIEZO_PARAMETERS}
-    simulation_seconds = [0.0]
+    simulation_seconds = [0.0, 0]  # time spent simulating, simulations run by the fit
     started = _time.perf_counter()
     scale = float(np.ptp(record.displacement)) or 1.0
 
@@ -197,6 +226,7 @@ def fit_piezo(record: Record, *, free_mass: bool = False,
         tick = _time.perf_counter()
         simulated = simulate_piezo_record(params, record)
         simulation_seconds[0] += _time.perf_counter() - tick
+        simulation_seconds[1] += 1
         return (simulated + nuisance[0] - record.displacement) / scale
 
     offset_guess = np.array([float(record.displacement[0])])
@@ -225,6 +255,7 @@ def fit_piezo(record: Record, *, free_mass: bool = False,
         nrmse=scores,
         nuisance={"offset_m": offset},
         evaluations=int(solution.nfev),
+        simulations=int(simulation_seconds[1]) + 1 + len(validate),
         wall_time_s=_time.perf_counter() - started,
         simulation_time_s=simulation_seconds[0],
         fitted=fitted,
@@ -255,3 +286,350 @@ def synthesize_piezo_step(params: Optional[_core.PiezoParams] = None, *, voltage
     noise = np.random.default_rng(seed).normal(0.0, noise_std, samples)
     return Record(time=times, displacement=clean.displacement + noise, voltage=volts, axis=axis,
                   column=clean.column, source=f"synthetic piezo step {voltage:g} V")
+
+
+# --------------------------------------------------------------------------------------------
+# The optical fibre: damping from a free decay of the tip (thesis §5.4, Figs. 20-23, Table 6).
+# --------------------------------------------------------------------------------------------
+
+_AXIS_INDEX = {"x": 0, "y": 1}
+
+#: The fibre fit keeps each log-parameter within this distance of its start (a factor e^12,
+#: about 1.6e5, either way): a bound that only a parameter the data do not determine can reach.
+_LOG_RANGE = 12.0
+
+#: The fibre fit stops when an iteration lowers chi^2 = |r|^2 / s^2 (s^2 = |r|^2 / N) by less
+#: than this: ftol = this / N. A parameter moves by well under one standard error for such a
+#: change, while a sloppy direction (bse_x against bbt_y) would otherwise be walked for tens
+#: of iterations of statistically meaningless cost reductions.
+_CHI_SQUARE_STOP = 0.1
+
+
+def fiber_damping(rod: _core.RodParams) -> Dict[str, float]:
+    """The diagonal damping entries of ``rod`` under the names of ``FIBER_PARAMETERS``."""
+    bse, bbt = np.asarray(rod.Bse, dtype=float), np.asarray(rod.Bbt, dtype=float)
+    values = {f"bse_{c}": float(bse[i, i]) for i, c in enumerate("xyz")}
+    values.update({f"bbt_{c}": float(bbt[i, i]) for i, c in enumerate("xyz")})
+    return values
+
+
+def _with_damping(rod: _core.RodParams, values: Dict[str, float]) -> _core.RodParams:
+    """A copy of ``rod`` with the named diagonal damping entries replaced (ValueError if the
+    result is not a valid rod)."""
+    bse, bbt = np.array(rod.Bse, dtype=float), np.array(rod.Bbt, dtype=float)
+    for name, value in values.items():
+        matrix = bse if name.startswith("bse") else bbt
+        index = "xyz".index(name[-1])
+        matrix[index, index] = value
+    changed = copy.copy(rod)
+    changed.Bse = bse
+    changed.Bbt = bbt
+    return changed
+
+
+def tube_stroke(voltage: float, piezo: Optional[_core.PiezoParams] = None) -> float:
+    """Static stroke (m) of the PT230.94 tube at ``voltage`` (V): V / force_factor / K.
+
+    With Table 7 this is 9.6 µm at 200 V, so 60, 80 and 100 V give 2.88, 3.84 and 4.80 µm."""
+    if not np.isfinite(voltage):
+        raise ValueError(f"voltage = {voltage} V is invalid: must be finite")
+    piezo = piezo or _core.PiezoParams.pt230_94()
+    return float(voltage) / piezo.force_factor / piezo.stiffness
+
+
+def _check_axis(axis: str) -> int:
+    if axis not in _AXIS_INDEX:
+        raise ValueError(f"axis = {axis!r} is invalid: must be 'x' or 'y'")
+    return _AXIS_INDEX[axis]
+
+
+def _tip_compliance(rod: _core.RodParams, axis: str, elements: int,
+                    gravity: Sequence[float]) -> float:
+    """d(tip displacement along axis)/d(tip force along axis), m/N, of the discretised rod's
+    initial (static) state, by a difference of two static states 1e-7 N apart."""
+    index = _check_axis(axis)
+    probe = 1e-7
+    positions = []
+    for force in (0.0, probe):
+        tip = np.zeros(3)
+        tip[index] = force
+        result = simulate_release(rod, tip, 1e-4, gravity=gravity, elements=elements,
+                                  integrator="midpoint", output_dt=1e-4)
+        positions.append(float(result.tip_position[0, index]))
+    return (positions[1] - positions[0]) / probe
+
+
+def tip_force_for_deflection(deflection: float, *, rod: Optional[_core.RodParams] = None,
+                             axis: str = "x", elements: int = 20,
+                             gravity: Sequence[float] = (0.0, 0.0, 0.0)) -> float:
+    """The tip force (N, along ``axis``) that holds the rod's tip at ``deflection`` (m).
+
+    Linear in the deflection: at the fibre's micrometre deflections (L = 50 mm) the geometric
+    nonlinearity is of order (deflection / L)^2 < 1e-6."""
+    if not np.isfinite(deflection):
+        raise ValueError(f"deflection = {deflection} m is invalid: must be finite")
+    rod = rod or _core.RodParams.fiber()
+    return float(deflection) / _tip_compliance(rod, axis, elements, gravity)
+
+
+def simulate_fiber_record(rod: _core.RodParams, record: Record, tip_force: float, *,
+                          elements: int = 20, integrator: str = "midpoint", rtol: float = 1e-6,
+                          gravity: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """Tip displacement (m) along the record's axis at the record's times after the release of
+    ``tip_force`` (N, along that axis) at the record's first sample.
+
+    Simulated with output at the record's sampling when it is uniform (otherwise at its
+    smallest interval or 1e-4 s, whichever is smaller) and linearly interpolated onto its
+    times."""
+    index = _check_axis(record.axis)
+    times = record.time - record.time[0]
+    duration = float(times[-1])
+    steps = np.diff(times)
+    uniform = np.allclose(steps, duration / len(steps), rtol=1e-6, atol=0.0)
+    # Non-uniform sampling: output every 1e-4 s (the midpoint rule's step) or finer, so the
+    # linear interpolation error stays below (2 pi f dt)^2 / 8 ~ 4e-5 of the amplitude at 30 Hz.
+    output_dt = (duration / len(steps) if uniform else
+                 max(min(float(steps.min()), 1e-4), duration / 2e5))
+    tip = np.zeros(3)
+    tip[index] = tip_force
+    result = simulate_release(rod, tip, duration, gravity=gravity, elements=elements,
+                              integrator=integrator, rtol=rtol, output_dt=output_dt)
+    if result.time[-1] < duration * (1.0 - 1e-9):
+        raise RuntimeError(f"{record.source}: the simulation ended at {result.time[-1]:g} s, "
+                           f"before the record's end {duration:g} s")
+    return np.interp(times, result.time, result.tip_position[:, index])
+
+
+def _initial_deflection_guess(record: Record) -> float:
+    """The record's first sample about its mean: the initial deflection up to the offset.
+
+    A free decay starts at its largest deviation (about half the record's range from its
+    mean); a first sample within a quarter of the range of the mean means the record does not
+    start at the release."""
+    guess = float(record.displacement[0] - np.mean(record.displacement))
+    span = float(np.ptp(record.displacement))
+    if span == 0.0 or not abs(guess) > 0.25 * span:
+        raise ValueError(f"{record.source}: the first sample lies {abs(guess):.3g} m from the "
+                         f"mean, within a quarter of the range {span:.3g} m: the record does "
+                         "not start at a release from a deflection (give release_time)")
+    return guess
+
+
+def fit_fiber(record: Record, *, params: Sequence[str] = FIBER_PARAMETERS, elements: int = 20,
+              validate: Sequence[Record] = (), rod: Optional[_core.RodParams] = None,
+              initial: Optional[Dict[str, float]] = None, integrator: str = "midpoint",
+              rtol: float = 1e-6, gravity: Sequence[float] = (0.0, 0.0, 0.0),
+              release_time: Optional[float] = None, max_nfev: int = 20) -> FitResult:
+    """Fit the fibre's damping entries ``params`` to a free decay of its tip (thesis §5.4).
+
+    The experiment is the port-Hamiltonian rod's release (``phs_rod.simulate_release``, the
+    fibre preset unless ``rod`` is given) from a static tip deflection along the record's
+    lateral axis. Per record two nuisance parameters enter linearly and are profiled out at
+    every trial (variable projection): the initial deflection a and the sensor offset c, with
+    model a s(t) + c, s the simulated decay normalised to s(0) = 1. The simulation holds the
+    tip force that produces the record's own initial deflection (its first sample about its
+    mean), so the record needs nothing but to start at the release; the reported tip force is
+    a over the rod's tip compliance. Validation records are scored with the fitted damping and
+    their own nuisances.
+
+    Args:
+        record: the decay to fit; it starts at the release (or give ``release_time``, s).
+        params: damping entries to fit (``FIBER_PARAMETERS`` names); the others stay at the
+            rod's values.
+        elements: n of the rod's grid (20 by default, as the thesis).
+        validate: held-out records (e.g. the other voltages) to score.
+        initial: damping entries (SI) replacing the rod's before the fit: the starting values
+            of fitted entries, the fixed values of the others; default the rod's (Table 6). The
+            optimiser works in log-parameters with unit scaling (not SciPy's Jacobian
+            scaling, which turns an almost-zero sensitivity into a huge step) and keeps each
+            within a factor e^12 of its start.
+        integrator: "midpoint" by default: its fixed step makes the decay a smooth function of
+            the damping, so finite-difference sensitivities are clean (CVODE's adaptive steps
+            put noise of order rtol / step into them).
+        max_nfev: optimiser function evaluations at most; each Jacobian costs one more
+            simulation per parameter that the screen keeps. Before the optimiser, a one-sided
+            screen (1 + len(params) simulations) keeps at their start the parameters that do
+            not move the signal; after it, the central-difference sensitivity over all
+            ``params`` (2 len(params) simulations) gives the errors, rank and correlations.
+            The optimiser stops when an iteration lowers chi^2 by less than 0.1.
+
+    Returns:
+        FitResult; ``nuisance`` holds initial_deflection_m, tip_force_N and offset_m (validation
+        records' with the file name in brackets).
+
+    Raises:
+        ValueError: unknown or repeated parameter names, a non-positive starting value, bad
+            records; RuntimeError: a simulation failed.
+    """
+    names = list(params)
+    if not names:
+        raise ValueError("params is empty: name at least one of " + ", ".join(FIBER_PARAMETERS))
+    unknown = [name for name in names if name not in FIBER_PARAMETERS]
+    if unknown:
+        raise ValueError(f"unknown fibre parameter(s) {unknown}: valid names are "
+                         + ", ".join(FIBER_PARAMETERS))
+    if len(set(names)) != len(names):
+        raise ValueError(f"params = {names} names a parameter twice")
+    rod = rod or _core.RodParams.fiber()
+    initial = dict(initial or {})
+    unknown = [name for name in initial if name not in FIBER_PARAMETERS]
+    if unknown:
+        raise ValueError(f"initial names unknown fibre parameter(s) {unknown}: valid names are "
+                         + ", ".join(FIBER_PARAMETERS))
+    for name, value in initial.items():
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"initial {name} = {value} {PARAMETER_UNITS[name]} is invalid: "
+                             "damping must be finite and >= 0")
+    rod = _with_damping(rod, initial)
+    start = fiber_damping(rod)
+    for name in names:
+        if not (np.isfinite(start[name]) and start[name] > 0):
+            raise ValueError(f"starting value {name} = {start[name]} {PARAMETER_UNITS[name]} is "
+                             "invalid: a fitted damping entry must start finite and > 0")
+    log_start = np.log([start[name] for name in names])
+    started = _time.perf_counter()
+    records = [record, *validate]
+    if release_time is not None:
+        records[0] = trim_record(record, release_time)
+    compliance = {axis: _tip_compliance(rod, axis, elements, gravity)
+                  for axis in {item.axis for item in records}}
+    forces = [_initial_deflection_guess(item) / compliance[item.axis] for item in records]
+    counters = {"seconds": 0.0, "runs": 0}
+
+    def shape(damped_rod, k):
+        tick = _time.perf_counter()
+        decay = simulate_fiber_record(damped_rod, records[k], forces[k], elements=elements,
+                                      integrator=integrator, rtol=rtol, gravity=gravity)
+        counters["seconds"] += _time.perf_counter() - tick
+        counters["runs"] += 1
+        return decay / decay[0]
+
+    def project(decay, k):
+        design = np.column_stack([decay, np.ones_like(decay)])
+        coefficients, *_ = np.linalg.lstsq(design, records[k].displacement, rcond=None)
+        return coefficients, design @ coefficients
+
+    scale = float(np.ptp(records[0].displacement)) or 1.0
+
+    def residual_of(values, _nuisance):
+        try:
+            damped_rod = _with_damping(rod, values)
+        except ValueError:
+            return np.full(records[0].time.shape, 1e6)
+        _, model = project(shape(damped_rod, 0), 0)
+        return (model - records[0].displacement) / scale
+
+    def residuals(z):  # z: log-parameters of all ``names``
+        return residual_of(dict(zip(names, np.exp(z))), None)
+
+    # Screen: a parameter whose one-sided sensitivity at the start is below the rank tolerance
+    # (of the largest, or of the signal itself: RMS change below 1e-6 of the range per unit
+    # log-parameter) does not move this signal at all (torsion damping in a planar decay); it
+    # stays at its start value instead of wandering the optimiser off, and comes out flagged.
+    base = residuals(log_start)
+    screen = np.zeros(len(names))
+    for k in range(len(names)):
+        shifted = log_start.copy()
+        shifted[k] += 1e-4
+        screen[k] = np.linalg.norm(residuals(shifted) - base) / 1e-4
+    active = ((screen > RANK_TOLERANCE * screen.max()) &
+              (screen > RANK_TOLERANCE * np.sqrt(len(base))))  # the same floor as the rank
+
+    def active_residuals(z_active):
+        z = log_start.copy()
+        z[active] = z_active
+        return residuals(z)
+
+    optimum = log_start.copy()
+    evaluations = 0
+    if np.any(active):
+        solution = least_squares(active_residuals, log_start[active], method="trf",
+                                 jac="2-point", diff_step=1e-5, x_scale=1.0, xtol=1e-8,
+                                 gtol=1e-10, ftol=_CHI_SQUARE_STOP / len(base),
+                                 max_nfev=max_nfev,
+                                 bounds=(log_start[active] - _LOG_RANGE,
+                                         log_start[active] + _LOG_RANGE))
+        optimum[active] = solution.x
+        evaluations = int(solution.nfev)
+    values = np.exp(optimum)
+    errors, _, correlations, singular, rank, condition = uncertainty(
+        sensitivity(residuals, optimum, len(names), step=1e-4), residuals(optimum), values,
+        floor=RANK_TOLERANCE * np.sqrt(len(base)))
+    fitted_rod = _with_damping(rod, dict(zip(names, values)))
+    fitted, scores, nuisance = {}, {}, {}
+    for k, item in enumerate(records):
+        (amplitude, offset), model = project(shape(fitted_rod, k), k)
+        fitted[item.source] = model
+        scores[item.source] = nrmse(item.displacement, model)
+        suffix = "" if k == 0 else f" [{item.source}]"
+        nuisance[f"initial_deflection_m{suffix}"] = float(amplitude)
+        nuisance[f"tip_force_N{suffix}"] = float(amplitude / compliance[item.axis])
+        nuisance[f"offset_m{suffix}"] = float(offset)
+    return FitResult(
+        parameters={name: float(value) for name, value in zip(names, values)},
+        standard_errors={name: float(error) for name, error in zip(names, errors)},
+        identifiable={name: bool(np.isfinite(error) and error < IDENTIFIABLE_RELATIVE_ERROR *
+                                 abs(value))
+                      for name, value, error in zip(names, values, errors)},
+        correlations=correlations,
+        names=names,
+        singular_values=singular,
+        rank=rank,
+        condition_number=condition,
+        nrmse=scores,
+        nuisance=nuisance,
+        evaluations=evaluations,
+        simulations=counters["runs"],
+        wall_time_s=_time.perf_counter() - started,
+        simulation_time_s=counters["seconds"],
+        fitted=fitted,
+    )
+
+
+def synthesize_fiber_release(rod: Optional[_core.RodParams] = None, *,
+                             voltage: Optional[float] = None, tip_force: Optional[float] = None,
+                             noise_std: float = 20e-9, sample_rate_hz: float = 10_000.0,
+                             duration: float = 1.5, seed: int = 0, axis: str = "x",
+                             elements: int = 20, integrator: str = "midpoint",
+                             piezo: Optional[_core.PiezoParams] = None) -> Record:
+    """A free decay of the fibre's tip from known parameters (default the fibre preset, Table 6
+    damping) with white sensor noise (std in m; default 20 nm, a Keyence LC-2420).
+
+    The release starts from a static tip deflection set either by ``voltage`` (V on the tube,
+    after the 20x amplifier: the thesis used 60, 80, 100 V): deflection = the tube's static
+    stroke V / force_factor / K (4.8 µm at 100 V), held by the tip force that produces it; or
+    by ``tip_force`` (N along ``axis``; the thesis's Fig. 22 uses -1.6396e-6 N). The record
+    starts at the release (t = 0) and has the column ``tip_<axis>_um`` when written.
+    """
+    if (voltage is None) == (tip_force is None):
+        raise ValueError("give exactly one of voltage (V) and tip_force (N)")
+    if not (duration > 0 and np.isfinite(duration)):
+        raise ValueError(f"duration = {duration} s is invalid: must be finite and > 0")
+    if not (sample_rate_hz > 0 and np.isfinite(sample_rate_hz)):
+        raise ValueError(f"sample_rate_hz = {sample_rate_hz} is invalid: must be finite and > 0")
+    if not (noise_std >= 0 and np.isfinite(noise_std)):
+        raise ValueError(f"noise_std = {noise_std} m is invalid: must be finite and >= 0")
+    _check_axis(axis)
+    rod = rod or _core.RodParams.fiber()
+    if voltage is not None:
+        if not (np.isfinite(voltage) and voltage != 0):
+            raise ValueError(f"voltage = {voltage} V is invalid: must be finite and nonzero")
+        force = tip_force_for_deflection(tube_stroke(voltage, piezo), rod=rod, axis=axis,
+                                         elements=elements)
+        label = f"{voltage:g} V"
+    else:
+        if not (np.isfinite(tip_force) and tip_force != 0):
+            raise ValueError(f"tip_force = {tip_force} N is invalid: must be finite and nonzero")
+        force = float(tip_force)
+        label = f"{tip_force * 1e6:g} uN"
+    samples = int(round(duration * sample_rate_hz)) + 1
+    if samples < 10:
+        raise ValueError(f"duration * sample_rate_hz = {duration * sample_rate_hz:g} gives "
+                         f"{samples} samples: need at least 10")
+    times = np.arange(samples) / sample_rate_hz
+    clean = Record(time=times, displacement=np.zeros(samples), axis=axis,
+                   column=f"tip_{axis}_um", source="synthetic fibre release")
+    signal = simulate_fiber_record(rod, clean, force, elements=elements, integrator=integrator)
+    noise = np.random.default_rng(seed).normal(0.0, noise_std, samples)
+    return Record(time=times, displacement=signal + noise, axis=axis, column=clean.column,
+                  source=f"synthetic fibre release {label}")

@@ -20,7 +20,7 @@ import numpy as np
 
 from .io import atomic_write_text
 
-__all__ = ["Record", "read_record", "write_record", "MIN_SAMPLES"]
+__all__ = ["Record", "read_record", "write_record", "trim_record", "MIN_SAMPLES"]
 
 MIN_SAMPLES = 10
 _UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "nm": 1e-9}
@@ -143,6 +143,20 @@ def write_record(path, record: Record, *, unit: str = "um", name: str = "tip") -
             row.append(repr(float(record.voltage[k])))
         lines.append(",".join(row))
     return atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def trim_record(record: Record, start: float) -> Record:
+    """The part of ``record`` from time ``start`` (s) on, e.g. from the release instant.
+
+    Raises ValueError when ``start`` lies outside the record or leaves too few samples."""
+    if not math.isfinite(start) or not (record.time[0] <= start <= record.time[-1]):
+        raise ValueError(f"{record.source}: release time {start!r} s is invalid: must lie in "
+                         f"[{record.time[0]:g}, {record.time[-1]:g}] s, the record's span")
+    keep = record.time >= start
+    return Record(time=record.time[keep], displacement=record.displacement[keep],
+                  axis=record.axis, column=record.column,
+                  voltage=None if record.voltage is None else record.voltage[keep],
+                  source=record.source)
 
 
 def nrmse(measured: np.ndarray, simulated: np.ndarray) -> float:

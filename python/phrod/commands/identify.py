@@ -7,7 +7,7 @@ import json
 import math
 
 from .. import identification
-from ..records import read_record
+from ..records import read_record, trim_record
 
 
 def register(subparsers) -> None:
@@ -32,6 +32,24 @@ def register(subparsers) -> None:
     piezo.add_argument("--json", action="store_true", help="print one JSON object")
     piezo.add_argument("--plot", metavar="FILE", help="measured against fitted, and residuals")
     piezo.set_defaults(handler=run_piezo)
+    fiber = targets.add_parser("fiber", help="the fibre's damping from a free decay of its tip",
+                               description="Fit the optical fibre's damping entries (diagonals "
+                               "of Bse and Bbt, port-Hamiltonian rod) to a free decay of the tip "
+                               "that starts at the release; the initial deflection and the "
+                               "sensor offset are estimated from each record.")
+    fiber.add_argument("--data", required=True, metavar="FILE", help="decay record (CSV)")
+    fiber.add_argument("--validate", nargs="*", default=[], metavar="FILE",
+                       help="held-out decay records to score (e.g. other voltages)")
+    fiber.add_argument("--params", default=",".join(identification.FIBER_PARAMETERS),
+                       help="comma-separated damping entries to fit (default all six: "
+                       + ",".join(identification.FIBER_PARAMETERS) + ")")
+    fiber.add_argument("--elements", type=int, default=20, help="rod grid size n (default 20)")
+    fiber.add_argument("--release-time", type=float, default=None, metavar="S",
+                       help="drop the samples before this time, s (default: the record starts "
+                       "at the release)")
+    fiber.add_argument("--json", action="store_true", help="print one JSON object")
+    fiber.add_argument("--plot", metavar="FILE", help="measured against fitted, and residuals")
+    fiber.set_defaults(handler=run_fiber)
 
 
 def _finite_or_none(mapping):
@@ -42,6 +60,22 @@ def run_piezo(args: argparse.Namespace) -> int:
     record = read_record(args.data)
     held_out = [read_record(path) for path in args.validate]
     result = identification.fit_piezo(record, free_mass=args.free_mass, validate=held_out)
+    return _report(args, result, record, held_out, "piezo", "PT230.94 step response fit")
+
+
+def run_fiber(args: argparse.Namespace) -> int:
+    names = [name.strip() for name in args.params.split(",") if name.strip()]
+    record = read_record(args.data)
+    held_out = [read_record(path) for path in args.validate]
+    result = identification.fit_fiber(record, params=names, elements=args.elements,
+                                      validate=held_out, release_time=args.release_time)
+    if args.release_time is not None:
+        record = trim_record(record, args.release_time)
+    return _report(args, result, record, held_out, "fiber",
+                   "Optical fibre free decay fit (thesis Figs. 20/21)")
+
+
+def _report(args, result, record, held_out, target: str, title: str) -> int:
     summary = result.summary()
     summary["standard_errors"] = _finite_or_none(summary["standard_errors"])
     summary["condition_number"] = (summary["condition_number"]
@@ -49,22 +83,34 @@ def run_piezo(args: argparse.Namespace) -> int:
     if args.plot:
         from ..identification_plots import plot_fit
 
-        plot_fit(result, [record, *held_out], args.plot, title="PT230.94 step response fit")
+        plot_fit(result, [record, *held_out], args.plot, title=title)
         summary["plot"] = args.plot
     if args.json:
-        print(json.dumps(summary, allow_nan=False, default=_nan_to_none))
+        print(json.dumps(_json_safe(summary), allow_nan=False, default=_nan_to_none))
     else:
-        print(f"phrod identify piezo: {record.source} ({len(record.time)} samples)")
+        print(f"phrod identify {target}: {record.source} ({len(record.time)} samples)")
         for name, value in result.parameters.items():
             error = result.standard_errors[name]
             verdict = "identifiable" if result.identifiable[name] else "NOT identifiable"
             unit = identification.PARAMETER_UNITS.get(name, "")
             print(f"  {name:13s} {value:.6g} +- {error:.3g} {unit}  ({verdict})")
-        print(f"  rank {result.rank} of {len(result.names)}, condition {result.condition_number:.3g}")
+        print(f"  rank {result.rank} of {len(result.names)}, "
+              f"condition {result.condition_number:.3g}")
         for source, score in result.nrmse.items():
             print(f"  NRMSE {score:.3e}  {source}")
+        print(f"  {result.simulations} simulations, {result.wall_time_s:.2f} s "
+              f"({result.simulation_time_s:.2f} s simulating)")
     return 0
 
 
 def _nan_to_none(value):
     return None
+
+
+def _json_safe(value):
+    """NaN and infinite floats (undetermined errors and correlations) become null."""
+    if isinstance(value, dict):
+        return {key: _json_safe(item) for key, item in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -24,6 +24,24 @@ def register(subparsers) -> None:
     piezo.add_argument("--seed", type=int, default=0)
     piezo.add_argument("--out", required=True, metavar="FILE")
     piezo.set_defaults(handler=run_piezo)
+    fiber = targets.add_parser(
+        "fiber", help="a free decay of the fibre's tip (Table 6 damping)",
+        description="Release of the optical fibre (port-Hamiltonian rod, fibre preset) from a "
+        "static tip deflection: set by a tube voltage (deflection = the tube's static stroke "
+        "V / force_factor / K, 4.8 µm at 100 V) or by a tip force (Fig. 22: -1.6396 µN).")
+    source = fiber.add_mutually_exclusive_group(required=True)
+    source.add_argument("--voltage", type=float, help="tube voltage after the amplifier, V "
+                        "(the thesis: 60, 80, 100)")
+    source.add_argument("--tip-force-uN", type=float, help="held tip force, µN")
+    fiber.add_argument("--duration", type=float, default=1.5, help="s (default 1.5)")
+    fiber.add_argument("--rate-hz", type=float, default=10_000.0, help="sampling, Hz")
+    fiber.add_argument("--noise-um", type=float, default=0.02,
+                       help="sensor noise std, µm (default 0.02: a Keyence LC-2420)")
+    fiber.add_argument("--axis", choices=("x", "y"), default="x")
+    fiber.add_argument("--elements", type=int, default=20, help="rod grid size n (default 20)")
+    fiber.add_argument("--seed", type=int, default=0)
+    fiber.add_argument("--out", required=True, metavar="FILE")
+    fiber.set_defaults(handler=run_fiber)
 
 
 def run_piezo(args: argparse.Namespace) -> int:
@@ -32,4 +50,15 @@ def run_piezo(args: argparse.Namespace) -> int:
         sample_rate_hz=args.rate_hz, noise_std=args.noise_um * 1e-6, seed=args.seed)
     write_record(args.out, record, unit="um", name="actuator")
     print(f"phrod synth piezo: {len(record.time)} samples -> {args.out}")
+    return 0
+
+
+def run_fiber(args: argparse.Namespace) -> int:
+    record = identification.synthesize_fiber_release(
+        voltage=args.voltage,
+        tip_force=None if args.tip_force_uN is None else args.tip_force_uN * 1e-6,
+        duration=args.duration, sample_rate_hz=args.rate_hz, noise_std=args.noise_um * 1e-6,
+        seed=args.seed, axis=args.axis, elements=args.elements)
+    write_record(args.out, record, unit="um", name="tip")
+    print(f"phrod synth fiber: {len(record.time)} samples -> {args.out}")
     return 0
