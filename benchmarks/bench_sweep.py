@@ -22,10 +22,13 @@ def main() -> None:
     cases = sweep.grid_plan(kt=np.geomspace(0.1, 1000, side), bt=np.geomspace(0.01, 100, side))
     for case in cases:
         case["elements"] = 6 if args.smoke else 10
+    # The direct cost from an even sample of the plan (stable points cost more: their settling
+    # time is computed too).
+    sample = cases[:: max(1, len(cases) // 20)]
     started = time.perf_counter()
-    for case in cases[: max(4, len(cases) // 20)]:
+    for case in sample:
         scenarios.stability_point(case)
-    direct = (time.perf_counter() - started) / max(4, len(cases) // 20)
+    direct = (time.perf_counter() - started) / len(sample)
     print(f"bench_sweep: {len(cases)}-case stability map, n = {cases[0]['elements']}")
     print(f"  direct call          {direct * 1e3:8.1f} ms per case")
     for workers in (1, 2):
