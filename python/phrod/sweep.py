@@ -15,12 +15,14 @@ scheduler address (``scheduler="tcp://host:port"``) or a ``dask.distributed.Clie
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import itertools
 import json
 import math
+import multiprocessing
 import os
 import time
 import traceback
@@ -178,6 +180,25 @@ def read_table(path) -> List[Dict[str, Any]]:
                 for row in csv.DictReader(stream)]
 
 
+@contextlib.contextmanager
+def _single_threaded_workers():
+    """One BLAS/OpenMP thread per worker process: N workers on N cores, each with a
+    multithreaded BLAS, oversubscribe the cores (measured: 2 workers slower than 1). Workers
+    are spawned (not forked) so that they read these variables when their BLAS starts."""
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {name: os.environ.get(name) for name in names}
+    for name in names:
+        os.environ[name] = "1"
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def _progress(total: int, done: int, enabled: bool):
     from tqdm import tqdm
 
@@ -236,7 +257,9 @@ def run_sweep(scenario: Scenario, cases: Sequence[Case], out, *, workers: Option
         if not pending:
             pass
         elif scheduler is None:
-            with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+            with _single_threaded_workers(), ProcessPoolExecutor(
+                    max_workers=workers or os.cpu_count() or 1,
+                    mp_context=multiprocessing.get_context("spawn")) as pool:
                 futures = {pool.submit(_run_case, scenario, case) for case in pending}
                 try:
                     while futures:
