@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
-        importlib.import_module(f"phrod.commands.{name}").register(subparsers)
+        importlib.import_module(f"phrod.commands.{name.replace('-', '_')}").register(subparsers)
     # argparse takes "-1.6e-6" for an option (its negative-number pattern has no exponent);
     # loads and positions in SI are often that small, so accept scientific notation.
     for each in (parser, *subparsers.choices.values()):

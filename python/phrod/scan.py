@@ -19,6 +19,8 @@ from .io import atomic_write_text, save_figure
 from .stability import make_loop
 
 __all__ = [
+    "COLLOCATED_GAINS",
+    "CONTROLLERS",
     "DEFAULT_GAINS",
     "THESIS_GAINS",
     "ScanRun",
@@ -35,6 +37,10 @@ __all__ = [
 DEFAULT_GAINS = (1.0, 0.1)
 #: The thesis's simulation gains (§6.2): unstable on this plant with tip feedback.
 THESIS_GAINS = (50.0, 1.0)
+#: Gains of the collocated variant (p -> p_pzt in eq. 61; passive, stable for any gains).
+COLLOCATED_GAINS = (50.0, 1.0)
+#: Controller name to (fed-back position, default gains).
+CONTROLLERS = {"ida-pbc": ("tip", DEFAULT_GAINS), "collocated": ("actuator", COLLOCATED_GAINS)}
 
 INTERPOLATIONS = {"hold": _core.Interpolation.HOLD, "linear": _core.Interpolation.LINEAR,
                   "cubic": _core.Interpolation.CUBIC}
@@ -273,5 +279,66 @@ def plot_scan(run: ScanRun, path, *, title: str = "") -> None:
     kt, bt = run.gains
     figure.suptitle(title or f"closed-loop {run.kind}: eq. (61), {run.feedback} feedback, "
                     f"Kt = {kt:g} N/m, bt = {bt:g} N s/m, n = {run.elements}")
+    save_figure(figure, path)
+    plt.close(figure)
+
+
+#: The scanning variants compared by ``phrod compare-controllers``: (controller, feedforward).
+VARIANTS = (("ida-pbc", False), ("ida-pbc", True), ("collocated", False), ("collocated", True))
+
+
+def compare_controllers(durations=(1.0, 3.0, 10.0, 30.0), *, elements: int = 10,
+                        settle: float = 0.3, progress: bool = False) -> list:
+    """Max and RMS tip error of the thesis spiral against its duration for every variant
+    (each at its default stable gains); one row per variant and duration."""
+    from tqdm import tqdm
+
+    from .stability import make_loop
+
+    rows = []
+    cells = [(variant, duration) for variant in VARIANTS for duration in durations]
+    for (controller, feedforward), duration in tqdm(cells, disable=not progress,
+                                                     desc="compare", unit="run"):
+        feedback, gains = CONTROLLERS[controller]
+        stable = bool(make_loop(*gains, elements=elements, feedback=feedback).stability().stable)
+        name = controller + ("+feedforward" if feedforward else "")
+        row = {"controller": name, "duration_s": float(duration), "Kt": gains[0],
+               "bt": gains[1], "stable": stable}
+        run = run_spiral(duration=duration, settle=settle, gains=gains, feedback=feedback,
+                         elements=elements, feedforward=feedforward)
+        metrics = tracking_metrics(run)
+        row.update(max_error_um=metrics["max_error_um"], rms_error_um=metrics["rms_error_um"],
+                   max_error_fraction=metrics["max_error_fraction"],
+                   realtime_factor=metrics["realtime_factor"])
+        rows.append(row)
+    return rows
+
+
+def plot_comparison(rows: list, path) -> None:
+    """Max and RMS error (% of the radius) against the scan duration, one line per variant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    names = sorted({row["controller"] for row in rows}, key=[r["controller"] for r in rows].index)
+    for index, name in enumerate(names):
+        mine = [row for row in rows if row["controller"] == name]
+        durations = [row["duration_s"] for row in mine]
+        left.plot(durations, [100 * row["max_error_fraction"] for row in mine], "o-",
+                  color=f"C{index}", label=name)
+        right.plot(durations, [100 * row["rms_error_um"] / 10.0 for row in mine], "o-",
+                   color=f"C{index}", label=name)
+    for axes, label in ((left, "maximum error (% of the 10 µm radius)"),
+                        (right, "RMS error (% of the 10 µm radius)")):
+        axes.set_xscale("log")
+        axes.set_yscale("log")
+        axes.set_xlabel("spiral duration (s)")
+        axes.set_ylabel(label)
+        axes.axhline(2.0, color="0.5", linestyle=":", linewidth=1)
+        axes.grid(True, which="both", alpha=0.3)
+        axes.legend(fontsize=8)
+    figure.suptitle("thesis spiral (100 points, 3 turns, 10 µm): tracking error against duration")
     save_figure(figure, path)
     plt.close(figure)

@@ -123,3 +123,25 @@ def test_tip_transfer_is_one_at_zero_frequency_and_matches_a_simulated_sine():
     sin_part, cos_part = np.linalg.lstsq(basis, tip[window], rcond=None)[0] / 1e-7
     measured = complex(sin_part, cos_part)  # response = Re(T) sin + Im(T) cos
     assert abs(measured - transfer[1]) < 2e-3 * abs(transfer[1])
+
+
+def test_compare_controllers_command(tmp_path, capsys):
+    figure = tmp_path / "compare.png"
+    assert main(["compare-controllers", "--durations", "2", "--elements", "6", "--json",
+                 "--plot", str(figure)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {row["controller"] for row in rows} == {
+        "ida-pbc", "ida-pbc+feedforward", "collocated", "collocated+feedforward"}
+    for row in rows:
+        assert set(row) >= {"max_error_um", "rms_error_um", "stable", "duration_s"}
+        assert row["stable"] is True
+    by_name = {row["controller"]: row for row in rows}
+    assert by_name["ida-pbc+feedforward"]["max_error_um"] < 0.2 * by_name["ida-pbc"]["max_error_um"]
+    assert figure.stat().st_size > 10_000
+
+
+def test_controller_flag_selects_feedback_and_gains(capsys):
+    assert main(["stability", "--controller", "collocated", "--elements", "6", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["feedback"] == "actuator" and summary["gains"] == {"Kt": 50.0, "bt": 1.0}
+    assert summary["stable"] is True

@@ -11,6 +11,7 @@ COMMAND_MODULES = [
     "synth",
     "stability",
     "scan",
+    "compare-controllers",
     "rig",
     "sweep",
     "release",

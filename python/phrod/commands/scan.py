@@ -7,7 +7,7 @@ import json
 
 from .. import scan
 from ..io import atomic_write_text
-from .stability import add_gain_arguments
+from .stability import add_gain_arguments, resolve_controller
 
 
 def register(subparsers) -> None:
@@ -80,6 +80,7 @@ def _finish(args, run, metrics: dict) -> int:
 
 
 def run_setpoint(args: argparse.Namespace) -> int:
+    resolve_controller(args)
     run = scan.run_setpoint([value * 1e-6 for value in args.target_um], args.duration,
                             gains=tuple(args.gains), feedback=args.feedback,
                             elements=args.elements, integrator=args.integrator, rtol=args.rtol)
@@ -87,6 +88,7 @@ def run_setpoint(args: argparse.Namespace) -> int:
 
 
 def run_spiral(args: argparse.Namespace) -> int:
+    resolve_controller(args)
     run = scan.run_spiral([value * 1e-6 for value in args.final_um], points=args.points,
                           turns=args.turns, duration=args.duration, settle=args.settle,
                           timing=args.timing, interpolation=args.interpolation,

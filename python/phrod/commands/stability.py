@@ -8,21 +8,31 @@ import json
 import numpy as np
 
 from .. import stability
-from ..scan import DEFAULT_GAINS, THESIS_GAINS
+from ..scan import CONTROLLERS, DEFAULT_GAINS, THESIS_GAINS
 
 
 def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
+                        help="ida-pbc: eq. (61) as printed, tip feedback (default gains "
+                        f"{DEFAULT_GAINS[0]:g} {DEFAULT_GAINS[1]:g}); collocated: p -> p_pzt "
+                        "(default gains 50 1)")
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"),
-                       default=list(DEFAULT_GAINS),
-                       help=f"Kt (N/m) and bt (N s/m) of eq. (61); default {DEFAULT_GAINS[0]:g} "
-                       f"{DEFAULT_GAINS[1]:g}, stable on this plant (docs/validation.md)")
+    group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None,
+                       help="Kt (N/m) and bt (N s/m) of eq. (61); default: the controller's, "
+                       "stable on this plant (docs/validation.md)")
     group.add_argument("--thesis-gains", action="store_const", dest="gains",
                        const=list(THESIS_GAINS),
                        help="the thesis's §6.2 gains, Kt = 50, bt = 1 (unstable with tip feedback)")
-    parser.add_argument("--feedback", choices=["tip", "actuator"], default="tip",
-                        help="tip: eq. (61) as printed (non-collocated); actuator: p -> p_pzt")
+    parser.add_argument("--feedback", choices=["tip", "actuator"], default=None,
+                        help="override the controller's fed-back position")
     parser.add_argument("--elements", type=int, default=20, help="rod elements n (default 20)")
+
+
+def resolve_controller(args: argparse.Namespace) -> None:
+    """Fill args.feedback and args.gains from --controller where not given explicitly."""
+    feedback, gains = CONTROLLERS[args.controller]
+    args.feedback = args.feedback or feedback
+    args.gains = list(args.gains) if args.gains is not None else list(gains)
 
 
 def register(subparsers) -> None:
@@ -40,6 +50,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    resolve_controller(args)
     kt, bt = args.gains
     loop = stability.make_loop(kt, bt, elements=args.elements, feedback=args.feedback)
     report = loop.stability()
