@@ -108,15 +108,18 @@ Eigen::Vector2d Trajectory::slope(Eigen::Index k) const {
          (times_[after] - times_[before]);
 }
 
+Trajectory::Segment Trajectory::segment(double time) const {
+  const Eigen::Index k = interval(time);
+  const double step = times_[k + 1] - times_[k];
+  return Segment{k, points_.row(k).transpose(), points_.row(k + 1).transpose(), step,
+                 (time - times_[k]) / step};
+}
+
 Eigen::Vector2d Trajectory::position(double time) const {
   if (!(time > times_[0])) return points_.row(0).transpose();
   const Eigen::Index last = times_.size() - 1;
   if (time >= times_[last]) return points_.row(last).transpose();
-  const Eigen::Index k = interval(time);
-  const Eigen::Vector2d start = points_.row(k).transpose();
-  const Eigen::Vector2d end = points_.row(k + 1).transpose();
-  const double step = times_[k + 1] - times_[k];
-  const double u = (time - times_[k]) / step;
+  const auto [k, start, end, step, u] = segment(time);
   switch (interpolation_) {
     case Interpolation::kHold:
       return start;
@@ -134,11 +137,7 @@ Eigen::Vector2d Trajectory::position(double time) const {
 Eigen::Vector2d Trajectory::velocity(double time) const {
   const Eigen::Index last = times_.size() - 1;
   if (!(time > times_[0]) || time >= times_[last]) return Eigen::Vector2d::Zero();
-  const Eigen::Index k = interval(time);
-  const Eigen::Vector2d start = points_.row(k).transpose();
-  const Eigen::Vector2d end = points_.row(k + 1).transpose();
-  const double step = times_[k + 1] - times_[k];
-  const double u = (time - times_[k]) / step;
+  const auto [k, start, end, step, u] = segment(time);
   switch (interpolation_) {
     case Interpolation::kHold:
       return Eigen::Vector2d::Zero();

@@ -59,7 +59,16 @@ class Trajectory {
 
  private:
   Trajectory() = default;
+  /// The samples around a time: index k, p_k, p_k+1, t_k+1 - t_k and the fraction u in [0, 1).
+  struct Segment {
+    Eigen::Index k;
+    Eigen::Vector2d start;
+    Eigen::Vector2d end;
+    double step;
+    double u;
+  };
   Eigen::Index interval(double time) const;  ///< k with t_k <= time < t_k+1 (clamped).
+  Segment segment(double time) const;
   Eigen::Vector2d slope(Eigen::Index k) const;  ///< Catmull-Rom tangent at sample k.
 
   Eigen::VectorXd times_;
