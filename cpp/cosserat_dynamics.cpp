@@ -460,6 +460,16 @@ bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobia
   return correction_norm <= tolerance;
 }
 
+void CosseratDynamics::remember_boundary() {
+  // The boundary data of the accepted level: the start of the next step's continuation.
+  last_tip_force_ = tip_force_;
+  last_tip_moment_ = tip_moment_;
+  last_base_position_ = base_position_;
+  last_base_rotation_ = base_rotation_;
+  last_base_velocity_ = base_velocity_;
+  last_base_angular_velocity_ = base_angular_velocity_;
+}
+
 void CosseratDynamics::accept_trial() {
   position_ = trial_position_;
   rotation_ = trial_rotation_;
@@ -562,12 +572,7 @@ void CosseratDynamics::initialize_static(const Eigen::Vector3d& tip_force,
     values.q *= -c0_;
     values.w *= -c0_;
   }
-  last_tip_force_ = tip_force_;
-  last_tip_moment_ = tip_moment_;
-  last_base_position_ = base_position_;
-  last_base_rotation_ = base_rotation_;
-  last_base_velocity_ = base_velocity_;
-  last_base_angular_velocity_ = base_angular_velocity_;
+  remember_boundary();
   accept_trial();
   wrench_ = wrench_1_ = wrench_2_ = wrench;
   accepted_wrenches_ = 1;
@@ -672,12 +677,7 @@ void CosseratDynamics::step() {
     throw std::runtime_error(message.str());
   }
   last_history_ = history_;
-  last_tip_force_ = tip_force_;
-  last_tip_moment_ = tip_moment_;
-  last_base_position_ = base_position_;
-  last_base_rotation_ = base_rotation_;
-  last_base_velocity_ = base_velocity_;
-  last_base_angular_velocity_ = base_angular_velocity_;
+  remember_boundary();
   // Shift the time levels: y_{i-2} <- y_{i-1}, y_{i-1} <- y_i, y_t(t_i) = c0 y_i + y_h.
   previous_.swap(current_);
   current_.swap(trial_);

@@ -175,6 +175,7 @@ class CosseratDynamics {
   bool continuation(Eigen::Matrix<double, 6, 1>& wrench, int& iterations, double& residual,
                     double& correction);
   void accept_trial();
+  void remember_boundary();
   double compute_energy() const;
   double compute_dissipation() const;
 

@@ -193,6 +193,17 @@ def _fit(names: Sequence[str], initial: Dict[str, float], residual_of: Callable,
     return solution, values, errors, correlations, singular, rank, condition
 
 
+def _verdicts(names, values, errors) -> dict:
+    """The per-parameter fields of a FitResult: values, standard errors and the verdict."""
+    return {
+        "parameters": {name: float(value) for name, value in zip(names, values)},
+        "standard_errors": {name: float(error) for name, error in zip(names, errors)},
+        "identifiable": {name: bool(np.isfinite(error) and
+                                    error < IDENTIFIABLE_RELATIVE_ERROR * abs(value))
+                         for name, value, error in zip(names, values, errors)},
+    }
+
+
 def simulate_piezo_record(params: _core.PiezoParams, record: Record) -> np.ndarray:
     """The tube's displacement (m) for the record's voltage, from rest at the first sample."""
     if record.voltage is None:
@@ -242,11 +253,7 @@ def fit_piezo(record: Record, *, free_mass: bool = False,
         fitted[other.source] = other_fit
         scores[other.source] = nrmse(other.displacement, other_fit)
     return FitResult(
-        parameters={name: float(value) for name, value in zip(names, values)},
-        standard_errors={name: float(error) for name, error in zip(names, errors)},
-        identifiable={name: bool(np.isfinite(error) and error < IDENTIFIABLE_RELATIVE_ERROR *
-                                 abs(value))
-                      for name, value, error in zip(names, values, errors)},
+        **_verdicts(names, values, errors),
         correlations=correlations,
         names=list(names),
         singular_values=singular,
@@ -566,11 +573,7 @@ def fit_fiber(record: Record, *, params: Sequence[str] = FIBER_PARAMETERS, eleme
         nuisance[f"tip_force_N{suffix}"] = float(amplitude / compliance[item.axis])
         nuisance[f"offset_m{suffix}"] = float(offset)
     return FitResult(
-        parameters={name: float(value) for name, value in zip(names, values)},
-        standard_errors={name: float(error) for name, error in zip(names, errors)},
-        identifiable={name: bool(np.isfinite(error) and error < IDENTIFIABLE_RELATIVE_ERROR *
-                                 abs(value))
-                      for name, value, error in zip(names, values, errors)},
+        **_verdicts(names, values, errors),
         correlations=correlations,
         names=names,
         singular_values=singular,
