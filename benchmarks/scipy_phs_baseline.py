@@ -107,12 +107,18 @@ class NumpyPhsRod:
 
 
 def run(elements: int, duration: float, method: str, rtol: float) -> None:
+    """Integrates the fibre release with SciPy and with phrod (Radau IIA and CVODE) at the same
+    rtol and the same energy-scaled atol, and prints the wall times, the speed ratios, and each
+    run's tip error against a tight phrod Radau IIA reference (rtol 1e-10)."""
     from phrod import _core
     from phrod.phs_rod import simulate_release
 
     rod = _core.RodParams.fiber()
     tip_force = np.array([-1.6396e-6, 0.0, 0.0])
-    phrod_result = simulate_release(rod, tip_force, duration, elements=elements, rtol=rtol)
+    runs = {name: simulate_release(rod, tip_force, duration, elements=elements, rtol=rtol,
+                                   integrator=name) for name in ("radau", "cvode")}
+    reference = simulate_release(rod, tip_force, duration, elements=elements, rtol=1e-10,
+                                 integrator="radau").tip_position[:, 0]
 
     phs = _core.PhsRod(rod, elements=elements)
     statics = phs.solve_statics(_core.StaticsLoads(tip_force=tip_force))
@@ -126,13 +132,19 @@ def run(elements: int, duration: float, method: str, rtol: float) -> None:
                          t_eval=times, rtol=rtol, atol=atol,
                          jac_sparsity=model.jacobian_sparsity())
     scipy_wall = time.perf_counter() - start
-    tip_scipy = np.array([np.asarray(phs.centreline(solution.y[:, -1], u)[1])[-1]])
-    print(f"n = {elements}, {duration} s, rtol {rtol}: SciPy {method}: {scipy_wall:.2f} s, "
-          f"{solution.t.size} outputs, nfev {solution.nfev}, status {solution.status}")
-    print(f"phrod CVODE: {phrod_result.wall_time_s:.3f} s, {phrod_result.steps} steps; "
-          f"speed ratio phrod/SciPy = {scipy_wall / phrod_result.wall_time_s:.1f}")
-    print(f"tip x at the end: phrod {phrod_result.tip_position[-1, 0]:+.6e} m, "
-          f"SciPy {tip_scipy[0, 0]:+.6e} m")
+    tip_scipy = np.array([np.asarray(phs.centreline(solution.y[:, k], u)[1])[-1, 0]
+                          for k in range(solution.t.size)])
+
+    def error(tip: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((tip - reference) ** 2)) / abs(reference[0]))
+
+    print(f"fibre release, n = {elements}, {duration} s, rtol {rtol}, energy-scaled atol")
+    print(f"SciPy {method}: {scipy_wall:.3f} s, nfev {solution.nfev}, njev {solution.njev}, "
+          f"status {solution.status}, tip error (RMS/amplitude) {error(tip_scipy):.1e}")
+    for name, result in runs.items():
+        print(f"phrod {name}: {result.wall_time_s:.4f} s, {result.steps} steps, tip error "
+              f"{error(result.tip_position[:, 0]):.1e}; speed ratio phrod/SciPy = "
+              f"{scipy_wall / result.wall_time_s:.0f}")
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@
 #include <sunmatrix/sunmatrix_band.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 
+#include "phrod/radau_iia.hpp"
 #include "phrod/sundials_context.hpp"
 #include "phrod/validation.hpp"
 
@@ -24,8 +25,9 @@ IntegratorMethod parse_integrator_method(const std::string& name) {
   if (name == "cvode") return IntegratorMethod::kCvode;
   if (name == "ida") return IntegratorMethod::kIda;
   if (name == "midpoint") return IntegratorMethod::kImplicitMidpoint;
+  if (name == "radau") return IntegratorMethod::kRadau;
   throw std::invalid_argument("integrator '" + name +
-                              "' is unknown: use 'cvode', 'ida' or 'midpoint'");
+                              "' is unknown: use 'cvode', 'ida', 'midpoint' or 'radau'");
 }
 
 std::string integrator_method_name(IntegratorMethod method) {
@@ -33,6 +35,7 @@ std::string integrator_method_name(IntegratorMethod method) {
     case IntegratorMethod::kCvode: return "cvode";
     case IntegratorMethod::kIda: return "ida";
     case IntegratorMethod::kImplicitMidpoint: return "midpoint";
+    case IntegratorMethod::kRadau: return "radau";
   }
   return "unknown";
 }
@@ -105,6 +108,7 @@ struct Integrator::Impl {
   bool midpoint_have_increment = false;
   double midpoint_last_dt = 1.0;
   double midpoint_end_time = 0.0;
+  std::unique_ptr<RadauIIA> radau;  // created on the first Radau call, kept across calls
 
   Impl(OdeSystem& s, const IntegratorOptions& o) : system(s), options(o) {
     size = system.size();
@@ -468,6 +472,14 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
       if (observer) observer(output_times[i], state, quad);
     }
     return state;
+  }
+
+  if (options_.method == IntegratorMethod::kRadau) {
+    if (first == output_times.size()) return state;
+    if (!impl.radau) impl.radau = std::make_unique<RadauIIA>(system_, options_);
+    return impl.radau->integrate(t0, x0, std::vector<double>(output_times.begin() + first,
+                                                              output_times.end()),
+                                 observer, stats_);
   }
 
   // ---- Implicit midpoint with modified Newton ---------------------------------------------------

@@ -4,6 +4,8 @@
 /// behind one interface:
 ///  - CVODE (variable-step BDF, Newton, KLU sparse or band direct solver, analytic Jacobian),
 ///  - IDA on the residual form F(t, x, x') = x' - f(t, x) = 0 (BDF, same linear solvers),
+///  - Radau IIA (3 stages, order 5, L-stable, variable step; radau_iia.hpp), with sparse real
+///    and complex LU factorisations of the system's pattern,
 ///  - the implicit midpoint rule x+ = x + dt f(t + dt/2, (x + x+)/2), solved by a modified
 ///    Newton iteration with a sparse LU. For a quadratic Hamiltonian and f = (J - R) dH/dx + g u
 ///    it is a discrete gradient method: H(x+) - H(x) = dt dH/dx(x_mid)' f(x_mid) exactly, so
@@ -55,7 +57,8 @@ class OdeSystem {
 enum class IntegratorMethod {
   kCvode,            ///< CVODE BDF with Newton and a direct sparse (or band) solver.
   kIda,              ///< IDA BDF on F(t, x, x') = x' - f(t, x).
-  kImplicitMidpoint  ///< Fixed-step implicit midpoint with modified Newton.
+  kImplicitMidpoint, ///< Fixed-step implicit midpoint with modified Newton.
+  kRadau             ///< Variable-step Radau IIA, 3 stages, order 5 (radau_iia.hpp).
 };
 
 /// Direct linear solver used by CVODE and IDA.
@@ -64,16 +67,17 @@ enum class LinearSolverKind {
   kBand  ///< SUNLinSol_Band; bandwidths computed from the Jacobian pattern.
 };
 
-/// Parses "cvode", "ida" or "midpoint"; throws std::invalid_argument otherwise.
+/// Parses "cvode", "ida", "midpoint" or "radau"; throws std::invalid_argument otherwise.
 IntegratorMethod parse_integrator_method(const std::string& name);
-/// "cvode", "ida" or "midpoint".
+/// "cvode", "ida", "midpoint" or "radau".
 std::string integrator_method_name(IntegratorMethod method);
 
 /// Options of all integrators (documented defaults).
 struct IntegratorOptions {
   IntegratorMethod method = IntegratorMethod::kCvode;
   LinearSolverKind linear_solver = LinearSolverKind::kKlu;
-  double rtol = 1e-6;  ///< Relative tolerance (CVODE/IDA; midpoint: weights of the Newton test).
+  /// Relative tolerance (CVODE/IDA/Radau; midpoint: weights of the Newton test).
+  double rtol = 1e-6;
   /// Absolute tolerance per state (size of the system), or empty to use `atol_scalar`.
   Eigen::VectorXd atol;
   double atol_scalar = 1e-10;  ///< Scalar absolute tolerance, used when `atol` is empty.

@@ -1,6 +1,6 @@
-// The integrators against the closed-form damped oscillator: CVODE (KLU and band), IDA and the
-// implicit midpoint rule meet the exact solution at their tolerances, the quadrature of the
-// dissipated power closes the energy balance, re-running re-initialises the solver, and
+// The integrators against the closed-form damped oscillator: CVODE (KLU and band), IDA, the
+// implicit midpoint rule and Radau IIA meet the exact solution at their tolerances, the
+// quadrature of the dissipated power closes the energy balance, re-running re-initialises the solver, and
 // failures raise with the solver's diagnostics.
 #include <gtest/gtest.h>
 
@@ -77,7 +77,8 @@ TEST(Integrator, AllMethodsMeetTheDampedOscillator) {
                         {IntegratorMethod::kCvode, LinearSolverKind::kBand, 2e-5},
                         {IntegratorMethod::kIda, LinearSolverKind::kKlu, 2e-5},
                         {IntegratorMethod::kIda, LinearSolverKind::kBand, 2e-5},
-                        {IntegratorMethod::kImplicitMidpoint, LinearSolverKind::kKlu, 2e-5}};
+                        {IntegratorMethod::kImplicitMidpoint, LinearSolverKind::kKlu, 2e-5},
+                        {IntegratorMethod::kRadau, LinearSolverKind::kKlu, 2e-5}};
   for (const Case& c : cases) {
     Oscillator system(1.0, 4.0 * 3.14159265358979 * 3.14159265358979, 0.2);  // 1 Hz
     IntegratorOptions options;
@@ -149,7 +150,7 @@ TEST(Integrator, FailuresRaiseWithDiagnostics) {
   }
   // An exception inside the system's rhs reaches the caller unchanged.
   for (IntegratorMethod method : {IntegratorMethod::kCvode, IntegratorMethod::kIda,
-                                  IntegratorMethod::kImplicitMidpoint}) {
+                                  IntegratorMethod::kImplicitMidpoint, IntegratorMethod::kRadau}) {
     Oscillator failing(1.0, 1.0, 0.1);
     failing.throw_in_rhs = true;
     IntegratorOptions opts;
@@ -178,6 +179,8 @@ TEST(Integrator, RejectsBadInput) {
   EXPECT_THROW(integrator.integrate(0.0, Eigen::Vector2d(1.0, 0.0), {}), std::invalid_argument);
   EXPECT_THROW(parse_integrator_method("euler"), std::invalid_argument);
   EXPECT_EQ(parse_integrator_method("ida"), IntegratorMethod::kIda);
+  EXPECT_EQ(parse_integrator_method("radau"), IntegratorMethod::kRadau);
+  EXPECT_EQ(integrator_method_name(IntegratorMethod::kRadau), "radau");
 }
 
 }  // namespace

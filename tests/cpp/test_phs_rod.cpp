@@ -303,9 +303,11 @@ TEST(PhsRod, ImplicitMidpointConservesEnergyWithoutDamping) {
   EXPECT_GT(integrator.stats().steps, 23000);
 }
 
-TEST(PhsRod, BdfEnergyDriftFallsWithRtolWithoutDamping) {
-  // Undamped steel rod, n = 4, 0.05 s after release: BDF2 conserves H only to its accuracy.
-  for (IntegratorMethod method : {IntegratorMethod::kCvode, IntegratorMethod::kIda}) {
+TEST(PhsRod, BdfAndRadauEnergyDriftFallsWithRtolWithoutDamping) {
+  // Undamped steel rod, n = 4, 0.05 s after release: BDF2 and Radau IIA conserve H only to
+  // their accuracy.
+  for (IntegratorMethod method :
+       {IntegratorMethod::kCvode, IntegratorMethod::kIda, IntegratorMethod::kRadau}) {
     double drift[2];
     const double rtols[2] = {1e-5, 1e-6};
     for (int i = 0; i < 2; ++i) {
@@ -340,14 +342,22 @@ Eigen::VectorXd release_tip(IntegratorMethod method, double rtol, double* balanc
   return result.tip_position.col(0);
 }
 
-TEST(PhsRod, CvodeIdaAndMidpointAgreeOnTheRelease) {
+TEST(PhsRod, CvodeIdaMidpointAndRadauAgreeOnTheRelease) {
   double balance_cvode = 0.0, balance_ida = 0.0, balance_mid = 0.0, balance_loose = 0.0;
   const Eigen::VectorXd cvode = release_tip(IntegratorMethod::kCvode, 1e-7, &balance_cvode);
   const Eigen::VectorXd ida = release_tip(IntegratorMethod::kIda, 1e-7, &balance_ida);
   const Eigen::VectorXd midpoint =
       release_tip(IntegratorMethod::kImplicitMidpoint, 1e-7, &balance_mid);
   const Eigen::VectorXd loose = release_tip(IntegratorMethod::kCvode, 1e-5, &balance_loose);
+  double balance_radau = 0.0, balance_radau_loose = 0.0;
+  const Eigen::VectorXd radau = release_tip(IntegratorMethod::kRadau, 1e-7, &balance_radau);
+  const Eigen::VectorXd radau_loose =
+      release_tip(IntegratorMethod::kRadau, 1e-5, &balance_radau_loose);
   const double amplitude = cvode.cwiseAbs().maxCoeff();
+  EXPECT_LT((cvode - radau).cwiseAbs().maxCoeff(), 1e-4 * amplitude);
+  EXPECT_LT((cvode - radau_loose).cwiseAbs().maxCoeff(), 1e-3 * amplitude);
+  EXPECT_LT(balance_radau, balance_radau_loose);
+  EXPECT_LT(balance_radau, 1e-4);
   EXPECT_GT(amplitude, 2e-5);
   EXPECT_LT((cvode - ida).cwiseAbs().maxCoeff(), 1e-4 * amplitude);
   // Midpoint at dt = 1e-5 s: frequency error w (w dt)^2 / 12 ~ 3e-7 rad over 0.1 s.

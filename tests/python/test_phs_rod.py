@@ -34,14 +34,17 @@ def test_steel_release_oscillates_at_the_cantilever_frequency():
     assert result.stats["steps"] == result.steps >= 15000
 
 
-def test_damped_fibre_release_closes_its_energy_balance():
+@pytest.mark.parametrize("integrator", ["radau", "cvode"])
+def test_damped_fibre_release_closes_its_energy_balance(integrator):
     rod = _core.RodParams.fiber()
-    result = simulate_release(rod, (-1.6396e-6, 0.0, 0.0), 1.5, elements=10, rtol=1e-6)
+    result = simulate_release(rod, (-1.6396e-6, 0.0, 0.0), 1.5, elements=10, rtol=1e-6,
+                              integrator=integrator)
     energy = result.energy
     assert energy[-1] < 0.2 * energy[0]  # Table 6 damping takes most of the energy
-    # BDF (order <= 2) closes H(t) - H(0) + dissipated - supplied to ~rtol per period.
+    # Radau IIA and BDF (order <= 2) close H(t) - H(0) + dissipated - supplied to ~rtol per
+    # period.
     assert result.energy_balance_residual < 1e-3
-    assert result.stats["integrator"] == "cvode"
+    assert result.stats["integrator"] == integrator
     assert result.realtime_factor > 0.0
     frequency = oscillation_frequency(result.time, result.tip_position[:, 0])
     assert frequency == pytest.approx(euler_bernoulli_first_frequency(rod), rel=0.01)

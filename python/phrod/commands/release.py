@@ -19,7 +19,7 @@ from .. import _core
 from ..analysis import damping_ratio, first_frequency
 
 MODELS = ("cosserat", "phs")
-INTEGRATORS = ("cvode", "ida", "midpoint")
+INTEGRATORS = ("radau", "cvode", "ida", "midpoint")
 DAMPING = ("none", "identified")
 
 
@@ -50,8 +50,8 @@ def register(subparsers) -> None:
                         "1st; default rk4)")
     parser.add_argument("--elements", type=int, default=20,
                         help="phs: staggered-grid elements (default 20)")
-    parser.add_argument("--integrator", choices=INTEGRATORS, default="cvode",
-                        help="phs: time integrator (default cvode)")
+    parser.add_argument("--integrator", choices=INTEGRATORS, default="radau",
+                        help="phs: time integrator (default radau: Radau IIA, order 5)")
     parser.add_argument("--damping", choices=DAMPING, default=None,
                         help="phs: 'identified' (Table 6 velocity damping, the phs default) or "
                         "'none'; cosserat: only 'none' (no identified Kelvin-Voigt values exist)")
