@@ -1,6 +1,7 @@
 #include "phrod/radau_iia.hpp"
 
-#include <klu.h>
+#include "klu_factorization.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -15,89 +16,6 @@ namespace {
 
 using Complex = std::complex<double>;
 using ComplexSparse = Eigen::SparseMatrix<Complex>;
-
-/// A KLU factorisation (SuiteSparse, the solver SUNDIALS' KLU module wraps) of a square CSC
-/// matrix of fixed pattern, real or complex (interleaved). The symbolic analysis is done once;
-/// later factorisations are numeric refactorisations with the previous pivot order, redone
-/// with pivoting when KLU's condition estimate says the old pivots have gone bad.
-template <typename Scalar>
-class KluFactorization {
- public:
-  static constexpr bool kComplex = !std::is_same<Scalar, double>::value;
-  KluFactorization() {
-    klu_defaults(&common_);
-    // The Newton matrices arrive equilibrated by the error weights: KLU's own row scaling
-    // (and its input check) would only cost time.
-    common_.scale = -1;
-  }
-  ~KluFactorization() { release(); }
-  KluFactorization(const KluFactorization&) = delete;
-  KluFactorization& operator=(const KluFactorization&) = delete;
-
-  /// Factorises `matrix` (compressed); returns false if it is singular.
-  bool factor(Eigen::SparseMatrix<Scalar>& matrix) {
-    int* columns = matrix.outerIndexPtr();
-    int* rows = matrix.innerIndexPtr();
-    double* values = reinterpret_cast<double*>(matrix.valuePtr());
-    const int n = static_cast<int>(matrix.rows());
-    if (symbolic_ == nullptr) {
-      symbolic_ = klu_analyze(n, columns, rows, &common_);  // AMD ordering, as measured best
-      if (symbolic_ == nullptr) return false;
-    }
-    if (numeric_ != nullptr) {
-      const int ok = kComplex ? klu_z_refactor(columns, rows, values, symbolic_, numeric_, &common_)
-                              : klu_refactor(columns, rows, values, symbolic_, numeric_, &common_);
-      if (ok) {
-        if (kComplex) {
-          klu_z_rcond(symbolic_, numeric_, &common_);
-        } else {
-          klu_rcond(symbolic_, numeric_, &common_);
-        }
-        if (common_.rcond > kRefactorConditionLimit) {
-          ++refactorisations;
-          return true;
-        }
-      }
-      free_numeric();
-    }
-    numeric_ = kComplex ? klu_z_factor(columns, rows, values, symbolic_, &common_)
-                        : klu_factor(columns, rows, values, symbolic_, &common_);
-    ++factorisations;
-    return numeric_ != nullptr && common_.status == KLU_OK;
-  }
-
-  /// Solves in place; `rhs` holds n values (interleaved re, im when complex).
-  void solve(Scalar* rhs, int n) {
-    double* values = reinterpret_cast<double*>(rhs);
-    if (kComplex) {
-      klu_z_solve(symbolic_, numeric_, n, 1, values, &common_);
-    } else {
-      klu_solve(symbolic_, numeric_, n, 1, values, &common_);
-    }
-  }
-
-  long factorisations = 0, refactorisations = 0;
-
- private:
-  // Below this estimate (min |u_ii| / max |u_ii|) the previous pivot order is abandoned.
-  static constexpr double kRefactorConditionLimit = 1e-12;
-  void free_numeric() {
-    if (numeric_ == nullptr) return;
-    if (kComplex) {
-      klu_z_free_numeric(&numeric_, &common_);
-    } else {
-      klu_free_numeric(&numeric_, &common_);
-    }
-    numeric_ = nullptr;
-  }
-  void release() {
-    free_numeric();
-    if (symbolic_ != nullptr) klu_free_symbolic(&symbolic_, &common_);
-  }
-  klu_common common_;
-  klu_symbolic* symbolic_ = nullptr;
-  klu_numeric* numeric_ = nullptr;
-};
 
 /// The 3-stage Radau IIA tableau and the real Schur-like form of A^-1 = T Lambda T^-1 with
 /// Lambda = [[gamma, 0, 0], [0, alpha, -beta], [0, beta, alpha]].
@@ -189,8 +107,8 @@ struct RadauIIA::Impl {
   int n = 0, quad_size = 0;
   Eigen::SparseMatrix<double> jac, e1;
   ComplexSparse e2;
-  KluFactorization<double> lu1;
-  KluFactorization<Complex> lu2;
+  internal::KluFactorization<double> lu1;
+  internal::KluFactorization<Complex> lu2;
   Eigen::VectorXd equilibration;  // D of D E D^-1, fixed between factorisations
   Eigen::VectorXd atol;           // mapped absolute tolerance
   double rtol = 0.0;              // mapped relative tolerance
@@ -301,7 +219,7 @@ struct RadauIIA::Impl {
   // x = (gamma/h I - J)^-1 b
   void solve_real(const Eigen::Ref<const Eigen::VectorXd>& b, Eigen::Ref<Eigen::VectorXd> x) {
     work = b.cwiseProduct(equilibration);
-    lu1.solve(work.data(), n);
+    lu1.solve(work.data());
     x = work.cwiseQuotient(equilibration);
   }
 
@@ -444,7 +362,7 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       s.solve_real(s.G.col(0), s.dW.col(0));
       s.complex_rhs.real() = s.G.col(1).cwiseProduct(s.equilibration);
       s.complex_rhs.imag() = s.G.col(2).cwiseProduct(s.equilibration);
-      s.lu2.solve(s.complex_rhs.data(), n);
+      s.lu2.solve(s.complex_rhs.data());
       s.dW.col(1) = s.complex_rhs.real().cwiseQuotient(s.equilibration);
       s.dW.col(2) = s.complex_rhs.imag().cwiseQuotient(s.equilibration);
       const double norm = s.weighted_rms(s.dW);
