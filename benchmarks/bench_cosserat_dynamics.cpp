@@ -1,12 +1,33 @@
 // Benchmark: the steel release of thesis §2.5 with the classic Cosserat dynamics (ref. [8]):
 // L 0.4 m, 40 points, dt 2 ms, alpha -0.48, 0.5 N released, 1.5 s (0.05 s with --smoke).
-// Prints the real-time factor (simulated time / wall time), steps, mean Newton iterations per
-// step and microseconds per step. Asserts nothing about time.
+// For each configuration: the real-time factor (simulated time / wall time, best of 3),
+// microseconds per step, Newton iterations, shots and Jacobians per step, and the largest tip
+// distance over the run from (a) the same discretisation solved to tolerance 1e-12 (the error
+// the Newton settings cause) and (b) a fine reference (RK4, 40 points, dt 0.5 ms, alpha -0.45,
+// tolerance 1e-9: the discretisation error of the configuration). Asserts nothing about time.
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <vector>
 
 #include "phrod/cosserat_dynamics.hpp"
+
+namespace {
+
+using Trajectory = Eigen::Matrix<double, Eigen::Dynamic, 3>;
+
+/// Largest |tip - reference tip| over the samples of `tip` (time step dt), the reference
+/// sampled at a step that divides dt (every `stride`-th reference sample).
+double largest_distance(const Trajectory& tip, const Trajectory& reference, int stride) {
+  double worst = 0.0;
+  for (Eigen::Index k = 0; k < tip.rows() && k * stride < reference.rows(); ++k) {
+    worst = std::max(worst, (tip.row(k) - reference.row(k * stride)).norm());
+  }
+  return worst;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   bool smoke = false;
@@ -21,58 +42,85 @@ int main(int argc, char** argv) {
   try {
     const double duration = smoke ? 0.05 : 1.5;
     const phrod::RodParams rod = phrod::RodParams::steel();
+    const Eigen::Vector3d hold(0.5, 0.0, 0.0);
     const int repeats = smoke ? 1 : 3;
     std::printf("bench_cosserat_dynamics: steel release 0.5 N, 40 points, dt 2 ms, alpha -0.48, "
                 "%.2f s simulated (best of %d)\n",
                 duration, repeats);
-    // The default Newton tolerance, and a looser one still far below the time-discretisation
-    // error (BDF-alpha: ~1e-3 relative on the tip trajectory at dt = 2 ms).
+
+    phrod::CosseratDynamicsOptions base;
+    base.points = 40;
+    base.time_step = 2e-3;
+    base.alpha = -0.48;
+
+    // The fine reference: dt / 4 (alpha -0.45: at alpha -0.48 and below, dt 0.5 ms needs the
+    // continuation fallback on many steps; see docs).
+    Trajectory fine;
+    if (!smoke) {
+      phrod::CosseratDynamicsOptions options = base;
+      options.time_step = 5e-4;
+      options.alpha = -0.45;
+      options.time_error_fraction = 0.0;
+      fine = phrod::simulate_cosserat_release(rod, options, hold, duration).tip_position;
+    }
+
     struct Case {
-      phrod::SpatialScheme scheme;
       const char* name;
-      double tolerance;
+      phrod::SpatialScheme scheme;
+      double time_error_fraction;
+      bool linear_prediction;
     };
-    const Case cases[] = {{phrod::SpatialScheme::kRk4, "rk4", 1e-9},
-                          {phrod::SpatialScheme::kRk4, "rk4", 1e-6},
-                          {phrod::SpatialScheme::kMidpoint, "midpoint", 1e-9},
-                          {phrod::SpatialScheme::kEuler, "euler", 1e-9},
-                          {phrod::SpatialScheme::kEuler, "euler", 1e-6}};
-    Eigen::Matrix<double, Eigen::Dynamic, 3> reference;
+    const Case cases[] = {
+        {"rk4, tolerance 1e-9 only, quadratic extrapolation (last session's Newton)",
+         phrod::SpatialScheme::kRk4, 0.0, false},
+        {"rk4, tolerance 1e-9 only, linear prediction", phrod::SpatialScheme::kRk4, 0.0, true},
+        {"rk4, default (linear prediction, time_error_fraction 1e-4)",
+         phrod::SpatialScheme::kRk4, 1e-4, true},
+        {"rk4, time_error_fraction 1e-3", phrod::SpatialScheme::kRk4, 1e-3, true},
+        {"midpoint, default Newton", phrod::SpatialScheme::kMidpoint, 1e-4, true},
+        {"euler (the published examples' scheme), default Newton", phrod::SpatialScheme::kEuler,
+         1e-4, true},
+    };
     for (const Case& c : cases) {
-      const double tolerance = c.tolerance;
-      phrod::CosseratDynamicsOptions options;
-      options.points = 40;
-      options.time_step = 2e-3;
-      options.alpha = -0.48;
-      options.tolerance = tolerance;
+      phrod::CosseratDynamicsOptions options = base;
       options.spatial_scheme = c.scheme;
-      double best_wall = 1e300;
+      options.time_error_fraction = c.time_error_fraction;
+      options.linear_prediction = c.linear_prediction;
+      std::vector<double> walls;
       phrod::CosseratReleaseResult result;
       for (int r = 0; r < repeats; ++r) {
-        result = phrod::simulate_cosserat_release(rod, options, Eigen::Vector3d(0.5, 0.0, 0.0),
-                                                  duration);
-        if (result.wall_time_s < best_wall) best_wall = result.wall_time_s;
+        result = phrod::simulate_cosserat_release(rod, options, hold, duration);
+        walls.push_back(result.wall_time_s);
       }
+      std::sort(walls.begin(), walls.end());
+      const double best_wall = walls.front();
+      const double median_wall = walls[walls.size() / 2];
+      // The same discretisation, Newton converged to 1e-12 (tolerance only).
+      phrod::CosseratDynamicsOptions tight = options;
+      tight.tolerance = 1e-12;
+      tight.time_error_fraction = 0.0;
+      const Trajectory converged =
+          phrod::simulate_cosserat_release(rod, tight, hold, duration).tip_position;
       const double steps = static_cast<double>(result.steps);
-      if (reference.rows() == 0) reference = result.tip_position;
-      std::printf("  %s in s, Newton tolerance %.0e (relative to the force scale)\n", c.name,
-                  tolerance);
-      std::printf("    steps                     %ld\n", result.steps);
-      std::printf("    wall time                 %.4f s\n", best_wall);
-      std::printf("    real-time factor          %.1f x\n", duration / best_wall);
-      std::printf("    microseconds per step     %.1f\n", 1e6 * best_wall / steps);
-      std::printf("    mean Newton iterations    %.3f per step\n",
+      std::printf("  %s\n", c.name);
+      std::printf("    real-time factor          %.1f x best, %.1f x median\n",
+                  duration / best_wall, duration / median_wall);
+      std::printf("    microseconds per step     %.1f best, %.1f median\n",
+                  1e6 * best_wall / steps, 1e6 * median_wall / steps);
+      std::printf("    Newton iterations         %.3f per step\n",
                   static_cast<double>(result.stats.newton_iterations) / steps);
       std::printf("    shots (residuals)         %.3f per step\n",
                   static_cast<double>(result.stats.shots) / steps);
-      std::printf("    Jacobian evaluations      %ld (%.3f per step)\n",
-                  result.stats.jacobian_evaluations,
+      std::printf("    Jacobian evaluations      %.3f per step\n",
                   static_cast<double>(result.stats.jacobian_evaluations) / steps);
-      std::printf("    continuation retries      %ld\n", result.stats.retries);
-      std::printf("    tip x at t = 0, end       %.6f m, %.6f m\n", result.tip_position(0, 0),
-                  result.tip_position(result.tip_position.rows() - 1, 0));
-      std::printf("    max |tip - tip(rk4, 1e-9)|  %.3e m\n",
-                  (result.tip_position - reference).rowwise().norm().maxCoeff());
+      std::printf("    linear predictions        %ld of %ld steps; continuation retries %ld\n",
+                  result.stats.linear_predictions, result.stats.steps, result.stats.retries);
+      std::printf("    max |tip - converged|     %.3e m (same discretisation, tolerance 1e-12)\n",
+                  largest_distance(result.tip_position, converged, 1));
+      if (!smoke) {
+        std::printf("    max |tip - fine|          %.3e m (dt 0.5 ms, alpha -0.45 reference)\n",
+                    largest_distance(result.tip_position, fine, 4));
+      }
     }
   } catch (const std::exception& error) {
     std::fprintf(stderr, "bench_cosserat_dynamics: %s\n", error.what());

@@ -47,6 +47,7 @@ py::dict stats_dict(const CosseratDynamicsStats& stats) {
   out["shots"] = stats.shots;
   out["jacobian_evaluations"] = stats.jacobian_evaluations;
   out["retries"] = stats.retries;
+  out["linear_predictions"] = stats.linear_predictions;
   return out;
 }
 
@@ -69,7 +70,7 @@ void bind_cosserat_dynamics(py::module_& module) {
                        const Eigen::Matrix3d& kelvin_voigt_shear,
                        const Eigen::Matrix3d& kelvin_voigt_bending, const Eigen::Matrix3d& drag,
                        const Eigen::Vector3d& gravity, int max_iterations, double tolerance,
-                       SpatialScheme spatial_scheme) {
+                       SpatialScheme spatial_scheme, double time_error_fraction) {
              CosseratDynamicsOptions options;
              options.points = points;
              options.time_step = time_step;
@@ -81,6 +82,7 @@ void bind_cosserat_dynamics(py::module_& module) {
              options.max_iterations = max_iterations;
              options.tolerance = tolerance;
              options.spatial_scheme = spatial_scheme;
+             options.time_error_fraction = time_error_fraction;
              options.validate();
              return options;
            }),
@@ -90,7 +92,8 @@ void bind_cosserat_dynamics(py::module_& module) {
            py::arg("kelvin_voigt_bending") = Eigen::Matrix3d::Zero().eval(),
            py::arg("drag") = Eigen::Matrix3d::Zero().eval(),
            py::arg("gravity") = Eigen::Vector3d::Zero().eval(), py::arg("max_iterations") = 25,
-           py::arg("tolerance") = 1e-9, py::arg("spatial_scheme") = SpatialScheme::kRk4)
+           py::arg("tolerance") = 1e-9, py::arg("spatial_scheme") = SpatialScheme::kRk4,
+           py::arg("time_error_fraction") = 1e-4)
       .def_readwrite("points", &CosseratDynamicsOptions::points)
       .def_readwrite("time_step", &CosseratDynamicsOptions::time_step, "dt, s.")
       .def_readwrite("alpha", &CosseratDynamicsOptions::alpha, "BDF-alpha, in [-0.5, 0].")
@@ -102,6 +105,9 @@ void bind_cosserat_dynamics(py::module_& module) {
       .def_readwrite("max_iterations", &CosseratDynamicsOptions::max_iterations)
       .def_readwrite("tolerance", &CosseratDynamicsOptions::tolerance)
       .def_readwrite("spatial_scheme", &CosseratDynamicsOptions::spatial_scheme)
+      .def_readwrite("time_error_fraction", &CosseratDynamicsOptions::time_error_fraction,
+                     "Newton also stops at this fraction of the step's local time error "
+                     "(0: tolerance only).")
       .def("validate", &CosseratDynamicsOptions::validate);
 
   py::class_<CosseratDynamics>(module, "CosseratDynamics",

@@ -25,6 +25,8 @@ void CosseratDynamicsOptions::validate() const {
   require_finite("CosseratDynamicsOptions.gravity", gravity, "m/s^2");
   require_count("CosseratDynamicsOptions.max_iterations", max_iterations, 1, 1000);
   require_in_range("CosseratDynamicsOptions.tolerance", tolerance, 1e-15, 1e-2, "");
+  require_in_range("CosseratDynamicsOptions.time_error_fraction", time_error_fraction, 0.0, 0.1,
+                   "");
   if (spatial_scheme != SpatialScheme::kRk4 && spatial_scheme != SpatialScheme::kMidpoint &&
       spatial_scheme != SpatialScheme::kEuler) {
     throw std::invalid_argument(
@@ -54,6 +56,74 @@ struct Constants {
   double rhoA, c0;
   bool has_drag;
 };
+
+// The small helpers of the stage loop must be inlined (GCC kept them out of line at -O3).
+#if defined(__GNUC__)
+#define PHROD_INLINE inline __attribute__((always_inline))
+#else
+#define PHROD_INLINE inline
+#endif
+
+/// A x for a 3x3 A, written out so that the compiler inlines it in the stage loop.
+PHROD_INLINE Eigen::Vector3d mul(const Eigen::Matrix3d& a, const Eigen::Vector3d& x) {
+  return Eigen::Vector3d(a(0, 0) * x[0] + a(0, 1) * x[1] + a(0, 2) * x[2],
+                         a(1, 0) * x[0] + a(1, 1) * x[1] + a(1, 2) * x[2],
+                         a(2, 0) * x[0] + a(2, 1) * x[1] + a(2, 2) * x[2]);
+}
+
+/// A' x for a 3x3 A.
+PHROD_INLINE Eigen::Vector3d mul_transposed(const Eigen::Matrix3d& a, const Eigen::Vector3d& x) {
+  return Eigen::Vector3d(a(0, 0) * x[0] + a(1, 0) * x[1] + a(2, 0) * x[2],
+                         a(0, 1) * x[0] + a(1, 1) * x[1] + a(2, 1) * x[2],
+                         a(0, 2) * x[0] + a(1, 2) * x[1] + a(2, 2) * x[2]);
+}
+
+/// R hat(u) column by column: R (u x e_j), 18 products instead of a 3x3 product.
+PHROD_INLINE void mul_hat(const Eigen::Matrix3d& r, const Eigen::Vector3d& u,
+                          Eigen::Matrix3d& out) {
+  out.col(0) = u[2] * r.col(1) - u[1] * r.col(2);
+  out.col(1) = u[0] * r.col(2) - u[2] * r.col(0);
+  out.col(2) = u[1] * r.col(0) - u[0] * r.col(1);
+}
+
+/// Eq. (17) without the variational equations (the residual-only shots, the cost that matters):
+/// the same arithmetic as `evaluate`, written with the inlined 3x3 helpers.
+template <class Values, class StageConstants>
+PHROD_INLINE void evaluate_fast(const Constants& k, const Values& history,
+                                const StageConstants& constants, const State& y, State& ys,
+                                Values& out) {
+  const Eigen::Vector3d local_n = mul_transposed(y.R, y.n);
+  const Eigen::Vector3d local_m = mul_transposed(y.R, y.m);
+  const Eigen::Vector3d v = mul(k.se_solve, local_n + constants.se);
+  const Eigen::Vector3d u = mul(k.bt_solve, local_m + constants.bt);
+  const Eigen::Vector3d vt = k.c0 * v + history.v;
+  const Eigen::Vector3d ut = k.c0 * u + history.u;
+  const Eigen::Vector3d qt = k.c0 * y.q + history.q;
+  const Eigen::Vector3d wt = k.c0 * y.w + history.w;
+  const Eigen::Vector3d Jw = mul(k.rhoJ, y.w);
+  Eigen::Vector3d linear = k.rhoA * (y.w.cross(y.q) + qt);
+  if (k.has_drag) linear += mul(k.C, y.q.cwiseProduct(y.q.cwiseAbs()));
+  const Eigen::Vector3d angular = y.w.cross(Jw) + mul(k.rhoJ, wt);
+  ys.p = mul(y.R, v);                              // Eq. (17): p_s = R v
+  mul_hat(y.R, u, ys.R);                           // Eq. (17): R_s = R u^
+  ys.n = mul(y.R, linear) - k.rhoA_g;              // Eq. (17): n_s, f = rho A g - R C (q o |q|)
+  ys.m = mul(y.R, angular) - ys.p.cross(y.n);      // Eq. (17): m_s (l = 0)
+  ys.q = vt - u.cross(y.q) + y.w.cross(v);         // Eq. (17): q_s
+  ys.w = ut - u.cross(y.w);                        // Eq. (17): w_s
+  out.v = v;
+  out.u = u;
+  out.q = y.q;
+  out.w = y.w;
+}
+
+/// The nearest rotation to R (polar factor) by one Newton-Schulz step, R (3 I - R'R) / 2. The
+/// RK4 interval leaves R'R - I at the ~1e-13 level, so one step brings it to round-off (the
+/// error of the step is quadratic in R'R - I); it replaces two 3x3 inverses per interval.
+PHROD_INLINE void project_rotation(Eigen::Matrix3d& r) {
+  const Eigen::Matrix3d gram = r.transpose() * r;
+  const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
+  r = (r * correction).eval();
+}
 
 /// Eq. (17) with the BDF-alpha time derivatives y_t = c0 y + y_h; `out` receives v, u, q, w.
 template <class Values, class StageConstants>
@@ -164,6 +234,9 @@ constexpr double kSlowContraction = 0.5;
 
 /// Largest number of continuation substeps of the fallback (2, 4, ..., this).
 constexpr int kMaxContinuationSubsteps = 64;
+
+/// Ridge of the linear predictor's normal equations, relative to their mean diagonal.
+constexpr double kPredictorRidge = 1e-12;
 
 }  // namespace
 
@@ -311,6 +384,16 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
   Tangent* d4 = tangent ? &dk4 : nullptr;
   const Tangent* ds = tangent ? &dstage : nullptr;
   const int per_interval = stages_per_interval_;
+  // The residual-only shots take the inlined path; the variational shots the general one.
+  auto stage_eval = [&k](const StageValues& history, const StageConstants& constants,
+                         const State& state, State& derivative, StageValues& out,
+                         const Tangent* dstate, Tangent* dderivative) {
+    if (dderivative) {
+      evaluate(k, history, constants, state, derivative, out, dstate, dderivative);
+    } else {
+      evaluate_fast(k, history, constants, state, derivative, out);
+    }
+  };
   for (int interval = 0; interval + 1 < points; ++interval) {
     const std::size_t base = static_cast<std::size_t>(per_interval) * interval;
     const StageValues* hist = at_rest ? nullptr : &history_[base];
@@ -318,8 +401,8 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
     // Each stage has its own BDF-alpha history (the stage values are the unknowns of the time
     // discretisation).
     trial_stage_position_[base] = y.p;
-    evaluate(k, hist ? hist[0] : rest_history, cst ? cst[0] : rest_constants, y, k1,
-             trial_[base], tangent, d1);
+    stage_eval(hist ? hist[0] : rest_history, cst ? cst[0] : rest_constants, y, k1,
+               trial_[base], tangent, d1);
     if (per_interval == 1) {
       // Explicit Euler (the scheme of the published examples of ref. [8]).
       add(y, h, k1);
@@ -329,8 +412,8 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
       axpy(y, 0.5 * h, k1, stage);
       if (tangent) axpy(dy, 0.5 * h, dk1, dstage);
       trial_stage_position_[base + 1] = stage.p;
-      evaluate(k, hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
-               trial_[base + 1], ds, d2);
+      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
+                 trial_[base + 1], ds, d2);
       add(y, h, k2);
       if (tangent) add(dy, h, dk2);
     } else {
@@ -338,18 +421,18 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
       axpy(y, 0.5 * h, k1, stage);
       if (tangent) axpy(dy, 0.5 * h, dk1, dstage);
       trial_stage_position_[base + 1] = stage.p;
-      evaluate(k, hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
-               trial_[base + 1], ds, d2);
+      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
+                 trial_[base + 1], ds, d2);
       axpy(y, 0.5 * h, k2, stage);
       if (tangent) axpy(dy, 0.5 * h, dk2, dstage);
       trial_stage_position_[base + 2] = stage.p;
-      evaluate(k, hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3,
-               trial_[base + 2], ds, d3);
+      stage_eval(hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3,
+                 trial_[base + 2], ds, d3);
       axpy(y, h, k3, stage);
       if (tangent) axpy(dy, h, dk3, dstage);
       trial_stage_position_[base + 3] = stage.p;
-      evaluate(k, hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4,
-               trial_[base + 3], ds, d4);
+      stage_eval(hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4,
+                 trial_[base + 3], ds, d4);
       const double weight = h / 6.0;
       y.p += weight * (k1.p + 2.0 * k2.p + 2.0 * k3.p + k4.p);
       y.R += weight * (k1.R + 2.0 * k2.R + 2.0 * k3.R + k4.R);
@@ -369,7 +452,7 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
       }
     }
     // As StaticsSolver: project R back onto SO(3) so the grid matches the statics exactly.
-    y.R = orthonormalize(y.R);
+    project_rotation(y.R);
     record(interval + 1);
   }
   // Tip conditions n(L) = F_tip, m(L) = M_tip; moments scaled by 1/L to share the force unit.
@@ -388,7 +471,7 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
 bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobian, bool damped,
                               int& iterations, double& residual_norm,
                               double& correction_norm) {
-  const double tolerance = options_.tolerance * force_scale_;
+  const double base_tolerance = options_.tolerance * force_scale_;
   const bool want_jacobian = fresh_jacobian || !has_jacobian_;
   residual_norm = shoot(wrench, want_jacobian, at_rest);
   if (want_jacobian && std::isfinite(residual_norm)) {
@@ -401,6 +484,17 @@ bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobia
     return std::sqrt(correction.head<3>().squaredNorm() +
                      correction.tail<3>().squaredNorm() / (L * L));
   };
+  // The tolerance of a time step: options.tolerance * force scale, or, with
+  // time_error_fraction > 0, that fraction of the step's local time-discretisation error when
+  // larger. The error is estimated, as in predictor-corrector integrators, by the distance of
+  // the iterate from the quadratic extrapolation of the last three wrenches (O(dt^3)).
+  auto tolerance_at = [&](const Vector6d& iterate) {
+    if (!time_error_tolerance_) return base_tolerance;
+    Vector6d scaled = iterate;
+    scaled.tail<3>() /= L;
+    return std::max(base_tolerance,
+                    options_.time_error_fraction * (scaled - extrapolation_).norm());
+  };
   bool fresh = want_jacobian;  // the stored Jacobian is the exact one at `wrench`
   for (int iteration = 0; iteration < options_.max_iterations; ++iteration) {
     if (!std::isfinite(residual_norm)) return false;
@@ -409,7 +503,7 @@ bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobia
     const Vector6d step = -jacobian_lu_.solve(old_residual);
     if (!step.allFinite()) return false;
     correction_norm = scaled_norm(step);
-    if (correction_norm <= tolerance) return true;
+    if (correction_norm <= tolerance_at(wrench)) return true;
     ++iterations;
     ++stats_.newton_iterations;
     double fraction = 1.0;
@@ -457,7 +551,7 @@ bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobia
     jacobian_lu_.compute(jacobian_);
   }
   correction_norm = scaled_norm(jacobian_lu_.solve(trial_residual_));
-  return correction_norm <= tolerance;
+  return correction_norm <= tolerance_at(wrench);
 }
 
 void CosseratDynamics::remember_boundary() {
@@ -574,8 +668,12 @@ void CosseratDynamics::initialize_static(const Eigen::Vector3d& tip_force,
   }
   remember_boundary();
   accept_trial();
-  wrench_ = wrench_1_ = wrench_2_ = wrench;
-  accepted_wrenches_ = 1;
+  wrench_ = wrench;
+  wrench_history_.assign(kPredictorOrder + kPredictorWindow, Vector6d::Zero());
+  wrench_count_ = 0;
+  has_linear_prediction_ = false;
+  linear_prediction_error_ = extrapolation_error_ = 0.0;
+  record_wrench(wrench);
   has_jacobian_ = false;  // the static Jacobian lacks the inertia terms
   energy_ = compute_energy();
   dissipation_rate_ = 0.0;
@@ -633,6 +731,96 @@ bool CosseratDynamics::continuation(Vector6d& wrench, int& iterations, double& r
   return false;
 }
 
+void CosseratDynamics::record_wrench(const Vector6d& wrench) {
+  const double L = rod_.length;
+  Vector6d scaled = wrench;
+  scaled.tail<3>() /= L;
+  if (wrench_count_ > 0) {
+    // Score both predictors on the wrench they tried to predict (running averages).
+    const double extrapolation_error = (extrapolation_ - scaled).norm();
+    extrapolation_error_ = wrench_count_ == 1 ? extrapolation_error
+                                              : 0.5 * (extrapolation_error_ + extrapolation_error);
+    if (has_linear_prediction_) {
+      const double linear_error = (linear_prediction_ - scaled).norm();
+      linear_prediction_error_ = 0.5 * (linear_prediction_error_ + linear_error);
+    }
+  }
+  const long capacity = static_cast<long>(wrench_history_.size());
+  wrench_history_[static_cast<std::size_t>(wrench_count_ % capacity)] = scaled;
+  ++wrench_count_;
+}
+
+Vector6d CosseratDynamics::predict_wrench() {
+  // The warm start of Newton's method. After a release the base wrench carries the rod's
+  // modes up to the Nyquist rate of the step (the second mode, 67 Hz on the steel rod, has
+  // omega dt = 0.84 at dt = 2 ms), which polynomial extrapolation cannot follow (error of the
+  // quadratic one: median 0.055 N on the steel release). The discrete step map is close to
+  // linear and time-invariant, so every component of the wrench obeys one linear recurrence:
+  // its coefficients are fitted by least squares on the recent history (linear prediction,
+  // median error 5e-4 N). Both predictors are scored on every step and the one with the smaller
+  // recent error is used, so a change of the boundary data that breaks the recurrence falls
+  // back to the extrapolation.
+  constexpr int p = kPredictorOrder;
+  constexpr int M = kPredictorWindow;
+  const long capacity = static_cast<long>(wrench_history_.size());
+  const long K = wrench_count_;  // index of the wrench to predict
+  auto at = [&](long j) -> const Vector6d& {
+    return wrench_history_[static_cast<std::size_t>(j % capacity)];
+  };
+  // Quadratic extrapolation of the last three converged wrenches.
+  if (K >= 3) {
+    extrapolation_ = 3.0 * at(K - 1) - 3.0 * at(K - 2) + at(K - 3);
+  } else if (K == 2) {
+    extrapolation_ = 2.0 * at(K - 1) - at(K - 2);
+  } else {
+    extrapolation_ = at(K - 1);
+  }
+  const bool had_linear = has_linear_prediction_;
+  has_linear_prediction_ = false;
+  if (options_.linear_prediction && K >= M + p) {
+    // Linear prediction w_K = sum_i a_i w_{K-i}, the coefficients shared by the six components
+    // and fitted by least squares over the last M steps.
+    Eigen::Matrix<double, p, p> G = Eigen::Matrix<double, p, p>::Zero();
+    Eigen::Matrix<double, p, 1> b = Eigen::Matrix<double, p, 1>::Zero();
+    double dots[M + p][p + 1];
+    for (int a = 0; a < M + p; ++a) {
+      const long index = K - M - p + a;
+      for (int d = 0; d <= p && index - d >= K - capacity; ++d) {
+        dots[a][d] = at(index).dot(at(index - d));
+      }
+    }
+    // dots[a][d] = w_{K-M-p+a} . w_{K-M-p+a-d}; target j = K - M + t, t = 0..M-1.
+    for (int t = 0; t < M; ++t) {
+      const int aj = p + t;
+      for (int i = 1; i <= p; ++i) {
+        b[i - 1] += dots[aj][i];
+        for (int l = i; l <= p; ++l) G(i - 1, l - 1) += dots[aj - i][l - i];
+      }
+    }
+    G.template triangularView<Eigen::StrictlyLower>() = G.transpose();
+    // A tiny ridge keeps the normal equations solvable when fewer than p/2 modes are present
+    // (the recurrence is then not unique, but every solution predicts the same).
+    const double ridge = kPredictorRidge * G.trace() / p;
+    G.diagonal().array() += ridge;
+    const Eigen::LDLT<Eigen::Matrix<double, p, p>> ldlt(G);
+    const Eigen::Matrix<double, p, 1> coefficients = ldlt.solve(b);
+    if (ridge > 0.0 && ldlt.info() == Eigen::Success && coefficients.allFinite()) {
+      linear_prediction_.setZero();
+      for (int i = 1; i <= p; ++i) linear_prediction_ += coefficients[i - 1] * at(K - i);
+      has_linear_prediction_ = true;
+      if (!had_linear) linear_prediction_error_ = extrapolation_error_;
+    }
+  }
+  Vector6d scaled = extrapolation_;
+  if (has_linear_prediction_ && linear_prediction_error_ <= extrapolation_error_) {
+    scaled = linear_prediction_;
+    ++stats_.linear_predictions;
+  }
+  Vector6d wrench = scaled;
+  wrench.tail<3>() *= rod_.length;
+  return wrench;
+}
+
 void CosseratDynamics::step() {
   if (!initialized_) {
     throw std::logic_error("CosseratDynamics::step called before initialize_static");
@@ -650,17 +838,13 @@ void CosseratDynamics::step() {
     constants_[index].se = Kse_vstar_ - options_.kelvin_voigt_shear * out.v;
     constants_[index].bt = Kbt_ustar_ - options_.kelvin_voigt_bending * out.u;
   }
-  // Warm start: quadratic extrapolation of the last three converged base wrenches.
-  Vector6d wrench = wrench_;
-  if (accepted_wrenches_ >= 3) {
-    wrench = 3.0 * wrench_ - 3.0 * wrench_1_ + wrench_2_;
-  } else if (accepted_wrenches_ == 2) {
-    wrench = 2.0 * wrench_ - wrench_1_;
-  }
+  Vector6d wrench = predict_wrench();
   int iterations = 0;
   double residual = 0.0;
   double correction = 0.0;
+  time_error_tolerance_ = options_.time_error_fraction > 0.0 && wrench_count_ >= 3;
   bool converged = newton(wrench, false, false, false, iterations, residual, correction);
+  time_error_tolerance_ = false;
   if (!converged) {
     // Fallback: continuation from the last step's problem (whose solution is known) to this one.
     converged = continuation(wrench, iterations, residual, correction);
@@ -691,10 +875,8 @@ void CosseratDynamics::step() {
     out.w = c0_ * y.w + hist.w;
   }
   accept_trial();
-  wrench_2_ = wrench_1_;
-  wrench_1_ = wrench_;
   wrench_ = wrench;
-  ++accepted_wrenches_;
+  record_wrench(wrench);
   time_ += options_.time_step;
   energy_ = compute_energy();
   dissipation_rate_ = compute_dissipation();

@@ -23,15 +23,19 @@
 /// StaticsSolver, R projected back onto SO(3) after each interval), or the explicit midpoint
 /// rule or explicit Euler (SpatialScheme). The BDF-alpha history is stored at every stage, so a
 /// rod at rest reproduces its static solution exactly and the spatial order is the scheme's
-/// (see docs/notes_cosserat_dynamics.md, including the stage-difference mode that alpha = -0.5
-/// leaves undamped on coarse RK4 grids).
+/// (docs/model.md). alpha = -0.5 adds no numerical damping and is only marginally stable: the
+/// one-way integration in s is not energy-conserving, and on coarse grids or at small dt some
+/// modes grow (steel release, 20 points, dt 2 ms: Newton fails at 0.91 s with RK4, earlier with
+/// midpoint and Euler); alpha = -0.49 already damps them.
 ///
 /// Boundary conditions: p(0), R(0), q(0) = R(0)' v_base, w(0) = R(0)' w_base are prescribed
 /// (clamped base, at rest or moving); n(L) = F_tip, m(L) = M_tip at the free tip. The unknown
 /// base wrench [n(0); m(0)] is found by Newton's method with the Jacobian from the variational
 /// equations (refreshed when convergence slows, Broyden-updated in between), warm-started by
-/// extrapolating the last converged wrenches; a step that fails from the warm start is retried
-/// by continuation from the previous step's problem (2, 4, ..., 64 substeps).
+/// linear prediction from the last converged wrenches (a recurrence of order 8 fitted by least
+/// squares over the last 40 steps, or quadratic extrapolation while that predicts worse); a step
+/// that fails from the warm start is retried by continuation from the previous step's problem
+/// (2, 4, ..., 64 substeps).
 
 #include <Eigen/Dense>
 #include <vector>
@@ -56,7 +60,7 @@ enum class SpatialScheme {
 struct CosseratDynamicsOptions {
   int points = 40;            ///< Grid points along s, both ends included; in [2, 100000].
   double time_step = 2e-3;    ///< dt, s; > 0.
-  double alpha = -0.48;       ///< BDF-alpha parameter, in [-0.5, 0].
+  double alpha = -0.48;       ///< BDF-alpha parameter, in [-0.5, 0] (see above for -0.5).
   /// Kelvin-Voigt shear/extension damping Bse (strain-rate), N s; symmetric PSD.
   Eigen::Matrix3d kelvin_voigt_shear = Eigen::Matrix3d::Zero();
   /// Kelvin-Voigt bending/torsion damping Bbt (strain-rate), N m^2 s; symmetric PSD.
@@ -73,6 +77,18 @@ struct CosseratDynamicsOptions {
   /// force_scale()). The tip residual itself is up to ~1e4 times larger (the shooting map is
   /// ill-conditioned: c0^2 rho A L amplifies), so it is not the test.
   double tolerance = 1e-9;
+  /// Physical tolerance: when > 0, a time step also accepts a correction up to this fraction of
+  /// its local time-discretisation error, estimated by the distance of the iterate from the
+  /// quadratic extrapolation of the last three base wrenches (as predictor-corrector
+  /// integrators do). The Newton error is then a fixed small fraction of the error the time
+  /// step makes anyway (default 1e-4: on the steel release the tip moves 2.3e-6 m from the
+  /// tolerance-only solution, 4e-4 of the time-discretisation error at dt 2 ms, for 24 % fewer
+  /// shots); 0 keeps the pure `tolerance` test. In [0, 0.1].
+  double time_error_fraction = 1e-4;
+  /// Warm start of each step's Newton iteration by linear prediction (an order-8 recurrence
+  /// fitted to the last 40 base wrenches, used while it predicts better than the quadratic
+  /// extrapolation); false: quadratic extrapolation only (the earlier behaviour).
+  bool linear_prediction = true;
 
   /// Throws std::invalid_argument naming the first invalid field, its value and its range.
   void validate() const;
@@ -87,6 +103,9 @@ struct CosseratDynamicsStats {
   /// Continuation passes of the fallback (a step whose Newton failed from the warm start is
   /// re-solved by walking the problem data from the last step's in 2, 4, ... substeps).
   long retries = 0;
+  /// Steps whose Newton iteration started from the linear predictor (the others started from
+  /// the quadratic extrapolation of the last three wrenches).
+  long linear_predictions = 0;
 };
 
 /// Classic Cosserat rod dynamics with BDF-alpha in time and shooting in s.
@@ -230,9 +249,20 @@ class CosseratDynamics {
   Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> jacobian_lu_;
   bool has_jacobian_ = false;
   Eigen::Matrix<double, 6, 1> wrench_ = Eigen::Matrix<double, 6, 1>::Zero();
-  Eigen::Matrix<double, 6, 1> wrench_1_ = Eigen::Matrix<double, 6, 1>::Zero();
-  Eigen::Matrix<double, 6, 1> wrench_2_ = Eigen::Matrix<double, 6, 1>::Zero();
-  int accepted_wrenches_ = 0;
+  // Warm start by linear prediction (see predict_wrench): the last converged wrenches (scaled,
+  // [n; m/L]) in a ring buffer, and the running errors of the two predictors. Order and window
+  // measured on the steel release (median one-step error 5e-4 N for p 8, M 40; 1.9e-3 N for
+  // p 6; 1.7e-4 N for p 16 at twice the fitting cost).
+  static constexpr int kPredictorOrder = 8;    // p, recurrence order
+  static constexpr int kPredictorWindow = 40;  // M, steps of the least-squares fit
+  Eigen::Matrix<double, 6, 1> predict_wrench();
+  void record_wrench(const Eigen::Matrix<double, 6, 1>& wrench);
+  std::vector<Eigen::Matrix<double, 6, 1>> wrench_history_;
+  long wrench_count_ = 0;
+  bool has_linear_prediction_ = false;
+  bool time_error_tolerance_ = false;  // the main Newton solve of step() uses tolerance_at
+  Eigen::Matrix<double, 6, 1> linear_prediction_, extrapolation_;
+  double linear_prediction_error_ = 0.0, extrapolation_error_ = 0.0;
   int last_iterations_ = 0;
   CosseratDynamicsStats stats_;
 };

@@ -3,9 +3,11 @@
 // orders in time and space, input validation.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "phrod/cosserat_dynamics.hpp"
@@ -271,6 +273,7 @@ TEST(CosseratDynamics, GridConvergesAtFourthOrder) {
   for (int points : {11, 21, 41}) {
     CosseratDynamicsOptions options = steel_options(points, 2e-3, -0.48);
     options.tolerance = 1e-11;
+    options.time_error_fraction = 0.0;  // isolate the spatial error (see the test below)
     const auto result =
         phrod::simulate_cosserat_release(rod, options, Eigen::Vector3d(0.5, 0.0, 0.0), 0.05);
     tips.push_back(result.tip_position.row(result.tip_position.rows() - 1).transpose());
@@ -292,6 +295,10 @@ TEST(CosseratDynamics, LowerOrderSchemesConvergeAtTheirOrder) {
     for (int points : {41, 81, 161}) {
       CosseratDynamicsOptions options = steel_options(points, 2e-3, -0.48);
       options.spatial_scheme = scheme;
+      // The spatial differences at 81/161 points (~1e-7 m) are below the error that the
+      // default time-error-tied Newton tolerance allows (1e-4 of the local time error): this
+      // test isolates the spatial scheme, so Newton converges to `tolerance` alone.
+      options.time_error_fraction = 0.0;
       const auto result =
           phrod::simulate_cosserat_release(rod, options, Eigen::Vector3d(0.5, 0.0, 0.0), 0.05);
       tips.push_back(result.tip_position.row(result.tip_position.rows() - 1).transpose());
@@ -377,6 +384,15 @@ TEST(CosseratDynamics, RejectsInvalidInput) {
   options = CosseratDynamicsOptions{};
   options.kelvin_voigt_bending(0, 0) = -1.0;
   EXPECT_THROW(CosseratDynamics(rod, options), std::invalid_argument);
+  options = CosseratDynamicsOptions{};
+  options.time_error_fraction = 0.5;
+  try {
+    CosseratDynamics model(rod, options);
+    FAIL() << "time_error_fraction = 0.5 was accepted";
+  } catch (const std::invalid_argument& error) {
+    EXPECT_NE(std::string(error.what()).find("time_error_fraction"), std::string::npos)
+        << error.what();
+  }
 
   CosseratDynamics model(rod, CosseratDynamicsOptions{});
   EXPECT_THROW(model.step(), std::logic_error);
@@ -408,4 +424,50 @@ TEST(CosseratDynamics, NonConvergenceReportsTimeResidualAndIterations) {
     EXPECT_NE(message.find("residual"), std::string::npos) << message;
     EXPECT_NE(message.find("iterations"), std::string::npos) << message;
   }
+}
+
+/// Largest H(t_k) / H(t_1) over a release of `duration` s (H(t_1): just after the release step)
+/// and whether a step failed (runtime_error) before the end.
+std::pair<double, bool> release_energy_growth(int points, double alpha, double duration,
+                                              phrod::SpatialScheme scheme) {
+  CosseratDynamicsOptions options = steel_options(points, 2e-3, -0.48);
+  options.alpha = alpha;
+  options.spatial_scheme = scheme;
+  CosseratDynamics model(RodParams::steel(), options);
+  model.initialize_static(Eigen::Vector3d(0.5, 0.0, 0.0));
+  model.set_tip_wrench(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  model.step();
+  const double released = model.energy();
+  double largest = 1.0;
+  const int steps = static_cast<int>(std::lround(duration / 2e-3));
+  try {
+    for (int k = 1; k < steps; ++k) {
+      model.step();
+      largest = std::max(largest, model.energy() / released);
+    }
+  } catch (const std::runtime_error&) {
+    return {largest, true};
+  }
+  return {largest, false};
+}
+
+TEST(CosseratDynamics, TrapezoidalLimitIsOnlyMarginallyStableOnCoarseGrids) {
+  // Pins a measured limitation (docs: "alpha = -0.5"). The shooting discretisation in s is not
+  // energy-conserving: on coarse grids some modes are slightly anti-damped. alpha = -0.5 (the
+  // trapezoidal rule, d1 = -1) adds no numerical damping, so they grow: on the steel release
+  // with 20 points H rises from ~0.5 s and Newton fails at 0.91 s (RK4); explicit Euler and
+  // midpoint in s, which have no repeated stage abscissae, blow up too (0.34 s, 0.61 s), so it
+  // is not a mode of RK4's repeated stages. alpha = -0.49 damps it.
+  const auto [rk4_growth, rk4_failed] =
+      release_energy_growth(20, -0.5, 1.0, phrod::SpatialScheme::kRk4);
+  RecordProperty("rk4_20_alpha_m0p5_growth", std::to_string(rk4_growth));
+  EXPECT_TRUE(rk4_failed || rk4_growth > 1.05)
+      << "alpha -0.5, 20 points: the known growth did not appear (H/H1 <= " << rk4_growth
+      << "); update docs and this test";
+  const auto [damped_growth, damped_failed] =
+      release_energy_growth(20, -0.49, 1.5, phrod::SpatialScheme::kRk4);
+  RecordProperty("rk4_20_alpha_m0p49_growth", std::to_string(damped_growth));
+  EXPECT_FALSE(damped_failed);
+  EXPECT_LT(damped_growth, 1.0 + 1e-3) << "alpha -0.49, 20 points: H rose to " << damped_growth
+                                        << " H1";
 }
