@@ -1,7 +1,9 @@
 // Benchmark: the closed-loop spiral scan (fibre, n = 20, both axes, IDA-PBC with the default
 // stable gains Kt = 1 N/m, bt = 0.1 N s/m, thesis spiral to [0, 10] µm in 3 turns over 30 s with
 // cubic interpolation, 2 s hold), CVODE rtol 1e-6. Prints the real-time factor and the solver
-// statistics, and the linearisation + eigenvalue time of `phrod stability`.
+// statistics, and the linearisation + eigenvalue time of `phrod stability`; then the same for
+// the observer law (collocated Kt = 50, bt = 1 + active damping g = 50 1/s, 8 more states)
+// on a 1 s spiral.
 //
 //   bench_closed_loop [--smoke]
 #include <chrono>
@@ -46,5 +48,22 @@ int main(int argc, char** argv) {
   std::printf("  max tracking error %.3f um\n", max_error * 1e6);
   std::printf("  stability (linearise + %d-state eigenvalues) %.3f s: max real part %.3e 1/s\n",
               loop.state_size(), eigen_seconds, report.max_real_part);
+
+  phrod::ClosedLoopOptions observed = options;
+  observed.feedback = phrod::Feedback::kObserver;
+  observed.gains.Kt.setConstant(50.0);
+  observed.gains.bt.setConstant(1.0);
+  const auto built = std::chrono::steady_clock::now();
+  const phrod::ClosedLoop observer_loop(phrod::RodParams::fiber(), observed);
+  const double build_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - built).count();
+  phrod::SpiralOptions fast = spiral;
+  fast.duration = 1.0;
+  const phrod::ClosedLoopResult observer_run = phrod::simulate_closed_loop(
+      observer_loop, phrod::Trajectory::spiral(fast), fast.duration + 0.3, 1e-3, integrator);
+  std::printf("  observer law: model reduction + CARE %.3f s; 1.3 s simulated in %.3f s "
+              "(real-time factor %.1f), %ld steps\n",
+              build_seconds, observer_run.wall_time_s, 1.3 / observer_run.wall_time_s,
+              observer_run.stats.steps);
   return 0;
 }

@@ -1,6 +1,8 @@
 // Benchmark: latency of one embedded controller step (eq. 61 with the velocity filter and the
 // safety checks), through the C API as firmware would call it. Prints the median and the worst
-// of 1e6 individually timed steps, and the mean over a batch (which hides the timer's cost).
+// of 1e6 individually timed steps, and the mean over a batch (which hides the timer's cost);
+// then the batch mean of the observer law's step (Kalman update, one period of latency
+// compensated, modal damping).
 //
 //   bench_embedded_controller [--smoke]
 #include <algorithm>
@@ -56,6 +58,28 @@ int main(int argc, char** argv) {
               "(includes the clock's own cost)\n",
               sorted[sorted.size() / 2], sorted[sorted.size() * 999 / 1000], sorted.back());
   std::printf("  batch mean         %.1f ns per step\n", batch_ns);
+  // The observer law: the reduced model derived on the host (not timed), then the step.
+  phrod_controller_config observer;
+  phrod_controller_default_config(&observer);
+  observer.law = PHROD_LAW_OBSERVER;
+  observer.kt = 50.0;
+  if (phrod_controller_derive_fiber_model(&observer, 6) != PHROD_OK ||
+      phrod_controller_init(storage, sizeof(storage), &observer, &controller) != PHROD_OK) {
+    std::fprintf(stderr, "observer init failed: %s\n", phrod_last_error());
+    return 1;
+  }
+  const auto observer_start = Clock::now();
+  for (long k = 0; k < steps; ++k) {
+    const double t = k * 1e-4;
+    const phrod_sample tip{1e-7 * std::sin(t), static_cast<uint32_t>(k)};
+    const phrod_sample actuator{1e-7 * std::cos(t), static_cast<uint32_t>(k)};
+    phrod_controller_step(controller, tip, actuator, &out);
+    checksum += out.voltage;
+  }
+  const double observer_ns =
+      std::chrono::duration<double, std::nano>(Clock::now() - observer_start).count() / steps;
+  std::printf("  observer law: batch mean %.1f ns per step (sin/cos of the inputs included)\n",
+              observer_ns);
   std::printf("  (checksum %.3g)\n", checksum);
   return 0;
 }

@@ -13,23 +13,42 @@ namespace phrod::bindings {
 void bind_closed_loop(py::module_& module) {
   py::enum_<Feedback>(module, "Feedback")
       .value("TIP", Feedback::kTip, "eq. (61) with the tip position (the thesis's law)")
-      .value("ACTUATOR", Feedback::kActuator, "eq. (61) with p_pzt (collocated)");
+      .value("ACTUATOR", Feedback::kActuator, "eq. (61) with p_pzt (collocated)")
+      .value("OBSERVER", Feedback::kObserver,
+             "collocated + active damping of the first mode from an observer");
+
+  py::class_<ObserverOptions>(module, "ObserverOptions")
+      .def(py::init([](double modal_gain, const ObserverNoise& noise,
+                       std::optional<ReducedModel> model_x, std::optional<ReducedModel> model_y) {
+             ObserverOptions options{modal_gain, noise, model_x, model_y};
+             options.validate();
+             return options;
+           }),
+           py::kw_only(), py::arg("modal_gain") = 50.0, py::arg("noise") = ObserverNoise{},
+           py::arg("model_x") = py::none(), py::arg("model_y") = py::none())
+      .def_readwrite("modal_gain", &ObserverOptions::modal_gain)
+      .def_readwrite("noise", &ObserverOptions::noise)
+      .def_readwrite("model_x", &ObserverOptions::model_x)
+      .def_readwrite("model_y", &ObserverOptions::model_y);
 
   py::class_<ClosedLoopOptions>(module, "ClosedLoopOptions")
       .def(py::init([](int elements, const PiezoParams& piezo, const ControllerParams& gains,
-                       Feedback feedback, std::optional<PiezoParams> controller_piezo) {
-             ClosedLoopOptions options{elements, piezo, gains, feedback, controller_piezo};
+                       Feedback feedback, std::optional<PiezoParams> controller_piezo,
+                       const ObserverOptions& observer) {
+             ClosedLoopOptions options{elements, piezo, gains, feedback, controller_piezo,
+                                       observer};
              options.validate();
              return options;
            }),
            py::kw_only(), py::arg("elements") = 20, py::arg("piezo") = PiezoParams{},
            py::arg("gains") = ControllerParams{}, py::arg("feedback") = Feedback::kTip,
-           py::arg("controller_piezo") = py::none())
+           py::arg("controller_piezo") = py::none(), py::arg("observer") = ObserverOptions{})
       .def_readwrite("elements", &ClosedLoopOptions::elements)
       .def_readwrite("piezo", &ClosedLoopOptions::piezo)
       .def_readwrite("gains", &ClosedLoopOptions::gains)
       .def_readwrite("feedback", &ClosedLoopOptions::feedback)
-      .def_readwrite("controller_piezo", &ClosedLoopOptions::controller_piezo);
+      .def_readwrite("controller_piezo", &ClosedLoopOptions::controller_piezo)
+      .def_readwrite("observer", &ClosedLoopOptions::observer);
 
   py::class_<StabilityReport>(module, "StabilityReport")
       .def_readonly("eigenvalues", &StabilityReport::eigenvalues, "1/s, by decreasing real part")
@@ -69,6 +88,13 @@ void bind_closed_loop(py::module_& module) {
            py::arg("options") = ClosedLoopOptions{})
       .def_property_readonly("state_size", &ClosedLoop::state_size)
       .def_property_readonly("rod_state_size", &ClosedLoop::rod_state_size)
+      .def_property_readonly("plant_state_size", &ClosedLoop::plant_state_size)
+      .def("observer_model", &ClosedLoop::observer_model, py::arg("axis") = 0)
+      .def("observer_gain", [](const ClosedLoop& self, int axis) {
+             return Eigen::MatrixXd(self.observer_gain(axis));
+           }, py::arg("axis") = 0)
+      .def("plant_linearization", &ClosedLoop::plant_linearization,
+           py::call_guard<py::gil_scoped_release>())
       .def_property_readonly("options", &ClosedLoop::options)
       .def(
           "rhs",
@@ -78,7 +104,9 @@ void bind_closed_loop(py::module_& module) {
             return rate;
           },
           py::arg("state"), py::arg("target"))
-      .def("linearization", &ClosedLoop::linearization, py::arg("target"))
+      .def("linearization", &ClosedLoop::linearization, py::arg("target"),
+           py::call_guard<py::gil_scoped_release>())
+      .def("voltage", &ClosedLoop::voltage, py::arg("state"), py::arg("target"))
       .def("energy_scaling", &ClosedLoop::energy_scaling)
       .def("stability", &ClosedLoop::stability, py::arg("target") = Eigen::Vector2d::Zero().eval(),
            py::call_guard<py::gil_scoped_release>())

@@ -40,6 +40,11 @@ EmbeddedControllerConfig checked(const EmbeddedControllerConfig& config) {
 }  // namespace
 
 void bind_rig(py::module_& module) {
+  py::enum_<EmbeddedLaw>(module, "EmbeddedLaw")
+      .value("IDA_PBC", EmbeddedLaw::kIdaPbc, "eq. (61) with the tip position")
+      .value("COLLOCATED", EmbeddedLaw::kCollocated, "eq. (61) with p_pzt")
+      .value("OBSERVER", EmbeddedLaw::kObserver, "collocated + observer-based modal damping");
+
   py::class_<EmbeddedControllerConfig>(module, "EmbeddedControllerConfig",
                                        "One axis of the embedded IDA-PBC controller (SI).")
       .def(py::init([](py::kwargs kwargs) {
@@ -70,7 +75,20 @@ void bind_rig(py::module_& module) {
       .def_readwrite("sensor_max", &EmbeddedControllerConfig::sensor_max)
       .def_readwrite("max_stale_steps", &EmbeddedControllerConfig::max_stale_steps)
       .def_readwrite("bumpless_time_constant", &EmbeddedControllerConfig::bumpless_time_constant)
-      .def_readwrite("safe_voltage", &EmbeddedControllerConfig::safe_voltage);
+      .def_readwrite("safe_voltage", &EmbeddedControllerConfig::safe_voltage)
+      .def_readwrite("law", &EmbeddedControllerConfig::law)
+      .def_readwrite("bumpless_threshold", &EmbeddedControllerConfig::bumpless_threshold)
+      .def_readwrite("modal_gain", &EmbeddedControllerConfig::modal_gain)
+      .def_readwrite("force_noise", &EmbeddedControllerConfig::force_noise)
+      .def_readwrite("mode_noise", &EmbeddedControllerConfig::mode_noise)
+      .def_readwrite("sensor_noise", &EmbeddedControllerConfig::sensor_noise)
+      .def_readwrite("latency_periods", &EmbeddedControllerConfig::latency_periods)
+      .def_property(
+          "model", [](const EmbeddedControllerConfig& c) { return reduced_model(c); },
+          [](EmbeddedControllerConfig& c, const ReducedModel& model) {
+            set_reduced_model(c, model);
+          },
+          "The observer's reduced model (model_a, model_b).");
 
   py::class_<EmbeddedController>(module, "EmbeddedController")
       .def(py::init([](const EmbeddedControllerConfig& config) {
@@ -97,7 +115,15 @@ void bind_rig(py::module_& module) {
       .def("set_target", &EmbeddedController::set_target, py::arg("target"))
       .def("reset", &EmbeddedController::reset)
       .def_property_readonly("config", &EmbeddedController::config)
-      .def_property_readonly("latched_faults", &EmbeddedController::latched_faults);
+      .def_property_readonly("latched_faults", &EmbeddedController::latched_faults)
+      .def_property_readonly("estimate", &EmbeddedController::estimate)
+      .def_property_readonly("observer_gain", [](const EmbeddedController& self) {
+        return Eigen::MatrixXd(self.observer_gain());
+      })
+      .def_property_readonly("discrete_model", [](const EmbeddedController& self) {
+        const DiscreteReducedModel d = self.discrete_model();
+        return py::make_tuple(Eigen::MatrixXd(d.Ad), Eigen::VectorXd(d.Bd));
+      });
 
   py::class_<SensorModel>(module, "SensorModel", "Laser sensor: noise, resolution, latency.")
       .def(py::init([](double noise_std, double quantum, int latency_periods, double range_min,

@@ -13,5 +13,6 @@ void bind_phs_rod(pybind11::module_& module);
 void bind_cosserat_dynamics(pybind11::module_& module);
 void bind_closed_loop(pybind11::module_& module);
 // Later concepts declare theirs below.
+void bind_modal_observer(pybind11::module_& module);
 
 }  // namespace phrod::bindings

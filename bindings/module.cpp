@@ -13,6 +13,7 @@ PYBIND11_MODULE(_core, module) {
   phrod::bindings::bind_rig(module);
   phrod::bindings::bind_phs_rod(module);
   phrod::bindings::bind_cosserat_dynamics(module);
+  phrod::bindings::bind_modal_observer(module);  // before closed_loop: its defaults use it
   phrod::bindings::bind_closed_loop(module);
   // Later concepts add one line each below.
 }

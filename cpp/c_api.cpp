@@ -6,7 +6,9 @@
 #include <cstring>
 #include <new>
 
+#include "phrod/closed_loop.hpp"
 #include "phrod/embedded_controller.hpp"
+#include "phrod/reduced_model.hpp"
 
 struct phrod_controller {
   phrod::EmbeddedController controller;
@@ -39,6 +41,15 @@ phrod::EmbeddedControllerConfig to_cpp(const phrod_controller_config& c) {
   config.max_stale_steps = c.max_stale_steps;
   config.bumpless_time_constant = c.bumpless_time_constant;
   config.safe_voltage = c.safe_voltage;
+  config.law = static_cast<phrod::EmbeddedLaw>(c.law);
+  config.modal_gain = c.modal_gain;
+  for (int k = 0; k < 16; ++k) config.model_a[k] = c.model_a[k];
+  for (int k = 0; k < 4; ++k) config.model_b[k] = c.model_b[k];
+  config.force_noise = c.force_noise;
+  config.mode_noise = c.mode_noise;
+  config.sensor_noise = c.sensor_noise;
+  config.latency_periods = c.latency_periods;
+  config.bumpless_threshold = c.bumpless_threshold;
   return config;
 }
 
@@ -62,7 +73,39 @@ void phrod_controller_default_config(phrod_controller_config* config) {
   *config = phrod_controller_config{d.sample_period, d.stiffness, d.damping, d.force_factor,
                                     d.Kt, d.bt, d.velocity_cutoff_hz, d.voltage_min,
                                     d.voltage_max, d.amplifier_gain, d.sensor_min, d.sensor_max,
-                                    d.max_stale_steps, d.bumpless_time_constant, d.safe_voltage};
+                                    d.max_stale_steps, d.bumpless_time_constant, d.safe_voltage,
+                                    static_cast<int>(d.law), d.modal_gain, {}, {},
+                                    d.force_noise, d.mode_noise, d.sensor_noise,
+                                    d.latency_periods, d.bumpless_threshold};
+}
+
+int phrod_controller_derive_fiber_model(phrod_controller_config* config, int elements) {
+  if (!config) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_derive_fiber_model: config is NULL");
+  }
+  if (elements < 1 || elements > 200) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_controller_derive_fiber_model: elements must lie in 1..200");
+  }
+  try {
+    phrod::ClosedLoopOptions options;
+    options.elements = elements;
+    options.piezo.stiffness = config->stiffness;
+    options.piezo.damping = config->damping;
+    options.piezo.force_factor = config->force_factor;
+    options.feedback = phrod::Feedback::kActuator;
+    const phrod::ClosedLoop plant(phrod::RodParams::fiber(), options);
+    phrod::EmbeddedControllerConfig cpp_config;
+    phrod::set_reduced_model(cpp_config, phrod::reduce_plant(plant, 0).model);
+    for (int k = 0; k < 16; ++k) config->model_a[k] = cpp_config.model_a[k];
+    for (int k = 0; k < 4; ++k) config->model_b[k] = cpp_config.model_b[k];
+  } catch (const std::exception&) {
+    return fail(PHROD_ERROR_INVALID_CONFIG,
+                "phrod_controller_derive_fiber_model: the tube parameters are invalid or the "
+                "modal reduction failed");
+  }
+  last_error = "";
+  return PHROD_OK;
 }
 
 size_t phrod_controller_size(void) { return sizeof(phrod_controller); }

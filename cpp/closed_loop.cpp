@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "phrod/reduced_model.hpp"
 #include "phrod/validation.hpp"
 
 namespace phrod {
@@ -24,11 +25,25 @@ PhsRodOptions rod_options(const ClosedLoopOptions& options) {
 
 }  // namespace
 
+void ObserverOptions::validate() const {
+  require_non_negative("ObserverOptions.modal_gain", modal_gain, "1/s");
+  const char* problem = noise.check();
+  if (problem[0] != '\0') throw std::invalid_argument(problem);
+  for (const auto* model : {&model_x, &model_y}) {
+    if (*model && !(*model)->valid()) {
+      throw std::invalid_argument(
+          "ObserverOptions: a reduced model must be finite with exact kinematic rows "
+          "(A(0,:) = e2', A(2,:) = e4', B(0) = B(2) = 0) and B(1) > 0");
+    }
+  }
+}
+
 void ClosedLoopOptions::validate() const {
   require_count("ClosedLoopOptions.elements", elements, 1, 10000);
   piezo.validate();
   gains.validate();
   if (controller_piezo) controller_piezo->validate();
+  if (feedback == Feedback::kObserver) observer.validate();
 }
 
 ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
@@ -38,7 +53,35 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
       tube_(options.piezo),
       controller_(options.believed_piezo(), options.gains) {
   const int n_rod = rod_.state_size();
-  const int size = n_rod + 4;
+  if (options_.feedback == Feedback::kObserver) {
+    // The controller's model: given, or reduced from the plant it believes in.
+    const std::optional<ReducedModel>* given[2] = {&options_.observer.model_x,
+                                                    &options_.observer.model_y};
+    std::optional<ClosedLoop> believed;
+    for (int axis = 0; axis < 2; ++axis) {
+      if (*given[axis]) {
+        models_[axis] = **given[axis];
+      } else {
+        if (!believed) {
+          ClosedLoopOptions plant = options_;
+          plant.feedback = Feedback::kActuator;
+          plant.piezo = options_.believed_piezo();
+          plant.controller_piezo.reset();
+          believed.emplace(rod_params_, plant);
+        }
+        models_[axis] = reduce_plant(*believed, axis).model;
+      }
+      if (!continuous_observer_gain(models_[axis], options_.observer.noise,
+                                    observer_gains_[axis])) {
+        throw std::runtime_error(
+            "ClosedLoop: the observer's CARE has no solution from L = 0 (the reduced model of "
+            "axis " + std::to_string(axis) + " is not Hurwitz, or Newton-Kleinman did not "
+            "converge in 60 iterations)");
+      }
+    }
+    observer_states_ = 8;
+  }
+  const int size = n_rod + 4 + observer_states_;
   rod_jacobian_ = rod_.jacobian_pattern();
   scratch_.resize(n_rod);
   // Pattern: the rod's; the tube's momentum acts on the rows of the first cell (base
@@ -57,6 +100,9 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
     entries.emplace_back(n_rod + axis, n_rod + axis, 1.0);      // diagonal
     entries.emplace_back(n_rod + axis, n_rod + 2 + axis, 1.0);  // p' = m / M
     for (int column = 0; column < size; ++column) entries.emplace_back(n_rod + 2 + axis, column, 1.0);
+  }
+  for (int row = n_rod + 4; row < size; ++row) {  // observer rows: dense (y_tip)
+    for (int column = 0; column < size; ++column) entries.emplace_back(row, column, 1.0);
   }
   pattern_.resize(size, size);
   pattern_.setFromTriplets(entries.begin(), entries.end(), [](double a, double) { return a; });
@@ -93,8 +139,37 @@ Eigen::Vector3d ClosedLoop::tip_position(const Eigen::Ref<const Eigen::VectorXd>
 }
 
 Eigen::Vector2d ClosedLoop::feedback_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
-  if (options_.feedback == Feedback::kActuator) return actuator_position(state);
+  if (options_.feedback != Feedback::kTip) return actuator_position(state);
   return tip_position(state).head<2>();
+}
+
+const ReducedModel& ClosedLoop::observer_model(int axis) const {
+  if (options_.feedback != Feedback::kObserver) {
+    throw std::invalid_argument("observer_model: this loop has no observer (feedback != kObserver)");
+  }
+  require_count("axis", axis, 0, 1);
+  return models_[axis];
+}
+
+const ObserverGain& ClosedLoop::observer_gain(int axis) const {
+  observer_model(axis);
+  return observer_gains_[axis];
+}
+
+Eigen::Vector4d ClosedLoop::observer_estimate(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                              int axis) const {
+  observer_model(axis);
+  if (state.size() != state_size()) {
+    throw std::invalid_argument("closed-loop state has size " + std::to_string(state.size()) +
+                                ", expected " + std::to_string(state_size()));
+  }
+  return state.segment<4>(plant_state_size() + 4 * axis);
+}
+
+Eigen::MatrixXd ClosedLoop::plant_linearization() const {
+  Eigen::SparseMatrix<double> matrix = pattern_;
+  plant_jacobian(Eigen::VectorXd::Zero(state_size()), Eigen::Vector3d::Zero(), matrix);
+  return Eigen::MatrixXd(matrix).topLeftCorner(plant_state_size(), plant_state_size());
 }
 
 Eigen::Vector2d ClosedLoop::rod_base_force(const Eigen::Ref<const Eigen::VectorXd>& state) const {
@@ -104,6 +179,20 @@ Eigen::Vector2d ClosedLoop::rod_base_force(const Eigen::Ref<const Eigen::VectorX
 
 Eigen::Vector2d ClosedLoop::actuator_force(const Eigen::Ref<const Eigen::VectorXd>& state,
                                            const Eigen::Vector2d& target) const {
+  if (options_.feedback == Feedback::kObserver) {
+    // Collocated energy shaping with the estimated velocity, and the damping injection
+    // -bt (q^ - g delta^): beta = Kt (p* - p) + K p + b q^ - bt (q^ - g delta^).
+    const PiezoParams& believed = options_.believed_piezo();
+    const Eigen::Vector2d position = actuator_position(state);
+    Eigen::Vector2d force;
+    for (int axis = 0; axis < 2; ++axis) {
+      const Eigen::Vector4d z = state.segment<4>(plant_state_size() + 4 * axis);
+      force[axis] = options_.gains.Kt[axis] * (target[axis] - position[axis]) +
+                    believed.stiffness * position[axis] + believed.damping * z[1] -
+                    options_.gains.bt[axis] * (z[1] - options_.observer.modal_gain * z[2]);
+    }
+    return force;
+  }
   return controller_.force(feedback_position(state), target, actuator_position(state),
                            actuator_velocity(state));  // Eq. (61)
 }
@@ -143,11 +232,51 @@ void ClosedLoop::plant_rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
                    rod_.output(state.head(n_rod), u).head<2>(), position_rate, momentum_rate);
   xdot.segment<2>(n_rod) = position_rate;
   xdot.segment<2>(n_rod + 2) = momentum_rate;
+  xdot.tail(observer_states_).setZero();
 }
 
 void ClosedLoop::rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
                      const Eigen::Vector2d& target, Eigen::Ref<Eigen::VectorXd> xdot) const {
-  plant_rhs(state, actuator_force(state, target), Eigen::Vector3d::Zero(), xdot);
+  const Eigen::Vector2d force = actuator_force(state, target);
+  plant_rhs(state, force, Eigen::Vector3d::Zero(), xdot);
+  if (observer_states_ == 0) return;
+  // The observer: z^' = A z^ + B beta + L (y - C z^), y = [p_pzt, p_tip].
+  const Eigen::Vector2d position = actuator_position(state);
+  const Eigen::Vector3d tip = tip_position(state);
+  const Eigen::Matrix<double, 2, 4> C = ReducedModel::C();
+  for (int axis = 0; axis < 2; ++axis) {
+    const int offset = plant_state_size() + 4 * axis;
+    const Eigen::Vector4d z = state.segment<4>(offset);
+    const Eigen::Vector2d measured(position[axis], tip[axis]);
+    xdot.segment<4>(offset) = models_[axis].A * z + models_[axis].B * force[axis] +
+                              observer_gains_[axis] * (measured - C * z);
+  }
+}
+
+template <class Visit>
+void ClosedLoop::tip_sensitivity(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                 Visit visit) const {
+  const int n_rod = rod_.state_size();
+  const PhsInput u = rod_input(state);
+  const Eigen::VectorXd x = state.head(n_rod);
+  Eigen::VectorXd perturbed = x;
+  BasePose base;
+  base.position.head<2>() = actuator_position(state);
+  for (int k = 1; k <= rod_.elements(); ++k) {
+    for (int block : {0, 2}) {  // x1 (shear/extension) and x3 (bending/torsion)
+      for (int component = 0; component < 3; ++component) {
+        const int column = PhsRod::index(k, block) + component;
+        perturbed[column] = x[column] + kStrainStep;
+        const PhsCentreline up = rod_.centreline(perturbed, u, base);
+        perturbed[column] = x[column] - kStrainStep;
+        const PhsCentreline down = rod_.centreline(perturbed, u, base);
+        perturbed[column] = x[column];
+        const Eigen::Index tip = up.position.rows() - 1;
+        visit(column, (up.position(tip, 0) - down.position(tip, 0)) / (2.0 * kStrainStep),
+              (up.position(tip, 1) - down.position(tip, 1)) / (2.0 * kStrainStep));
+      }
+    }
+  }
 }
 
 void ClosedLoop::plant_jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
@@ -221,39 +350,54 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
   const int n_rod = rod_.state_size();
   const double mass = options_.piezo.mass;
   const ControllerParams& gains = options_.gains;
+  const PiezoParams& believed = options_.believed_piezo();
+  if (options_.feedback == Feedback::kObserver) {
+    const double g = options_.observer.modal_gain;
+    const Eigen::Matrix<double, 2, 4> C = ReducedModel::C();
+    for (int axis = 0; axis < 2; ++axis) {
+      const int row = n_rod + 2 + axis;
+      const int offset = plant_state_size() + 4 * axis;
+      // d beta / d p_pzt = K - Kt; d beta / d z^ = [0, b - bt, bt g, 0].
+      const double d_position = believed.stiffness - gains.Kt[axis];
+      const Eigen::RowVector4d d_estimate(0.0, believed.damping - gains.bt[axis],
+                                          gains.bt[axis] * g, 0.0);
+      jacobian.coeffRef(row, n_rod + axis) += d_position;
+      for (int i = 0; i < 4; ++i) jacobian.coeffRef(row, offset + i) += d_estimate[i];
+      // The observer's rows: A - L C + B d beta / d z^; d / d p_pzt = B (K - Kt) + L (1, 1)'
+      // (the tip moves with the base); d / d x_rod = L(:, 1) d p_tip / d x_rod below.
+      const ReducedModel& model = models_[axis];
+      const ObserverGain& L = observer_gains_[axis];
+      const Eigen::Matrix4d block = model.A - L * C + model.B * d_estimate;
+      for (int i = 0; i < 4; ++i) {
+        for (int j = 0; j < 4; ++j) jacobian.coeffRef(offset + i, offset + j) += block(i, j);
+        jacobian.coeffRef(offset + i, n_rod + axis) +=
+            model.B[i] * d_position + L(i, 0) + L(i, 1);
+      }
+    }
+    tip_sensitivity(state, [&](int column, double dx, double dy) {
+      const double derivative[2] = {dx, dy};
+      for (int axis = 0; axis < 2; ++axis) {
+        const int offset = plant_state_size() + 4 * axis;
+        for (int i = 0; i < 4; ++i) {
+          jacobian.coeffRef(offset + i, column) += observer_gains_[axis](i, 1) * derivative[axis];
+        }
+      }
+    });
+    return;
+  }
   // The controller's partials, eq. (61): d beta / d p_pzt = K - Kt (the fed-back position moves
   // with the base in both feedbacks), d beta / d m_pzt = (b - bt) / M.
   for (int axis = 0; axis < 2; ++axis) {
     const int row = n_rod + 2 + axis;
-    const PiezoParams& believed = options_.believed_piezo();
     jacobian.coeffRef(row, n_rod + axis) += believed.stiffness - gains.Kt[axis];
     jacobian.coeffRef(row, n_rod + 2 + axis) += (believed.damping - gains.bt[axis]) / mass;
   }
   // -Kt d p_tip / d x_rod through the strains (non-collocated feedback only).
   if (options_.feedback == Feedback::kTip) {
-    const PhsInput u = rod_input(state);
-    const Eigen::VectorXd x = state.head(n_rod);
-    Eigen::VectorXd perturbed = x;
-    BasePose base;
-    base.position.head<2>() = actuator_position(state);
-    for (int k = 1; k <= rod_.elements(); ++k) {
-      for (int block : {0, 2}) {  // x1 (shear/extension) and x3 (bending/torsion)
-        for (int component = 0; component < 3; ++component) {
-          const int column = PhsRod::index(k, block) + component;
-          perturbed[column] = x[column] + kStrainStep;
-          const PhsCentreline up = rod_.centreline(perturbed, u, base);
-          perturbed[column] = x[column] - kStrainStep;
-          const PhsCentreline down = rod_.centreline(perturbed, u, base);
-          perturbed[column] = x[column];
-          const Eigen::Index tip = up.position.rows() - 1;
-          for (int axis = 0; axis < 2; ++axis) {
-            const double derivative =
-                (up.position(tip, axis) - down.position(tip, axis)) / (2.0 * kStrainStep);
-            jacobian.coeffRef(n_rod + 2 + axis, column) -= gains.Kt[axis] * derivative;
-          }
-        }
-      }
-    }
+    tip_sensitivity(state, [&](int column, double dx, double dy) {
+      jacobian.coeffRef(n_rod + 2, column) -= gains.Kt[0] * dx;
+      jacobian.coeffRef(n_rod + 3, column) -= gains.Kt[1] * dy;
+    });
   }
 }
 
@@ -285,6 +429,9 @@ Eigen::VectorXd ClosedLoop::equilibrium(const Eigen::Vector2d& target) const {
   require_finite("target", target, "m");
   Eigen::VectorXd state = Eigen::VectorXd::Zero(state_size());
   state.segment<2>(rod_.state_size()) = target;  // the straight rod over the tube at p*
+  for (int axis = 0; axis < observer_states_ / 4; ++axis) {
+    state[plant_state_size() + 4 * axis] = target[axis];  // z^ = [p*, 0, 0, 0]
+  }
   return state;
 }
 
@@ -304,6 +451,12 @@ Eigen::VectorXd ClosedLoop::scaled_atol(double rtol, double stroke, double stiff
   atol.head(n_rod) = energy_scaled_atol(rod_, rtol, 0.5 * stiffness * stroke * stroke);
   atol.segment<2>(n_rod).setConstant(rtol * stroke);
   atol.segment<2>(n_rod + 2).setConstant(rtol * stroke * std::sqrt(piezo.stiffness * piezo.mass));
+  for (int axis = 0; axis < observer_states_ / 4; ++axis) {
+    // Positions by rtol stroke, velocities by rtol stroke sqrt(K / M).
+    const int offset = plant_state_size() + 4 * axis;
+    const double velocity = rtol * stroke * std::sqrt(piezo.stiffness / piezo.mass);
+    atol.segment<4>(offset) << rtol * stroke, velocity, rtol * stroke, velocity;
+  }
   return atol;
 }
 
@@ -329,6 +482,14 @@ Eigen::VectorXd ClosedLoop::energy_scaling() const {
   for (int axis = 0; axis < 2; ++axis) {
     scaling[n_rod + axis] = std::sqrt(options_.gains.Kt[axis] + options_.piezo.stiffness);
     scaling[n_rod + 2 + axis] = std::sqrt(1.0 / options_.piezo.mass);
+  }
+  for (int axis = 0; axis < observer_states_ / 4; ++axis) {
+    // The estimates scaled like the quantities they estimate: positions as p_pzt, velocities
+    // as m_pzt / M.
+    const int offset = plant_state_size() + 4 * axis;
+    const double position = std::sqrt(options_.gains.Kt[axis] + options_.piezo.stiffness);
+    const double velocity = std::sqrt(options_.piezo.mass);
+    scaling.segment<4>(offset) << position, velocity, position, velocity;
   }
   return scaling;
 }

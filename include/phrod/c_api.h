@@ -51,7 +51,20 @@ typedef struct {
   int max_stale_steps;         /* steps without a new sample before a stale fault */
   double bumpless_time_constant; /* s */
   double safe_voltage;         /* output while a fault is latched, V */
+  int law;                     /* PHROD_LAW_IDA_PBC, PHROD_LAW_COLLOCATED or PHROD_LAW_OBSERVER */
+  /* Observer law only (active damping of the fibre's first bending mode): */
+  double modal_gain;           /* g, 1/s: the damping asks the tube for q_d = g delta^ */
+  double model_a[16];          /* reduced model z' = A z + B F, z = [p_pzt, q_pzt, delta, delta'], */
+  double model_b[4];           /*   A row-major; fill with phrod_controller_derive_fiber_model */
+  double force_noise;          /* observer process noise on the tube force, N/sqrt(Hz) */
+  double mode_noise;           /* on the mode's acceleration, m/s^2/sqrt(Hz) */
+  double sensor_noise;         /* per-sample sensor std, m */
+  int latency_periods;         /* sensor latency the observer compensates, 0..15 */
+  double bumpless_threshold;   /* setpoint jumps above this (m) are bumpless; smaller act at once */
 } phrod_controller_config;
+
+/* Control laws (phrod_controller_config.law). */
+enum { PHROD_LAW_IDA_PBC = 0, PHROD_LAW_COLLOCATED = 1, PHROD_LAW_OBSERVER = 2 };
 
 typedef struct {
   double position;   /* m */
@@ -66,8 +79,12 @@ typedef struct {
   uint32_t status;          /* PHROD_STATUS_* and PHROD_FAULT_* bits */
 } phrod_output;
 
-/* Fills the defaults: Table 7 tube, the rig gains of §6.3 (kt 500, bt 1), 10 kHz. */
+/* Fills the defaults: Table 7 tube, the rig gains of §6.3 (kt 500, bt 1), 10 kHz, eq. (61). */
 void phrod_controller_default_config(phrod_controller_config* config);
+/* Host side, not real time (allocates): derives model_a/model_b from the port-Hamiltonian
+ * fibre (thesis Table 5/6) on the tube described by config (stiffness, damping; mass 1 g) with
+ * `elements` rod elements (1..200), by modal reduction of the linearised plant. */
+int phrod_controller_derive_fiber_model(phrod_controller_config* config, int elements);
 size_t phrod_controller_size(void);
 size_t phrod_controller_alignment(void);
 int phrod_controller_init(void* buffer, size_t size, const phrod_controller_config* config,

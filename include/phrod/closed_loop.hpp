@@ -16,7 +16,15 @@
 /// position p entering eq. (61) is the reconstructed p(L) (lateral components).
 ///
 /// Feedback: eq. (61) with the tip position (non-collocated, the thesis's law), or with p
-/// replaced by p_pzt (collocated: passive, stable for every positive gain).
+/// replaced by p_pzt (collocated: passive, stable for every positive gain), or the collocated
+/// law with active damping of the first bending mode from an observer (kObserver):
+/// @f[ \beta = K_t (p^* - p_{pzt}) + \hat K p_{pzt} + \hat b\, \hat q_{pzt}
+///     - b_t (\hat q_{pzt} - g\, \hat\delta) @f]
+/// with z^ = [p^_pzt, q^_pzt, delta^, delta^'] the continuous Kalman estimate of the reduced
+/// model (modal_observer.hpp, reduced_model.hpp) from y = [p_pzt, p_tip] and beta; its 4
+/// states per axis augment the state: X = [x_rod; p_pzt; m_pzt; z^_x; z^_y]. The damping
+/// injection asks the tube for the velocity q_d = g delta^ (the base follows the tip's
+/// deflection, which damps the mode the base excites; docs/model.md).
 ///
 /// Jacobian: the rod block, the tube rows and the controller's gains are analytic; the two
 /// dense rows of d beta / d x_rod (through the tip position, a product of exponentials of all
@@ -31,6 +39,7 @@
 
 #include "phrod/ida_pbc.hpp"
 #include "phrod/integrator.hpp"
+#include "phrod/modal_observer.hpp"
 #include "phrod/params.hpp"
 #include "phrod/phs_rod.hpp"
 #include "phrod/piezo.hpp"
@@ -42,6 +51,20 @@ namespace phrod {
 enum class Feedback {
   kTip,       ///< p = the fibre's tip (thesis eq. 61, non-collocated).
   kActuator,  ///< p = p_pzt (collocated).
+  kObserver,  ///< collocated + active damping of the first mode from an observer.
+};
+
+/// The observer and the damping injection of Feedback::kObserver.
+struct ObserverOptions {
+  /// g, 1/s: the damping term asks for the tube velocity q_d = g delta^.
+  double modal_gain = 50.0;
+  ObserverNoise noise;
+  /// The controller's reduced model of each axis (x, y); unset: reduced (reduce_plant) from
+  /// the plant the controller believes in (this rod, the believed tube).
+  std::optional<ReducedModel> model_x;
+  std::optional<ReducedModel> model_y;
+
+  void validate() const;
 };
 
 struct ClosedLoopOptions {
@@ -52,6 +75,7 @@ struct ClosedLoopOptions {
   /// The tube as the controller believes it to be (its K and b cancel in eq. 61, its force
   /// factor makes the voltage); unset: the plant's. For robustness studies.
   std::optional<PiezoParams> controller_piezo;
+  ObserverOptions observer;  ///< Used by Feedback::kObserver only.
 
   void validate() const;
   const PiezoParams& believed_piezo() const { return controller_piezo ? *controller_piezo : piezo; }
@@ -73,7 +97,18 @@ class ClosedLoop {
   const PhsRod& rod_model() const { return rod_; }
   const ClosedLoopOptions& options() const { return options_; }
   int rod_state_size() const { return rod_.state_size(); }
-  int state_size() const { return rod_.state_size() + 4; }
+  /// rod + tube (+ 8 observer states with Feedback::kObserver).
+  int state_size() const { return rod_.state_size() + 4 + observer_states_; }
+  int plant_state_size() const { return rod_.state_size() + 4; }
+  /// The controller's reduced model and continuous observer gain of an axis (kObserver only;
+  /// throws std::invalid_argument otherwise).
+  const ReducedModel& observer_model(int axis) const;
+  const ObserverGain& observer_gain(int axis) const;
+  /// The observer's estimate z^ of an axis from a state (kObserver only).
+  Eigen::Vector4d observer_estimate(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                    int axis) const;
+  /// dF/dX of the plant alone (size plant_state_size()) at its equilibrium, dense.
+  Eigen::MatrixXd plant_linearization() const;
 
   /// Xdot = F(X, p*). Shapes: X, xdot (state_size()), target (2).
   void rhs(const Eigen::Ref<const Eigen::VectorXd>& state, const Eigen::Vector2d& target,
@@ -121,7 +156,8 @@ class ClosedLoop {
                         const Eigen::Vector2d& target) const;
 
   /// The equilibrium at a target: the rod straight and at rest over the tube, p_pzt = p*,
-  /// m_pzt = 0 (exact for both feedbacks: then p = p*).
+  /// m_pzt = 0 (exact for every feedback: then p = p*), the observer at z^ = [p*, 0, 0, 0]
+  /// (exact when the model's stiffness() is the believed K, as reduce_plant makes it).
   Eigen::VectorXd equilibrium(const Eigen::Vector2d& target) const;
   /// dF/dX at the equilibrium, dense.
   Eigen::MatrixXd linearization(const Eigen::Vector2d& target) const;
@@ -143,6 +179,14 @@ class ClosedLoop {
   PhsRod rod_;
   PiezoTube tube_;
   IdaPbcController controller_;
+  /// Calls visit(column, d tip_x / d x_rod[column], d tip_y / d x_rod[column]) for every
+  /// strain component (central differences of the reconstructed centreline).
+  template <class Visit>
+  void tip_sensitivity(const Eigen::Ref<const Eigen::VectorXd>& state, Visit visit) const;
+
+  int observer_states_ = 0;
+  ReducedModel models_[2];
+  ObserverGain observer_gains_[2];
   Eigen::SparseMatrix<double> pattern_;
   mutable Eigen::SparseMatrix<double> rod_jacobian_;
   mutable Eigen::VectorXd scratch_;

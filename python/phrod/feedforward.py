@@ -20,7 +20,7 @@ import numpy as np
 from . import _core
 from .stability import _output_and_input_maps
 
-__all__ = ["shaped_reference", "tip_transfer"]
+__all__ = ["apply_shaper", "first_mode", "input_shaper", "shaped_reference", "tip_transfer"]
 
 
 def tip_transfer(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
@@ -68,3 +68,47 @@ def shaped_reference(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray
     factor = weight / transfer + (1.0 - weight)
     shaped = np.fft.irfft(np.fft.rfft(mirrored, axis=0) * factor[:, None], n=count, axis=0)
     return shaped[: times.size]
+
+
+def first_mode(loop: _core.ClosedLoop):
+    """(frequency_hz, damping_ratio) of the loop's least damped lateral mode between 10 and
+    100 Hz (the first bending mode), from its eigenvalues."""
+    values = np.asarray(loop.stability().eigenvalues)
+    band = values[(np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
+                  (values.imag > 0)]
+    if band.size == 0:
+        raise RuntimeError("first_mode: no complex mode between 10 and 100 Hz")
+    mode = band[np.argmin(-band.real / np.abs(band))]
+    return float(np.abs(mode) / (2 * np.pi)), float(-mode.real / np.abs(mode))
+
+
+def input_shaper(frequency_hz: float, damping_ratio: float, kind: str = "zvd"):
+    """Impulse times (s) and amplitudes (sum 1) of a zero-vibration shaper at a mode of
+    undamped frequency ``frequency_hz`` and damping ratio ``damping_ratio`` (0 <= zeta < 1):
+    ZV: [1, K] / (1 + K) at [0, T/2]; ZVD: [1, 2K, K^2] / (1 + K)^2 at [0, T/2, T], with
+    K = exp(-zeta pi / sqrt(1 - zeta^2)) and T the damped period."""
+    if not frequency_hz > 0:
+        raise ValueError(f"frequency_hz = {frequency_hz} is invalid: must be > 0")
+    if not 0 <= damping_ratio < 1:
+        raise ValueError(f"damping_ratio = {damping_ratio} is invalid: must lie in [0, 1)")
+    root = np.sqrt(1 - damping_ratio ** 2)
+    K = np.exp(-damping_ratio * np.pi / root)
+    half = 0.5 / (frequency_hz * root)
+    if kind == "zv":
+        return np.array([0.0, half]), np.array([1.0, K]) / (1 + K)
+    if kind == "zvd":
+        return np.array([0.0, half, 2 * half]), np.array([1.0, 2 * K, K * K]) / (1 + K) ** 2
+    raise ValueError(f"kind = {kind!r} is invalid: use 'zv' or 'zvd'")
+
+
+def apply_shaper(times: np.ndarray, path: np.ndarray, shaper) -> np.ndarray:
+    """sum_i A_i path(t - t_i) on ``times`` (path held at its first sample before it starts),
+    shape (T, 2): the reference that leaves the mode at rest after each move."""
+    impulse_times, amplitudes = shaper
+    times = np.asarray(times, dtype=float)
+    path = np.asarray(path, dtype=float)
+    shaped = np.zeros_like(path)
+    for delay, amplitude in zip(impulse_times, amplitudes):
+        for axis in range(path.shape[1]):
+            shaped[:, axis] += amplitude * np.interp(times - delay, times, path[:, axis])
+    return shaped

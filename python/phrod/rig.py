@@ -17,9 +17,36 @@ import numpy as np
 
 from . import _core
 from .io import save_figure
-from .scan import DEFAULT_GAINS
+from .scan import CONTROLLERS, DEFAULT_GAINS
 
-__all__ = ["RigRun", "plot_rig", "rig_metrics", "run_rig"]
+__all__ = ["RigRun", "embedded_config", "plot_rig", "rig_metrics", "run_rig"]
+
+#: --controller name to the embedded step's law.
+LAWS = {"ida-pbc": _core.EmbeddedLaw.IDA_PBC, "collocated": _core.EmbeddedLaw.COLLOCATED,
+        "observer": _core.EmbeddedLaw.OBSERVER}
+
+
+def embedded_config(controller: str = "ida-pbc", gains=None, *, sample_rate_hz: float = 10_000.0,
+                    latency_periods: int = 1, elements: int = 20,
+                    modal_gain: Optional[float] = None) -> _core.EmbeddedControllerConfig:
+    """The embedded step's configuration for a controller (its default gains unless given); the
+    observer law gets the reduced model of the nominal plant (n = ``elements``) and compensates
+    ``latency_periods`` of sensor latency."""
+    from .stability import MODAL_GAIN, nominal_observer_model
+
+    if controller not in LAWS:
+        raise ValueError(f"controller = {controller!r} is invalid: use one of {sorted(LAWS)}")
+    kt, bt = gains if gains is not None else CONTROLLERS[controller][1]
+    config = _core.EmbeddedControllerConfig(Kt=float(kt), bt=float(bt),
+                                            sample_period=1.0 / sample_rate_hz)
+    config.law = LAWS[controller]
+    if controller == "observer":
+        config.model = nominal_observer_model(elements)
+        config.latency_periods = int(latency_periods)
+        config.modal_gain = float(MODAL_GAIN if modal_gain is None else modal_gain)
+        config = _core.EmbeddedControllerConfig(**{name: getattr(config, name) for name in (
+            "Kt", "bt", "sample_period", "law", "model", "latency_periods", "modal_gain")})
+    return config
 
 #: The thesis's rig gains (§6.3): unstable on this plant (docs/validation.md).
 THESIS_RIG_GAINS = (500.0, 1.0)
@@ -33,26 +60,44 @@ class RigRun:
     statistics: object
     wall_time_s: float
     settle_from: float
+    controller: str = "ida-pbc"
+    desired: Optional[np.ndarray] = None  # spiral: the desired tip x at each logged sample's time
+    scan_window: tuple = (0.0, 0.0)
 
     @property
     def realtime_factor(self) -> float:
         return float(self.log["t_s"][-1] / self.wall_time_s) if self.wall_time_s else float("inf")
 
 
-def run_rig(kind: str, *, duration: Optional[float] = None, gains=DEFAULT_GAINS,
+def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
             elements: int = 20, sample_rate_hz: float = 10_000.0, noise_um: float = 0.02,
             latency_periods: int = 1, target_um: Optional[float] = None,
             push_force_un: float = -0.6, push_start: float = 1.5, push_duration: float = 0.1,
             amplitude_um: float = 4.0, frequency_hz: float = 0.1, seed: int = 1,
-            log_path=None, plant: str = "fiber") -> RigRun:
-    """Runs one rig scenario (``step``, ``push`` or ``track``) and returns its log as arrays."""
+            log_path=None, plant: str = "fiber", controller: str = "ida-pbc",
+            ease: float = 0.1, feedforward: bool = True,
+            voltage_limit: float = 200.0) -> RigRun:
+    """Runs one rig scenario (``step``, ``push``, ``track`` or ``spiral``: the x component of
+    the thesis spiral over ``duration`` s, default 1, with ``ease`` and reference shaping as in
+    phrod.scan.run_spiral) and returns its log as arrays. ``gains`` None: the controller's.
+    ``voltage_limit``: the tube's and the amplifier's +- limit, V (200: the A400DI; the thesis
+    spiral's 10 µm needs 208 V static, so it saturates there)."""
     import time
 
-    if kind not in ("step", "push", "track"):
-        raise ValueError(f"rig scenario {kind!r} is unknown: use step, push or track")
+    if kind not in ("step", "push", "track", "spiral"):
+        raise ValueError(f"rig scenario {kind!r} is unknown: use step, push, track or spiral")
+    if gains is None:
+        gains = CONTROLLERS[controller][1] if controller in CONTROLLERS else DEFAULT_GAINS
     kt, bt = gains
-    controller = _core.EmbeddedControllerConfig(Kt=float(kt), bt=float(bt),
-                                                sample_period=1.0 / sample_rate_hz)
+    name = controller
+    controller = embedded_config(name, gains, sample_rate_hz=sample_rate_hz,
+                                 latency_periods=latency_periods, elements=elements)
+    if not voltage_limit > 0:
+        raise ValueError(f"voltage_limit = {voltage_limit} V is invalid: must be > 0")
+    controller.voltage_min, controller.voltage_max = -float(voltage_limit), float(voltage_limit)
+    amplifier = _core.AmplifierModel(output_min=-float(voltage_limit),
+                                     output_max=float(voltage_limit))
+    desired_trajectory = None
     sensors = [_core.SensorModel(noise_std=noise_um * 1e-6, latency_periods=latency_periods,
                                  seed=seed + k) for k in range(2)]
     disturbance = _core.Disturbance()
@@ -66,6 +111,16 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=DEFAULT_GAINS,
         disturbance = _core.Disturbance(start=push_start, duration=push_duration,
                                         force=push_force_un * 1e-6)
         settle_from = 0.8 * duration
+    elif kind == "spiral":
+        from .scan import run_spiral_reference
+
+        scan_duration = duration or 1.0
+        reference, desired_trajectory, window = run_spiral_reference(
+            scan_duration, feedback=CONTROLLERS[name][0], gains=gains, ease=ease,
+            feedforward=feedforward)
+        target = reference
+        duration = window[1] + 0.3
+        settle_from = window[0]
     else:
         duration = duration or 20.0
         times = np.linspace(0.0, duration, max(200, int(duration * 50)) + 1)
@@ -78,7 +133,7 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=DEFAULT_GAINS,
         started = time.perf_counter()
         common = dict(target=target, duration=duration, controller=controller,
                       tip_sensor=sensors[0], actuator_sensor=sensors[1],
-                      disturbance=disturbance, log_path=str(path))
+                      disturbance=disturbance, log_path=str(path), amplifier=amplifier)
         if plant == "fiber":
             statistics = _core.run_fiber_rig(elements=elements, **common)
         elif plant == "rigid":
@@ -87,13 +142,30 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=DEFAULT_GAINS,
             raise ValueError(f"plant = {plant!r} is invalid: use 'fiber' or 'rigid'")
         wall = time.perf_counter() - started
         log = {key: np.asarray(value) for key, value in _core.read_sample_log(str(path)).items()}
-    return RigRun(kind, (float(kt), float(bt)), log, statistics, wall, settle_from)
+    run = RigRun(kind, (float(kt), float(bt)), log, statistics, wall, settle_from, name)
+    if desired_trajectory is not None:
+        # The logged tip is the sample of latency_periods earlier: judge it against the path then.
+        when = log["t_s"] - latency_periods / sample_rate_hz
+        run.desired = np.asarray(desired_trajectory.positions(np.maximum(when, 0.0)))[:, 0]
+        run.scan_window = window
+    return run
 
 
 def rig_metrics(run: RigRun) -> dict:
     """final_error_um: |mean tip - target| after ``settle_from`` (setpoints) or the RMS error
     there (track); max_abs_error_um: max |tip - target| after ``settle_from``; overruns."""
     log = run.log
+    if run.kind == "spiral":
+        radius = 10e-6
+        during = (log["t_s"] >= run.scan_window[0]) & (log["t_s"] <= run.scan_window[1])
+        error = log["tip_m"][during] - run.desired[during]
+        faults = int(run.statistics.status_union) & 0x1E
+        return {"max_error_um": float(np.max(np.abs(error))) * 1e6,
+                "saturated": bool(int(run.statistics.status_union) & 0x1),
+                "rms_error_um": float(np.sqrt(np.mean(error ** 2))) * 1e6,
+                "max_error_fraction": float(np.max(np.abs(error))) / radius,
+                "overruns": int(run.statistics.overruns), "ticks": int(run.statistics.ticks),
+                "faults": faults, "realtime_factor": run.realtime_factor}
     error = log["tip_m"] - log["target_m"]
     after = log["t_s"] >= run.settle_from
     if run.kind == "track":
@@ -120,7 +192,10 @@ def plot_rig(run: RigRun, path, *, title: str = "") -> None:
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True,
                                          constrained_layout=True,
                                          gridspec_kw={"height_ratios": [2, 1]})
-    top.plot(log["t_s"], log["target_m"] * 1e6, "--", color="0.3", label="desired p*")
+    top.plot(log["t_s"], log["target_m"] * 1e6, "--", color="0.3",
+             label="reference given to the controller" if run.desired is not None else "desired p*")
+    if run.desired is not None:
+        top.plot(log["t_s"], run.desired * 1e6, ":", color="k", label="desired path")
     top.plot(log["t_s"], log["tip_m"] * 1e6, "-", color="C0", linewidth=0.8,
              label="tip (measured)")
     top.plot(log["t_s"], log["actuator_m"] * 1e6, "-", color="C1", linewidth=0.6, alpha=0.7,
@@ -128,12 +203,13 @@ def plot_rig(run: RigRun, path, *, title: str = "") -> None:
     top.set_ylabel("x (µm)")
     top.grid(True, alpha=0.3)
     top.legend(loc="best", fontsize=8)
-    bottom.plot(log["t_s"], (log["tip_m"] - log["target_m"]) * 1e6, color="C3", linewidth=0.6)
+    reference = run.desired if run.desired is not None else log["target_m"]
+    bottom.plot(log["t_s"], (log["tip_m"] - reference) * 1e6, color="C3", linewidth=0.6)
     bottom.set_ylabel("error (µm)")
     bottom.set_xlabel("time (s)")
     bottom.grid(True, alpha=0.3)
     kt, bt = run.gains
-    figure.suptitle(title or f"simulated rig, {run.kind}: Kt = {kt:g} N/m, bt = {bt:g} N s/m, "
+    figure.suptitle(title or f"simulated rig, {run.kind}, {run.controller}: Kt = {kt:g} N/m, bt = {bt:g} N s/m, "
                     f"10 kHz, sensor noise and latency")
     save_figure(figure, path)
     plt.close(figure)

@@ -16,17 +16,20 @@ import numpy as np
 
 from . import _core
 from .io import atomic_write_text, save_figure
-from .stability import make_loop
+from .stability import make_loop, nominal_observer_model
 
 __all__ = [
     "COLLOCATED_GAINS",
     "CONTROLLERS",
     "DEFAULT_GAINS",
+    "OBSERVER_GAINS",
     "THESIS_GAINS",
     "ScanRun",
+    "eased_progress",
     "plot_scan",
     "run_setpoint",
     "run_spiral",
+    "run_spiral_reference",
     "setpoint_metrics",
     "tracking_metrics",
     "write_csv",
@@ -39,8 +42,11 @@ DEFAULT_GAINS = (1.0, 0.1)
 THESIS_GAINS = (50.0, 1.0)
 #: Gains of the collocated variant (p -> p_pzt in eq. 61; passive, stable for any gains).
 COLLOCATED_GAINS = (50.0, 1.0)
+#: Gains of the observer law's collocated part (its modal gain: stability.MODAL_GAIN).
+OBSERVER_GAINS = (50.0, 1.0)
 #: Controller name to (fed-back position, default gains).
-CONTROLLERS = {"ida-pbc": ("tip", DEFAULT_GAINS), "collocated": ("actuator", COLLOCATED_GAINS)}
+CONTROLLERS = {"ida-pbc": ("tip", DEFAULT_GAINS), "collocated": ("actuator", COLLOCATED_GAINS),
+               "observer": ("observer", OBSERVER_GAINS)}
 
 INTERPOLATIONS = {"hold": _core.Interpolation.HOLD, "linear": _core.Interpolation.LINEAR,
                   "cubic": _core.Interpolation.CUBIC}
@@ -88,11 +94,16 @@ def _run(kind: str, trajectory: _core.Trajectory, duration: float, *, gains, fee
          elements: int, integrator: str, rtol: float, output_dt: float,
          trajectory_end: float, points=None, desired: Optional[_core.Trajectory] = None,
          trajectory_start: float = 0.0, plant_rod: Optional[_core.RodParams] = None,
-         plant_piezo: Optional[_core.PiezoParams] = None) -> ScanRun:
+         plant_piezo: Optional[_core.PiezoParams] = None,
+         modal_gain: Optional[float] = None) -> ScanRun:
     kt, bt = gains
-    # The controller always believes in the nominal tube (Table 7); the plant may differ.
+    # The controller always believes in the nominal tube (Table 7) and, with the observer, in
+    # the nominal fibre; the plant may differ.
+    model = nominal_observer_model(elements) if feedback == "observer" else None
     loop = make_loop(kt, bt, elements=elements, feedback=feedback, rod=plant_rod,
-                     piezo=plant_piezo, controller_piezo=_core.PiezoParams.pt230_94())
+                     piezo=plant_piezo, controller_piezo=_core.PiezoParams.pt230_94(),
+                     observer_model=model,
+                     **({} if modal_gain is None else {"modal_gain": modal_gain}))
     result = _core.simulate_closed_loop(loop, trajectory, duration, output_dt=output_dt,
                                         integrator=integrator, rtol=rtol)
     # With reference shaping the loop follows r(t); the tip is judged against the desired path.
@@ -113,7 +124,7 @@ def _run(kind: str, trajectory: _core.Trajectory, duration: float, *, gains, fee
 
 
 def run_setpoint(target: Sequence[float], duration: float = 3.0, *, gains=DEFAULT_GAINS,
-                 feedback: str = "tip", elements: int = 20, integrator: str = "cvode",
+                 feedback: str = "tip", elements: int = 20, integrator: str = "radau",
                  rtol: float = 1e-6, output_dt: float = 1e-3) -> ScanRun:
     """A step of p* from the origin to ``target`` (m, (x, y)) at t = 0 (thesis Fig. 27)."""
     target = np.asarray(target, dtype=float)
@@ -125,10 +136,11 @@ def run_setpoint(target: Sequence[float], duration: float = 3.0, *, gains=DEFAUL
 def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100,
                turns: float = 3.0, duration: float = 30.0, settle: float = 2.0,
                timing: str = "angular", interpolation: str = "cubic", gains=DEFAULT_GAINS,
-               feedback: str = "tip", elements: int = 20, integrator: str = "cvode",
+               feedback: str = "tip", elements: int = 20, integrator: str = "radau",
                rtol: float = 1e-6, output_dt: float = 1e-3, feedforward: bool = False,
                lead_in: float = 0.5, plant_rod: Optional[_core.RodParams] = None,
-               plant_piezo: Optional[_core.PiezoParams] = None) -> ScanRun:
+               plant_piezo: Optional[_core.PiezoParams] = None, ease: float = 0.0,
+               modal_gain: Optional[float] = None, shaper: Optional[str] = None) -> ScanRun:
     """The Archimedean spiral of thesis §6.2 (default [0, 10] µm, 100 points, 3 turns) over
     ``duration`` s, then ``settle`` s holding the final point.
 
@@ -136,7 +148,25 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
     tip transfer (phrod.feedforward; the spiral then starts after ``lead_in`` s at rest, during
     which the shaped reference may already move), and the tip is judged against the spiral.
     ``plant_rod``/``plant_piezo`` replace the plant while the controller and the feedforward keep
-    the nominal model (robustness)."""
+    the nominal model (robustness).
+
+    ``ease`` (0 <= ease < 0.5): the same path (the thesis's spiral through its points) with a
+    smooth start and end: the progress along it is time-warped so that its speed ramps up over
+    the first ``ease`` of the duration and down over the last (raised-cosine speed profile, so
+    speed and acceleration are zero at both ends); 0 keeps the thesis's timing (abrupt start and
+    stop).
+
+    ``shaper`` ("zv" or "zvd", instead of ``feedforward``): the loop is given the path
+    convolved with a zero-vibration input shaper at its own first mode (frequency and damping
+    from the nominal loop's eigenvalues); the tip is judged against the path delayed by the
+    shaper's mean delay sum A_i t_i (a scan's timing is known, so a pure delay costs nothing)."""
+    if shaper is not None:
+        return _run_input_shaped(final_point, points=points, turns=turns, duration=duration,
+                                 settle=settle, timing=timing, interpolation=interpolation,
+                                 gains=gains, feedback=feedback, elements=elements,
+                                 integrator=integrator, rtol=rtol, output_dt=output_dt,
+                                 plant_rod=plant_rod, plant_piezo=plant_piezo, ease=ease,
+                                 modal_gain=modal_gain, shaper=shaper)
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation = {interpolation!r} is invalid: use one of "
                          f"{sorted(INTERPOLATIONS)}")
@@ -148,6 +178,22 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
                                   points=points, turns=turns, duration=duration,
                                   timing=TIMINGS[timing],
                                   interpolation=INTERPOLATIONS[interpolation])
+    if not 0.0 <= ease < 0.5:
+        raise ValueError(f"ease = {ease} is invalid: must lie in [0, 0.5)")
+    if ease > 0.0:
+        options.start_time = lead_in if feedforward else 0.0
+        spiral = _core.Trajectory.spiral(options)
+        start = options.start_time
+        total = start + duration + settle
+        times = np.arange(0.0, total + 0.5 * output_dt, output_dt)
+        warped = start + duration * eased_progress((times - start) / duration, ease)
+        desired = _core.Trajectory.from_samples(times, np.asarray(spiral.positions(warped)),
+                                                _core.Interpolation.CUBIC)
+        return _shaped_or_direct(desired, np.asarray(spiral.points), times, start, duration,
+                                 total, gains=gains, feedback=feedback, elements=elements,
+                                 integrator=integrator, rtol=rtol, output_dt=output_dt,
+                                 feedforward=feedforward, plant_rod=plant_rod,
+                                 plant_piezo=plant_piezo, modal_gain=modal_gain)
     if not feedforward:
         trajectory = _core.Trajectory.spiral(options)
         return _run("spiral", trajectory, duration + settle, gains=gains, feedback=feedback,
@@ -172,6 +218,107 @@ def run_spiral(final_point: Sequence[float] = (0.0, 10e-6), *, points: int = 100
                 trajectory_end=lead_in + duration, points=np.asarray(desired.points),
                 desired=desired, trajectory_start=lead_in, plant_rod=plant_rod,
                 plant_piezo=plant_piezo)
+
+
+def _run_input_shaped(final_point, *, points, turns, duration, settle, timing, interpolation,
+                      gains, feedback, elements, integrator, rtol, output_dt, plant_rod,
+                      plant_piezo, ease, modal_gain, shaper) -> ScanRun:
+    from .feedforward import apply_shaper, first_mode, input_shaper
+
+    if interpolation not in INTERPOLATIONS or timing not in TIMINGS:
+        raise ValueError("interpolation or timing is invalid: see run_spiral")
+    if not 0.0 <= ease < 0.5:
+        raise ValueError(f"ease = {ease} is invalid: must lie in [0, 0.5)")
+    options = _core.SpiralOptions(final_point=np.asarray(final_point, dtype=float),
+                                  points=points, turns=turns, duration=duration,
+                                  timing=TIMINGS[timing],
+                                  interpolation=INTERPOLATIONS[interpolation])
+    spiral = _core.Trajectory.spiral(options)
+    extra = {} if modal_gain is None else {"modal_gain": modal_gain}
+    frequency, damping = first_mode(make_loop(gains[0], gains[1], elements=min(elements, 10),
+                                              feedback=feedback, **extra))
+    impulses = input_shaper(frequency, damping, shaper)
+    delay = float(np.dot(*impulses))
+    total = duration + settle + impulses[0][-1]
+    times = np.arange(0.0, total + 0.5 * output_dt, output_dt)
+    path = np.asarray(spiral.positions(duration * eased_progress(times / duration, ease)))
+    reference = _core.Trajectory.from_samples(times, apply_shaper(times, path, impulses),
+                                              _core.Interpolation.CUBIC)
+    late = np.asarray(spiral.positions(duration * eased_progress((times - delay) / duration,
+                                                                 ease)))
+    desired = _core.Trajectory.from_samples(times, late, _core.Interpolation.CUBIC)
+    return _run("spiral", reference, total, gains=gains, feedback=feedback, elements=elements,
+                integrator=integrator, rtol=rtol, output_dt=output_dt,
+                trajectory_end=delay + duration, points=np.asarray(spiral.points),
+                desired=desired, trajectory_start=delay, plant_rod=plant_rod,
+                plant_piezo=plant_piezo, modal_gain=modal_gain)
+
+
+def eased_progress(tau: np.ndarray, ease: float) -> np.ndarray:
+    """Progress s(tau) in [0, 1] for tau in [0, 1] (clipped outside) whose rate is a
+    raised-cosine ramp over [0, ease] and [1 - ease, 1] and constant between; s(0) = 0,
+    s(1) = 1, s' = s'' = 0 at both ends (closed form)."""
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    if ease <= 0.0:
+        return tau
+    peak = 1.0 / (1.0 - ease)  # the rate's plateau: its integral over [0, 1] is 1
+
+    def ramp(x):  # integral of (1 - cos(pi x / ease)) / 2 from 0 to x, x in [0, ease]
+        return 0.5 * (x - ease / np.pi * np.sin(np.pi * x / ease))
+
+    head = np.minimum(tau, ease)
+    tail = np.maximum(tau - (1.0 - ease), 0.0)
+    middle = np.clip(tau - ease, 0.0, 1.0 - 2.0 * ease)
+    # The tail mirrors the head: its integral from 1 - ease to tau is R(ease) - R(ease - tail).
+    return peak * (ramp(head) + middle + ramp(ease) - ramp(ease - tail))
+
+
+def _shaped_or_direct(desired, points, times, start, duration, total, *, gains, feedback,
+                      elements, integrator, rtol, output_dt, feedforward, plant_rod,
+                      plant_piezo, modal_gain):
+    """Runs the loop on ``desired`` (sampled on ``times``), shaped by model inversion or not."""
+    if not feedforward:
+        return _run("spiral", desired, total, gains=gains, feedback=feedback, elements=elements,
+                    integrator=integrator, rtol=rtol, output_dt=output_dt,
+                    trajectory_end=start + duration, points=points, desired=desired,
+                    trajectory_start=start, plant_rod=plant_rod, plant_piezo=plant_piezo,
+                    modal_gain=modal_gain)
+    from .feedforward import shaped_reference
+
+    linear = make_loop(gains[0], gains[1], elements=min(elements, 10), feedback=feedback,
+                       **({} if modal_gain is None else {"modal_gain": modal_gain}))
+    reference = shaped_reference(linear, times, np.asarray(desired.positions(times)))
+    shaped = _core.Trajectory.from_samples(times, reference, _core.Interpolation.CUBIC)
+    return _run("spiral", shaped, total, gains=gains, feedback=feedback, elements=elements,
+                integrator=integrator, rtol=rtol, output_dt=output_dt,
+                trajectory_end=start + duration, points=points, desired=desired,
+                trajectory_start=start, plant_rod=plant_rod, plant_piezo=plant_piezo,
+                modal_gain=modal_gain)
+
+
+def run_spiral_reference(duration: float, *, feedback: str, gains, ease: float = 0.1,
+                         feedforward: bool = True, lead_in: float = 0.5, settle: float = 0.3,
+                         output_dt: float = 1e-3, elements: int = 10):
+    """The thesis spiral's reference for a rig run: (reference Trajectory the controller is
+    given, desired Trajectory the tip must follow, (scan start, scan end) in s)."""
+    options = _core.SpiralOptions(final_point=np.array([0.0, 10e-6]), points=100, turns=3.0,
+                                  duration=duration, timing=TIMINGS["angular"],
+                                  interpolation=INTERPOLATIONS["cubic"])
+    options.start_time = lead_in
+    spiral = _core.Trajectory.spiral(options)
+    total = lead_in + duration + settle
+    times = np.arange(0.0, total + 0.5 * output_dt, output_dt)
+    warped = lead_in + duration * eased_progress((times - lead_in) / duration, ease)
+    path = np.asarray(spiral.positions(warped))
+    desired = _core.Trajectory.from_samples(times, path, _core.Interpolation.CUBIC)
+    if not feedforward:
+        return desired, desired, (lead_in, lead_in + duration)
+    from .feedforward import shaped_reference
+
+    linear = make_loop(gains[0], gains[1], elements=elements, feedback=feedback)
+    reference = shaped_reference(linear, times, path)
+    shaped = _core.Trajectory.from_samples(times, reference, _core.Interpolation.CUBIC)
+    return shaped, desired, (lead_in, lead_in + duration)
 
 
 def setpoint_metrics(run: ScanRun, band: float = 0.02) -> dict:
@@ -283,29 +430,35 @@ def plot_scan(run: ScanRun, path, *, title: str = "") -> None:
     plt.close(figure)
 
 
-#: The scanning variants compared by ``phrod compare-controllers``: (controller, feedforward).
-VARIANTS = (("ida-pbc", False), ("ida-pbc", True), ("collocated", False), ("collocated", True))
+#: The scanning variants compared by ``phrod compare-controllers``: (controller, feedforward,
+#: ease). ease 0: the thesis's timing (abrupt start and stop); 0.1: the same path with a smooth
+#: start and end.
+VARIANTS = (("ida-pbc", False, 0.0), ("ida-pbc", True, 0.0), ("ida-pbc", True, 0.1),
+            ("collocated", False, 0.0), ("collocated", True, 0.0), ("collocated", True, 0.1),
+            ("observer", False, 0.0), ("observer", True, 0.0), ("observer", True, 0.1))
 
 
 def compare_controllers(durations=(1.0, 3.0, 10.0, 30.0), *, elements: int = 10,
-                        settle: float = 0.3, progress: bool = False) -> list:
+                        settle: float = 0.3, progress: bool = False, variants=VARIANTS) -> list:
     """Max and RMS tip error of the thesis spiral against its duration for every variant
     (each at its default stable gains); one row per variant and duration."""
     from tqdm import tqdm
 
-    from .stability import make_loop
-
     rows = []
-    cells = [(variant, duration) for variant in VARIANTS for duration in durations]
-    for (controller, feedforward), duration in tqdm(cells, disable=not progress,
-                                                     desc="compare", unit="run"):
+    stable = {}
+    cells = [(variant, duration) for variant in variants for duration in durations]
+    for (controller, feedforward, ease), duration in tqdm(cells, disable=not progress,
+                                                           desc="compare", unit="run"):
         feedback, gains = CONTROLLERS[controller]
-        stable = bool(make_loop(*gains, elements=elements, feedback=feedback).stability().stable)
-        name = controller + ("+feedforward" if feedforward else "")
+        if controller not in stable:
+            stable[controller] = bool(make_loop(*gains, elements=elements,
+                                                feedback=feedback).stability().stable)
+        name = controller + ("+feedforward" if feedforward else "") + \
+            ("+smooth-end" if ease > 0 else "")
         row = {"controller": name, "duration_s": float(duration), "Kt": gains[0],
-               "bt": gains[1], "stable": stable}
+               "bt": gains[1], "stable": stable[controller]}
         run = run_spiral(duration=duration, settle=settle, gains=gains, feedback=feedback,
-                         elements=elements, feedforward=feedforward)
+                         elements=elements, feedforward=feedforward, ease=ease)
         metrics = tracking_metrics(run)
         row.update(max_error_um=metrics["max_error_um"], rms_error_um=metrics["rms_error_um"],
                    max_error_fraction=metrics["max_error_fraction"],

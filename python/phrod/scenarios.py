@@ -52,8 +52,10 @@ def robustness(case: Dict[str, Any]) -> Dict[str, float]:
     """The spiral scan on a plant that differs from the controller's model: the fibre's E, its
     damping (Bse, Bbt together) and its length, and the tube's K and b scaled by the factors
     ``e_factor``, ``damping_factor``, ``length_factor``, ``k_factor``, ``b_factor`` (1 =
-    nominal). The controller, and the feedforward when ``feedforward`` is 1, keep the nominal
-    model. Returns the tracking metrics and whether the perturbed loop is stable."""
+    nominal). The controller (with ``feedback`` "observer": its observer's reduced model too),
+    and the feedforward when ``feedforward`` is 1, keep the nominal model; ``ease`` is the
+    spiral's smooth start/end fraction (0: the thesis's timing). Returns the tracking metrics
+    and whether the perturbed loop is stable."""
     import numpy as np
 
     from . import scan, stability
@@ -69,16 +71,19 @@ def robustness(case: Dict[str, Any]) -> Dict[str, float]:
     gains = (float(case.get("kt", scan.DEFAULT_GAINS[0])), float(case.get("bt", scan.DEFAULT_GAINS[1])))
     feedback = str(case.get("feedback", "tip"))
     elements = int(case.get("elements", 10))
+    model = stability.nominal_observer_model(elements) if feedback == "observer" else None
+    modal_gain = float(case.get("modal_gain", stability.MODAL_GAIN))
     report = stability.make_loop(*gains, elements=elements, feedback=feedback, rod=rod,
-                                 piezo=piezo,
-                                 controller_piezo=_core.PiezoParams.pt230_94()).stability()
+                                 piezo=piezo, controller_piezo=_core.PiezoParams.pt230_94(),
+                                 observer_model=model, modal_gain=modal_gain).stability()
     result = {"stable": int(report.stable), "max_real_part": report.max_real_part}
     if not report.stable:
         return {**result, "max_error_fraction": float("inf"), "rms_error_fraction": float("inf")}
     run = scan.run_spiral(duration=float(case.get("duration", 3.0)), settle=0.3, gains=gains,
                           feedback=feedback, elements=elements,
                           feedforward=bool(int(case.get("feedforward", 1))), plant_rod=rod,
-                          plant_piezo=piezo)
+                          plant_piezo=piezo, ease=float(case.get("ease", 0.0)),
+                          modal_gain=modal_gain if feedback == "observer" else None)
     metrics = scan.tracking_metrics(run)
     return {**result, "max_error_fraction": metrics["max_error_fraction"],
             "rms_error_fraction": metrics["rms_error_fraction"]}

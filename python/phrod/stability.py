@@ -16,26 +16,47 @@ import numpy as np
 from . import _core
 from .io import save_figure
 
-__all__ = ["GainMap", "gain_map", "linear_step_response", "make_loop", "plot_gain_map",
-           "settling_time"]
+__all__ = ["GainMap", "gain_map", "linear_step_response", "make_loop", "nominal_observer_model",
+           "plot_gain_map", "sampled_data_eigenvalues", "settling_time", "stability_margins"]
 
-FEEDBACKS = {"tip": _core.Feedback.TIP, "actuator": _core.Feedback.ACTUATOR}
+FEEDBACKS = {"tip": _core.Feedback.TIP, "actuator": _core.Feedback.ACTUATOR,
+             "observer": _core.Feedback.OBSERVER}
+
+#: g (1/s) of the observer law. With Kt = 50, bt = 1 (n = 10): g = 50 puts the first mode at
+#: -46 +- 182i 1/s (damping ratio 0.25, open loop 0.018); g = 100 at -79 and -98 +- 148i 1/s
+#: (0.55) but only 11 of 16 plants with +-20 % parameter errors stay stable (14 at g = 50);
+#: g = 400 destabilises the second mode through the observer (spillover; docs/model.md).
+MODAL_GAIN = 50.0
 
 
 def make_loop(kt: float, bt: float, *, elements: int = 20, feedback: str = "tip",
               rod: Optional[_core.RodParams] = None,
               piezo: Optional[_core.PiezoParams] = None,
-              controller_piezo: Optional[_core.PiezoParams] = None) -> _core.ClosedLoop:
+              controller_piezo: Optional[_core.PiezoParams] = None,
+              modal_gain: float = MODAL_GAIN,
+              observer_model: Optional[_core.ReducedModel] = None,
+              observer_noise: Optional[_core.ObserverNoise] = None) -> _core.ClosedLoop:
     """The fibre (default) with the tube and eq. (61), gains Kt (N/m) and bt (N s/m) on both
-    axes, feedback ``"tip"`` (thesis) or ``"actuator"`` (collocated). ``controller_piezo``: the
-    tube the controller believes in (default: the plant's)."""
+    axes, feedback ``"tip"`` (thesis), ``"actuator"`` (collocated) or ``"observer"`` (collocated
+    + active damping of the first mode with gain ``modal_gain``, 1/s, from an observer on
+    ``observer_model``, default: reduced from the plant the controller believes in).
+    ``controller_piezo``: the tube the controller believes in (default: the plant's)."""
     if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback = {feedback!r} is invalid: use 'tip' or 'actuator'")
+        raise ValueError(f"feedback = {feedback!r} is invalid: use one of {sorted(FEEDBACKS)}")
     gains = _core.ControllerParams(Kt=[kt, kt], bt=[bt, bt])
+    observer = _core.ObserverOptions(modal_gain=modal_gain, model_x=observer_model,
+                                     model_y=observer_model,
+                                     noise=observer_noise or _core.ObserverNoise())
     options = _core.ClosedLoopOptions(elements=elements, piezo=piezo or _core.PiezoParams(),
                                       gains=gains, feedback=FEEDBACKS[feedback],
-                                      controller_piezo=controller_piezo)
+                                      controller_piezo=controller_piezo, observer=observer)
     return _core.ClosedLoop(rod or _core.RodParams.fiber(), options)
+
+
+def nominal_observer_model(elements: int = 20) -> _core.ReducedModel:
+    """The reduced model (x axis; y is the same by symmetry) of the nominal plant: the fibre of
+    Table 5/6 on the Table 7 tube."""
+    return _core.reduce_plant(make_loop(1.0, 1.0, elements=elements, feedback="actuator")).model
 
 
 def _output_and_input_maps(loop: _core.ClosedLoop):
@@ -166,3 +187,185 @@ def plot_gain_map(result: GainMap, path, *, mark: Sequence[tuple] = ()) -> None:
             axes.annotate(label, (bt_mark, kt_mark), textcoords="offset points", xytext=(6, 6))
     save_figure(figure, path)
     plt.close(figure)
+
+
+# --- Sampled-data loop: the embedded step (10 kHz, sensor latency) around the plant ----------
+
+def _embedded_step_matrices(config, latency: int):
+    """The embedded step of one axis as a discrete linear system (no clamp, no fault, no bump):
+    c[k+1] = Ac c[k] + Bc m[k], u[k] = Cc c[k] + Dc m[k], m = (p_pzt, p_tip) as sampled, target 0.
+    Built by probing a NumPy replica of EmbeddedController::step, which the tests check against
+    the C++ step."""
+    state_size = _replica_state_size(config, latency)
+    Ac = np.zeros((state_size, state_size))
+    Bc = np.zeros((state_size, 2))
+    Cc = np.zeros((1, state_size))
+    Dc = np.zeros((1, 2))
+    for j in range(state_size):
+        c = np.zeros(state_size)
+        c[j] = 1.0
+        nxt, u = _replica_step(config, latency, c, np.zeros(2))
+        Ac[:, j], Cc[0, j] = nxt, u
+    for j in range(2):
+        m = np.zeros(2)
+        m[j] = 1.0
+        nxt, u = _replica_step(config, latency, np.zeros(state_size), m)
+        Bc[:, j], Dc[0, j] = nxt, u
+    return Ac, Bc, Cc, Dc
+
+
+def _replica_state_size(config, latency: int) -> int:
+    return 4 + latency + 1 if config.law == _core.EmbeddedLaw.OBSERVER else 2
+
+
+def _replica_step(config, latency: int, c: np.ndarray, m: np.ndarray, target: float = 0.0):
+    """One step of the NumPy replica: returns (c[k+1], beta[k]). Eq. (61) variants: c = (q_f[k-1],
+    p[k-1]); observer: c = (z^[k-1-s] filtered (4), F[k-1], ..., F[k-1-s])."""
+    p, tip = m
+    K, b, Kt, bt = config.stiffness, config.damping, config.Kt, config.bt
+    if config.law != _core.EmbeddedLaw.OBSERVER:
+        a = np.exp(-2 * np.pi * config.velocity_cutoff_hz * config.sample_period)
+        velocity = a * c[0] + (1 - a) * (p - c[1]) / config.sample_period
+        fed_back = tip if config.law == _core.EmbeddedLaw.IDA_PBC else p
+        force = Kt * (target - fed_back) + K * p + (b - bt) * velocity
+        return np.array([velocity, p]), force
+    controller = _core.EmbeddedController(config)
+    Ad, Bd = (np.asarray(v) for v in controller.discrete_model)
+    L = np.asarray(controller.observer_gain)
+    C = np.array([[1.0, 0, 0, 0], [1.0, 0, 1.0, 0]])
+    filtered, applied = c[:4], c[4:]
+    predicted = Ad @ filtered + Bd * applied[latency]
+    filtered = predicted + L @ (np.array([p, tip]) - C @ predicted)
+    now = filtered.copy()
+    for j in range(latency - 1, -1, -1):
+        now = Ad @ now + Bd * applied[j]
+    force = Kt * (target - p) + K * p + b * now[1] - bt * (now[1] - config.modal_gain * now[2])
+    return np.concatenate([filtered, [force], applied[:-1]]), force
+
+
+def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elements: int = 10,
+                             sample_rate_hz: float = 10_000.0, latency_periods: int = 1,
+                             gain_scale: float = 1.0, modal_gain: Optional[float] = None,
+                             sensor_latency: Optional[int] = None):
+    """Eigenvalues (z-plane) of the linearised plant (ZOH at the sample period) closed by the
+    embedded step, both axes: the controller configured for ``latency_periods`` (the observer
+    compensates it), the sensors delayed by ``sensor_latency`` periods (default: the same).
+    Returns (eigenvalues, spectral radius). ``gain_scale`` multiplies Kt and bt."""
+    from scipy.linalg import expm
+
+    from .rig import embedded_config
+    from .scan import CONTROLLERS
+
+    default = CONTROLLERS[controller][1]
+    kt, bt = gains if gains is not None else default
+    config = embedded_config(controller, (kt * gain_scale, bt * gain_scale),
+                             sample_rate_hz=sample_rate_hz, latency_periods=latency_periods,
+                             elements=elements, modal_gain=modal_gain)
+    loop = make_loop(1.0, 1.0, elements=elements, feedback="actuator")
+    n = loop.plant_state_size
+    scaling = np.asarray(loop.energy_scaling())[:n]
+    A = scaling[:, None] * np.asarray(loop.plant_linearization()) / scaling[None, :]
+    B = np.zeros((n, 2))
+    B[loop.rod_state_size + 2, 0] = B[loop.rod_state_size + 3, 1] = 1.0
+    B = scaling[:, None] * B
+    C_tip, _ = _output_and_input_maps(loop)
+    C = np.zeros((4, n))  # p_x, p_y, tip_x, tip_y
+    C[0, loop.rod_state_size] = C[1, loop.rod_state_size + 1] = 1.0
+    C[2:] = C_tip[:, :n]
+    C = C / scaling[None, :]
+    T = 1.0 / sample_rate_hz
+    augmented = np.zeros((n + 2, n + 2))
+    augmented[:n, :n], augmented[:n, n:] = A * T, B * T
+    exponential = expm(augmented)
+    Phi, Gamma = exponential[:n, :n], exponential[:n, n:]
+    Ac, Bc, Cc, Dc = _embedded_step_matrices(config, int(latency_periods))
+    s = int(latency_periods if sensor_latency is None else sensor_latency)
+    nc = Ac.shape[0]
+    # State: plant (n), output delay line (4 s), controller x (nc), controller y (nc).
+    size = n + 4 * s + 2 * nc
+    M = np.zeros((size, size))
+
+    def measured(axis):  # rows giving (p, tip) of an axis as sampled: C x[k - s]
+        rows = np.zeros((2, size))
+        if s == 0:
+            rows[0, :n], rows[1, :n] = C[axis], C[2 + axis]
+        else:
+            base = n + 4 * (s - 1)
+            rows[0, base + axis], rows[1, base + 2 + axis] = 1.0, 1.0
+        return rows
+
+    controller_rows = []
+    for axis in range(2):
+        offset = n + 4 * s + axis * nc
+        m = measured(axis)
+        u = Cc @ np.eye(size)[offset:offset + nc] + Dc @ m  # (1, size)
+        controller_rows.append(u)
+        M[offset:offset + nc] = Ac @ np.eye(size)[offset:offset + nc] + Bc @ m
+    U = np.vstack(controller_rows)  # (2, size)
+    M[:n] = np.hstack([Phi, np.zeros((n, size - n))]) + Gamma @ U
+    if s > 0:
+        M[n:n + 4, :n] = C
+        for j in range(1, s):
+            M[n + 4 * j:n + 4 * (j + 1), n + 4 * (j - 1):n + 4 * j] = np.eye(4)
+    eigenvalues = np.linalg.eigvals(M)
+    return eigenvalues, float(np.max(np.abs(eigenvalues)))
+
+
+def stability_margins(controller: str = "observer", gains=None, *, elements: int = 10,
+                      sample_rate_hz: float = 10_000.0, latency_periods: int = 1) -> dict:
+    """Margins of a variant: the continuous loop's largest real part of its lateral modes
+    (dominant pole), the continuous gain margin (factor on Kt and bt to instability, bisection,
+    capped at 1000), and of the sampled-data loop: its spectral radius, the equivalent
+    continuous decay rate ln(rho) / T (the slowest mode, an axial wave at -3.1e-3 1/s that
+    lateral control does not reach), the gain margin, and the delay margin (largest sensor
+    latency, in periods up to 15, that stays stable; the observer compensates the nominal
+    latency only)."""
+    from .scan import CONTROLLERS
+
+    feedback, default = CONTROLLERS[controller]
+    kt, bt = gains if gains is not None else default
+
+    def continuous_stable(scale):
+        return make_loop(kt * scale, bt * scale, elements=elements, feedback=feedback,
+                         observer_model=None).stability().stable
+
+    def discrete_radius(scale=1.0, latency=latency_periods):
+        return sampled_data_eigenvalues(controller, (kt, bt), elements=elements,
+                                        sample_rate_hz=sample_rate_hz,
+                                        latency_periods=latency_periods, gain_scale=scale,
+                                        sensor_latency=latency)[1]
+
+    def margin(stable, cap=1000.0):
+        if not stable(1.0):
+            return 0.0
+        if stable(cap):
+            return float("inf")
+        low, high = 1.0, cap
+        for _ in range(30):
+            middle = np.sqrt(low * high)
+            low, high = (middle, high) if stable(middle) else (low, middle)
+            if high / low < 1.01:
+                break
+        return float(low)
+
+    report = make_loop(kt, bt, elements=elements, feedback=feedback).stability()
+    eigenvalues = np.asarray(report.eigenvalues)
+    lateral = eigenvalues[(np.abs(eigenvalues) > 1.0) & (np.abs(eigenvalues) < 2 * np.pi * 1e3)]
+    radius = discrete_radius()
+    T = 1.0 / sample_rate_hz
+
+    delay_margin = -1
+    for latency in range(16):
+        if discrete_radius(latency=latency) < 1.0:
+            delay_margin = latency
+        else:
+            break
+    return {"controller": controller, "Kt": kt, "bt": bt,
+            "continuous_stable": bool(report.stable),
+            "dominant_lateral_real_part": float(lateral.real.max()) if lateral.size else None,
+            "continuous_gain_margin": margin(continuous_stable),
+            "sampled_spectral_radius": radius,
+
+            "sampled_decay_rate": float(np.log(radius) / T),
+            "sampled_gain_margin": margin(lambda scale: discrete_radius(scale) < 1.0, cap=100.0),
+            "delay_margin_periods": delay_margin}

@@ -8,8 +8,10 @@
 #include <cstdlib>
 #include <new>
 #include <string>
+#include <vector>
 
 #include "phrod/embedded_controller.hpp"
+#include "phrod/reduced_model.hpp"
 
 // Count every heap allocation of the test process.
 static std::atomic<long> g_allocations{0};
@@ -151,6 +153,156 @@ TEST(EmbeddedController, ConfigurationChecksNameTheField) {
   config.max_stale_steps = 0;
   EXPECT_NE(std::string(EmbeddedController::check(config)).find("max_stale_steps"),
             std::string::npos);
+}
+
+// The observer law's configuration: the reduced model of the 10-element fibre on the tube.
+EmbeddedControllerConfig observer_config(double sample_period = 1e-4, int latency = 1) {
+  ClosedLoopOptions options;
+  options.elements = 10;
+  options.feedback = Feedback::kActuator;
+  static const ReducedModel model = reduce_plant(ClosedLoop(RodParams::fiber(), options), 0).model;
+  EmbeddedControllerConfig config;
+  config.law = EmbeddedLaw::kObserver;
+  config.Kt = 50.0;
+  config.bt = 1.0;
+  config.sample_period = sample_period;
+  config.latency_periods = latency;
+  set_reduced_model(config, model);
+  return config;
+}
+
+TEST(EmbeddedController, ObserverStepAllocatesNothingAndKeepsTheFaultBehaviour) {
+  const EmbeddedControllerConfig config = observer_config();
+  ASSERT_STREQ(EmbeddedController::check(config), "");
+  EmbeddedController controller(config);
+  controller.set_target(4e-6);
+  const long before = g_allocations.load();
+  double sink = 0.0;
+  for (std::uint32_t k = 1; k <= 20000; ++k) {
+    const double t = k * 1e-4;
+    const EmbeddedOutput out = controller.step(PositionSample{1e-6 * std::sin(30 * t), k},
+                                               PositionSample{1e-6 * std::cos(20 * t), k});
+    sink += out.voltage;
+    if (k % 1000 == 0) controller.set_gains(50.0 + k * 1e-3, 1.0);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_TRUE(std::isfinite(sink));
+  // A NaN latches the safe voltage until reset; out-of-range and stale samples too.
+  EmbeddedOutput out = controller.step({std::nan(""), 20001}, {0.0, 20001});
+  EXPECT_EQ(out.voltage, 0.0);
+  EXPECT_TRUE(out.status & kFaultLatched);
+  out = controller.step({0.0, 20002}, {0.0, 20002});
+  EXPECT_EQ(out.voltage, 0.0);
+  controller.reset();
+  out = controller.step({0.0, 20003}, {0.0, 20003});
+  EXPECT_FALSE(out.status & kFaultMask);
+  out = controller.step({0.0, 20004}, {1e-3, 20004});  // beyond the 200 µm range
+  EXPECT_TRUE(out.status & kFaultSampleOutOfRange);
+  controller.reset();
+  for (int k = 0; k < 12; ++k) out = controller.step({0.0, 7}, {0.0, 7});
+  EXPECT_TRUE(out.status & kFaultStaleSample);
+  // Saturation: clamped and flagged, and the observer is told the clamped force.
+  EmbeddedController saturating(config);
+  saturating.set_target(100e-6);  // 50 N/m 100 µm 7.557e5 V/N = 3779 V wanted
+  out = saturating.step({0.0, 1}, {0.0, 1});
+  EXPECT_EQ(out.voltage, 200.0);
+  EXPECT_TRUE(out.status & kStatusSaturated);
+  // An invalid model is refused with a sentence naming it.
+  EmbeddedControllerConfig bad = config;
+  bad.model_a[0] = 1.0;
+  EXPECT_NE(std::string(EmbeddedController::check(bad)).find("model_a"), std::string::npos);
+  bad = config;
+  bad.latency_periods = 16;
+  EXPECT_NE(std::string(EmbeddedController::check(bad)).find("latency_periods"),
+            std::string::npos);
+}
+
+// Signals seen by the controller: smooth tube and tip positions, m.
+double tube_signal(double t) { return 3e-6 * std::sin(2 * kPi * 7.0 * t) + 1e-6 * t; }
+double tube_rate(double t) { return 3e-6 * 2 * kPi * 7.0 * std::cos(2 * kPi * 7.0 * t) + 1e-6; }
+double tip_signal(double t) { return tube_signal(t) + 1e-6 * std::sin(2 * kPi * 29.0 * t); }
+
+// The continuous law a step discretises, integrated by RK4 at 1e-7 s: beta(t) at `times`.
+// Eq. (61) variants: q_f' = w_c (p' - q_f); observer: z' = A z + B beta + L_c (y - C z).
+std::vector<double> continuous_forces(const EmbeddedControllerConfig& c,
+                                      const std::vector<double>& times) {
+  const double wc = 2 * kPi * c.velocity_cutoff_hz;
+  const ReducedModel model = reduced_model(c);
+  ObserverGain L = ObserverGain::Zero();
+  ObserverNoise noise;
+  noise.force_noise = c.force_noise;
+  noise.mode_noise = c.mode_noise;
+  noise.sensor_noise = c.sensor_noise;
+  noise.sample_period = c.sample_period;
+  if (c.law == EmbeddedLaw::kObserver) EXPECT_TRUE(continuous_observer_gain(model, noise, L));
+  const auto force = [&](double t, const Eigen::Vector4d& z) {
+    const double p = tube_signal(t), tip = tip_signal(t);
+    switch (c.law) {
+      case EmbeddedLaw::kIdaPbc:
+        return c.Kt * (0.0 - tip) + c.stiffness * p + (c.damping - c.bt) * z[1];
+      case EmbeddedLaw::kCollocated:
+        return c.Kt * (0.0 - p) + c.stiffness * p + (c.damping - c.bt) * z[1];
+      default:
+        return c.Kt * (0.0 - p) + c.stiffness * p + c.damping * z[1] -
+               c.bt * (z[1] - c.modal_gain * z[2]);
+    }
+  };
+  const auto rate = [&](double t, const Eigen::Vector4d& z) -> Eigen::Vector4d {
+    if (c.law != EmbeddedLaw::kObserver) {
+      return Eigen::Vector4d(0.0, wc * (tube_rate(t) - z[1]), 0.0, 0.0);
+    }
+    const Eigen::Vector2d y(tube_signal(t), tip_signal(t));
+    return model.A * z + model.B * force(t, z) + L * (y - ReducedModel::C() * z);
+  };
+  Eigen::Vector4d z(tube_signal(0.0), 0.0, tip_signal(0.0) - tube_signal(0.0), 0.0);
+  std::vector<double> result;
+  const double h = 1e-7;
+  double t = 0.0;
+  for (double output : times) {
+    while (t < output - 0.5 * h) {
+      const Eigen::Vector4d k1 = rate(t, z), k2 = rate(t + h / 2, z + h / 2 * k1),
+                            k3 = rate(t + h / 2, z + h / 2 * k2), k4 = rate(t + h, z + h * k3);
+      z += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4);
+      t += h;
+    }
+    result.push_back(force(output, z));
+  }
+  return result;
+}
+
+TEST(EmbeddedController, EachDiscreteStepTendsToItsContinuousLaw) {
+  for (EmbeddedLaw law : {EmbeddedLaw::kIdaPbc, EmbeddedLaw::kCollocated, EmbeddedLaw::kObserver}) {
+    double previous = 1e300, scale = 0.0;
+    for (double T : {1e-4, 1e-5}) {
+      EmbeddedControllerConfig config = observer_config(T, 0);
+      config.law = law;
+      config.voltage_min = -1e6;  // no clamp: the laws are compared, not the limits
+      config.voltage_max = 1e6;
+      EmbeddedController controller(config);
+      const int steps = static_cast<int>(std::lround(0.05 / T));
+      std::vector<double> times, discrete;
+      for (int k = 0; k <= steps; ++k) {
+        const double t = k * T;
+        times.push_back(t);
+        discrete.push_back(controller.step({tip_signal(t), static_cast<std::uint32_t>(k + 1)},
+                                           {tube_signal(t), static_cast<std::uint32_t>(k + 1)})
+                               .force);
+      }
+      const std::vector<double> continuous = continuous_forces(config, times);
+      double error = 0.0;
+      scale = 0.0;
+      for (size_t k = 0; k < times.size(); ++k) {
+        if (times[k] < 0.01) continue;  // past the start-up transient of the velocity estimate
+        error = std::max(error, std::abs(discrete[k] - continuous[k]));
+        scale = std::max(scale, std::abs(continuous[k]));
+      }
+      std::printf("law %d T %.0e: max |beta_d - beta_c| = %.3g N of %.3g N\n",
+                  static_cast<int>(law), T, error, scale);
+      EXPECT_LT(error, 0.3 * previous) << "law " << static_cast<int>(law) << " T " << T;
+      previous = error;
+    }
+    EXPECT_LT(previous, 0.02 * scale) << "law " << static_cast<int>(law);
+  }
 }
 
 }  // namespace

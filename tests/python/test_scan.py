@@ -131,7 +131,8 @@ def test_compare_controllers_command(tmp_path, capsys):
                  "--plot", str(figure)]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert {row["controller"] for row in rows} == {
-        "ida-pbc", "ida-pbc+feedforward", "collocated", "collocated+feedforward"}
+        f"{name}{suffix}" for name in ("ida-pbc", "collocated", "observer")
+        for suffix in ("", "+feedforward", "+feedforward+smooth-end")}
     for row in rows:
         assert set(row) >= {"max_error_um", "rms_error_um", "stable", "duration_s"}
         assert row["stable"] is True

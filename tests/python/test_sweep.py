@@ -113,3 +113,27 @@ def test_robustness_scenario_nominal_plant_matches_the_plain_scan_and_a_soft_tub
     # negative spring of 5.5 N/m against Kt = 1 N/m, and the loop is unstable.
     soft = scenarios.robustness({"elements": 6, "k_factor": 0.8})
     assert soft["stable"] == 0 and soft["max_real_part"] > 0
+
+
+def test_sweep_robustness_command_runs_the_observer_law_on_perturbed_plants(tmp_path, capsys):
+    out = tmp_path / "robust.csv"
+    assert main(["sweep", "robustness", "--controller", "observer", "--samples", "2",
+                 "--spread", "0.05", "--duration", "1", "--ease", "0.1", "--elements", "6",
+                 "--workers", "1", "--out", str(out), "--no-progress"]) == 0
+    rows = sweep.read_table(out)
+    assert len(rows) == 2
+    assert "of 2 plants stable" in capsys.readouterr().out
+    for row in rows:
+        # The command ran the observer law with the eased spiral and the observer's gains: the
+        # scenario called directly on the same perturbed plant gives the same figures.
+        assert row["feedback"] == "observer" and row["ease"] == 0.1
+        case = {key: row[key] for key in ("e_factor", "damping_factor", "length_factor",
+                                          "k_factor", "b_factor")}
+        case.update(feedback="observer", kt=50.0, bt=1.0, elements=6, duration=1.0,
+                    feedforward=1, ease=0.1)
+        direct = scenarios.robustness(case)
+        assert int(row["stable"]) == direct["stable"]
+        assert float(row["max_error_fraction"]) == pytest.approx(direct["max_error_fraction"],
+                                                                 rel=1e-9)
+    assert main(["sweep", "robustness", "--ease", "0.7", "--out", str(out)]) != 0
+    assert "--ease = 0.7 is invalid" in capsys.readouterr().err

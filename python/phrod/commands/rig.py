@@ -18,11 +18,16 @@ def register(subparsers) -> None:
     kinds = parser.add_subparsers(dest="kind", required=True, metavar="SCENARIO")
     for name, text in (("step", "a 4 µm setpoint (Fig. 32)"),
                        ("push", "a 6 µm setpoint with a push to about -21 µm (Fig. 33)"),
-                       ("track", "a time-varying trajectory (Fig. 34)")):
+                       ("track", "a time-varying trajectory (Fig. 34)"),
+                       ("spiral", ("the x component of the thesis spiral (default 1 s), "
+                                   "smooth end and reference shaping"))):
         sub = kinds.add_parser(name, help=text)
+        sub.add_argument("--controller", choices=sorted(rig.LAWS), default="ida-pbc",
+                         help="the embedded step's law (default gains: ida-pbc "
+                         f"{DEFAULT_GAINS[0]:g} {DEFAULT_GAINS[1]:g}; collocated, observer 50 1)")
         group = sub.add_mutually_exclusive_group()
         group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"),
-                           default=list(DEFAULT_GAINS), help="Kt (N/m), bt (N s/m)")
+                           default=None, help="Kt (N/m), bt (N s/m)")
         group.add_argument("--thesis-gains", action="store_const", dest="gains",
                            const=list(rig.THESIS_RIG_GAINS), help="§6.3: Kt = 500, bt = 1")
         sub.add_argument("--duration", type=float, default=None, help="s")
@@ -34,6 +39,12 @@ def register(subparsers) -> None:
         if name == "track":
             sub.add_argument("--amplitude-um", type=float, default=4.0)
             sub.add_argument("--frequency-hz", type=float, default=0.1)
+        if name == "spiral":
+            sub.add_argument("--ease", type=float, default=0.1,
+                             help="smooth start/end fraction (0: the thesis's timing)")
+            sub.add_argument("--no-feedforward", action="store_true")
+            sub.add_argument("--voltage-limit", type=float, default=200.0,
+                             help="tube and amplifier limit, +-V (default 200)")
         sub.add_argument("--log", metavar="FILE", help="keep the sample log (CSV)")
         sub.add_argument("--json", action="store_true")
         sub.add_argument("--plot", metavar="FILE")
@@ -46,19 +57,25 @@ def run(args: argparse.Namespace) -> int:
         extra["push_force_un"] = args.push_force_un
     if args.kind == "track":
         extra.update(amplitude_um=args.amplitude_um, frequency_hz=args.frequency_hz)
-    result = rig.run_rig(args.kind, duration=args.duration, gains=tuple(args.gains),
+    if args.kind == "spiral":
+        extra.update(ease=args.ease, feedforward=not args.no_feedforward,
+                     voltage_limit=args.voltage_limit)
+    result = rig.run_rig(args.kind, duration=args.duration,
+                         gains=tuple(args.gains) if args.gains else None,
                          elements=args.elements, noise_um=args.noise_um,
-                         target_um=args.target_um, log_path=args.log, **extra)
+                         target_um=args.target_um, log_path=args.log,
+                         controller=args.controller, **extra)
     metrics = rig.rig_metrics(result)
-    summary = {"scenario": args.kind, "gains": {"Kt": result.gains[0], "bt": result.gains[1]},
-               **metrics}
+    summary = {"scenario": args.kind, "controller": result.controller,
+               "gains": {"Kt": result.gains[0], "bt": result.gains[1]}, **metrics}
     if args.plot:
         rig.plot_rig(result, args.plot)
         summary["plot"] = args.plot
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"phrod rig {args.kind}: Kt = {result.gains[0]:g} N/m, bt = {result.gains[1]:g} N s/m")
+        print(f"phrod rig {args.kind}: {result.controller}, Kt = {result.gains[0]:g} N/m, "
+              f"bt = {result.gains[1]:g} N s/m")
         for key, value in metrics.items():
             print(f"  {key:18s} {value:.4g}" if isinstance(value, float) else f"  {key:18s} {value}")
     return 0

@@ -36,13 +36,22 @@ def register(subparsers) -> None:
     spiral.add_argument("--feedforward", action="store_true",
                         help="shape the reference by inverting the loop's linearised tip "
                         "transfer below its bending modes (eq. 61 unchanged)")
+    spiral.add_argument("--ease", type=float, default=0.0,
+                        help="smooth start and end: the speed along the same spiral ramps up "
+                        "and down over this fraction of the duration (0: the thesis's abrupt "
+                        "timing; 0.1 removes the stop's peak)")
+    spiral.add_argument("--shaper", choices=["zv", "zvd"], default=None,
+                        help="instead of --feedforward: a zero-vibration input shaper at the "
+                        "loop's first mode (the tip judged against the path delayed by the "
+                        "shaper's mean delay)")
     _common(spiral)
     spiral.set_defaults(handler=run_spiral)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
     add_gain_arguments(parser)
-    parser.add_argument("--integrator", choices=["cvode", "ida", "midpoint"], default="cvode")
+    parser.add_argument("--integrator", choices=["radau", "cvode", "ida", "midpoint"], default="radau",
+                        help="time integrator (default radau: Radau IIA, order 5)")
     parser.add_argument("--rtol", type=float, default=1e-6)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
@@ -94,5 +103,5 @@ def run_spiral(args: argparse.Namespace) -> int:
                           timing=args.timing, interpolation=args.interpolation,
                           gains=tuple(args.gains), feedback=args.feedback,
                           elements=args.elements, integrator=args.integrator, rtol=args.rtol,
-                          feedforward=args.feedforward)
+                          feedforward=args.feedforward, ease=args.ease, shaper=args.shaper)
     return _finish(args, run, scan.tracking_metrics(run))

@@ -15,7 +15,8 @@ def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
                         help="ida-pbc: eq. (61) as printed, tip feedback (default gains "
                         f"{DEFAULT_GAINS[0]:g} {DEFAULT_GAINS[1]:g}); collocated: p -> p_pzt "
-                        "(default gains 50 1)")
+                        "(default gains 50 1); observer: collocated + active damping of the "
+                        "first bending mode from a Kalman observer (default gains 50 1)")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None,
                        help="Kt (N/m) and bt (N s/m) of eq. (61); default: the controller's, "
@@ -23,7 +24,7 @@ def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--thesis-gains", action="store_const", dest="gains",
                        const=list(THESIS_GAINS),
                        help="the thesis's §6.2 gains, Kt = 50, bt = 1 (unstable with tip feedback)")
-    parser.add_argument("--feedback", choices=["tip", "actuator"], default=None,
+    parser.add_argument("--feedback", choices=["tip", "actuator", "observer"], default=None,
                         help="override the controller's fed-back position")
     parser.add_argument("--elements", type=int, default=20, help="rod elements n (default 20)")
 
@@ -45,6 +46,9 @@ def register(subparsers) -> None:
     parser.add_argument("--kt", default="0.1:1000:9", help="map: Kt range start:stop:count, log")
     parser.add_argument("--bt", default="0.01:100:9", help="map: bt range start:stop:count, log")
     parser.add_argument("--map-elements", type=int, default=10, help="map: rod elements")
+    parser.add_argument("--margins", action="store_true",
+                        help="also the stability margins: continuous and sampled-data (10 kHz "
+                        "embedded step, 1 period of sensor latency) gain margins, delay margin")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(handler=run)
 
@@ -77,6 +81,11 @@ def run(args: argparse.Namespace) -> int:
                                                         (*THESIS_GAINS, "thesis")])
         summary["map"] = args.map
         summary["map_stable_fraction"] = float(result.stable.mean())
+    if args.margins:
+        margins = stability.stability_margins(args.controller, (kt, bt),
+                                              elements=min(args.elements, 10))
+        summary["margins"] = {key: (None if isinstance(value, float) and not np.isfinite(value)
+                                    else value) for key, value in margins.items()}
     if args.json:
         print(json.dumps(summary))
     else:
@@ -91,6 +100,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"  2 % settling time of a step (linear) {settling:.3f} s")
         if args.map:
             print(f"  gain map -> {args.map}")
+        if args.margins:
+            for key, value in margins.items():
+                if key not in ("controller", "Kt", "bt"):
+                    print(f"  {key:36s} {value}")
     return 0
 
 

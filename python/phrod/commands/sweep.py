@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .. import scenarios, sweep
+from ..scan import CONTROLLERS
 
 
 def register(subparsers) -> None:
@@ -39,8 +40,12 @@ def register(subparsers) -> None:
                               "and length and the tube's K and b each differ from the model by "
                               "up to +-spread (Latin hypercube), the controller and the "
                               "feedforward keeping the nominal model.")
-    robust.add_argument("--controller", choices=["ida-pbc", "collocated"], default="ida-pbc",
-                        help="eq. (61) with tip (ida-pbc) or tube (collocated) feedback")
+    robust.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
+                        help="eq. (61) with tip (ida-pbc) or tube (collocated) feedback, or the "
+                             "collocated law with observer-based damping of the first mode")
+    robust.add_argument("--ease", type=float, default=0.0,
+                        help="smooth start/end of the spiral's timing, as a fraction of the "
+                             "duration (0: the thesis's timing; 0.1 recommended)")
     robust.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None)
     robust.add_argument("--no-feedforward", action="store_true")
     robust.add_argument("--samples", type=int, default=50)
@@ -122,11 +127,14 @@ def run_robustness(args: argparse.Namespace) -> int:
     bounds = {name: (1 - args.spread, 1 + args.spread)
               for name in ("e_factor", "damping_factor", "length_factor", "k_factor", "b_factor")}
     cases = sweep.latin_hypercube_plan(bounds, args.samples, seed=args.seed)
-    feedback = "tip" if args.controller == "ida-pbc" else "actuator"
-    gains = args.gains or ([1.0, 0.1] if feedback == "tip" else [50.0, 1.0])
+    if not 0.0 <= args.ease < 0.5:
+        raise ValueError(f"--ease = {args.ease} is invalid: must lie in [0, 0.5)")
+    feedback, default_gains = CONTROLLERS[args.controller]
+    gains = args.gains or list(default_gains)
     for case in cases:
         case.update(feedback=feedback, kt=gains[0], bt=gains[1], elements=args.elements,
-                    duration=args.duration, feedforward=0 if args.no_feedforward else 1)
+                    duration=args.duration, feedforward=0 if args.no_feedforward else 1,
+                    ease=args.ease)
     rows = sweep.run_sweep(scenarios.robustness, cases, args.out, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress)
     ok = [row for row in rows if row["status"] == "ok"]
