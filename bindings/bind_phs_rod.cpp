@@ -204,13 +204,17 @@ void bind_phs_rod(py::module_& module) {
           "integrate",
           [](const PhsRod& rod, const Eigen::VectorXd& x0, const std::vector<double>& times,
              const Eigen::VectorXd& u, const IntegratorOptions& options) {
-            PhsRodSystem system(rod, to_input(u));
-            Integrator integrator(system, options);
-            const IntegrationResult r = integrator.integrate_store(0.0, x0, times);
+            IntegrationResult r;
+            {
+              // Without the GIL while integrating only: the tuple below builds Python objects.
+              py::gil_scoped_release release;
+              PhsRodSystem system(rod, to_input(u));
+              Integrator integrator(system, options);
+              r = integrator.integrate_store(0.0, x0, times);
+            }
             return py::make_tuple(r.time, r.states, r.quadratures, stats_dict(r.stats));
           },
           py::arg("x0"), py::arg("times"), py::arg("u"), py::arg("options"),
-          py::call_guard<py::gil_scoped_release>(),
           "Integrates from t = 0 with constant input u: (time, states (T, N), quadratures "
           "(T, 2) = [dissipated, supplied] energy, stats).");
 

@@ -124,3 +124,23 @@ def test_numpy_baseline_has_the_same_right_hand_side(gravity):
                 reference = np.abs(expected[rows]).max()
                 assert np.abs(got[rows] - expected[rows]).max() <= 1e-12 * reference
             assert model.hamiltonian(x) == pytest.approx(phs.hamiltonian(x), rel=1e-13)
+
+
+@pytest.mark.parametrize("integrator", ["radau", "cvode", "midpoint"])
+def test_integrate_binding_returns_states_and_closes_the_energy_balance(integrator):
+    # PhsRod.integrate releases the GIL while it integrates and builds its result with it held
+    # (it once built Python objects without the GIL and crashed).
+    rod = _core.RodParams.fiber()
+    phs = _core.PhsRod(rod, elements=8)
+    statics = phs.solve_statics(_core.StaticsLoads(tip_force=np.array([-1.6396e-6, 0.0, 0.0])))
+    x0 = np.asarray(phs.state_from_statics(statics))
+    times = list(np.linspace(0.0, 0.05, 51))
+    options = _core.IntegratorOptions(method=integrator, rtol=1e-8)
+    time, states, quadratures, stats = phs.integrate(x0, times, np.zeros(12), options)
+    assert states.shape == (51, 96) and quadratures.shape == (51, 2)
+    np.testing.assert_allclose(time, times)
+    np.testing.assert_array_equal(states[0], x0)
+    energy = np.array([phs.hamiltonian(x) for x in states])
+    balance = energy - energy[0] + quadratures[:, 0] - quadratures[:, 1]
+    assert np.abs(balance).max() < 1e-4 * energy[0]
+    assert energy[-1] < energy[0] and stats["steps"] > 0
