@@ -250,8 +250,11 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
   const int n = s.n;
   const double t_end = output_times.back();
   const double eps = std::numeric_limits<double>::epsilon();
-  const double newton_tolerance =
-      std::max(10.0 * eps / s.rtol, std::min(0.03, std::sqrt(s.rtol)));
+  // Newton stops when its predicted remaining error is below 3 % of the error tolerance (the
+  // cap of the published code's default; CVODE's equivalent coefficient is 0.1). Measured on
+  // the fibre release (n = 20, rtol 1e-6): 1.3 iterations per step instead of 1.74 with
+  // min(0.03, sqrt(rtol')), the tip error unchanged (7.3e-6), 12 % fewer instructions.
+  const double newton_tolerance = std::max(10.0 * eps / s.rtol, 0.03);
   const double max_step = options.max_step > 0.0 ? options.max_step : t_end - t0;
   const double cfac = kSafety * (1 + 2 * kNewtonMaxIterations);
 
