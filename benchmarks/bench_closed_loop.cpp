@@ -1,9 +1,9 @@
 // Benchmark: the closed-loop spiral scan (fibre, n = 20, both axes, IDA-PBC with the default
 // stable gains Kt = 1 N/m, bt = 0.1 N s/m, thesis spiral to [0, 10] µm in 3 turns over 30 s with
-// cubic interpolation, 2 s hold), CVODE rtol 1e-6. Prints the real-time factor and the solver
-// statistics, and the linearisation + eigenvalue time of `phrod stability`; then the same for
-// the observer law (collocated Kt = 50, bt = 1 + active damping g = 50 1/s, 8 more states)
-// on a 1 s spiral.
+// cubic interpolation, 2 s hold), rtol 1e-6, with Radau IIA (the scans' default) and CVODE.
+// Prints the real-time factor and the solver statistics, and the linearisation + eigenvalue
+// time of `phrod stability`; then the same for the observer law (collocated Kt = 50, bt = 1 +
+// active damping g = 50 1/s, 8 more states) on a 1 s spiral.
 //
 //   bench_closed_loop [--smoke]
 #include <chrono>
@@ -24,30 +24,35 @@ int main(int argc, char** argv) {
   spiral.duration = smoke ? 1.0 : 30.0;
   spiral.interpolation = phrod::Interpolation::kCubic;
   const double duration = spiral.duration + (smoke ? 0.1 : 2.0);
-  phrod::IntegratorOptions integrator;
-  integrator.rtol = 1e-6;
-  const phrod::ClosedLoopResult run = phrod::simulate_closed_loop(
-      loop, phrod::Trajectory::spiral(spiral), duration, 1e-3, integrator);
-  double max_error = 0.0;
-  for (Eigen::Index k = 0; k < run.time.size(); ++k) {
-    if (run.time[k] <= spiral.duration) {
-      max_error = std::max(max_error, (run.tip.row(k) - run.target.row(k)).norm());
-    }
-  }
   const auto start = std::chrono::steady_clock::now();
   const phrod::StabilityReport report = loop.stability();
   const double eigen_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("bench_closed_loop: fibre n = %d, spiral %.0f s + hold, CVODE rtol 1e-6\n",
+  std::printf("bench_closed_loop: fibre n = %d, spiral %.0f s + hold, rtol 1e-6\n",
               options.elements, spiral.duration);
-  std::printf("  wall %.3f s for %.1f s simulated: real-time factor %.1f (aim >= 20)\n",
-              run.wall_time_s, duration, duration / run.wall_time_s);
-  std::printf("  steps %ld, rhs %ld, Jacobians %ld, linear setups %ld, error-test failures %ld\n",
-              run.stats.steps, run.stats.rhs_evaluations, run.stats.jacobian_evaluations,
-              run.stats.linear_setups, run.stats.error_test_failures);
-  std::printf("  max tracking error %.3f um\n", max_error * 1e6);
   std::printf("  stability (linearise + %d-state eigenvalues) %.3f s: max real part %.3e 1/s\n",
               loop.state_size(), eigen_seconds, report.max_real_part);
+  phrod::IntegratorOptions integrator;
+  integrator.rtol = 1e-6;
+  for (phrod::IntegratorMethod method :
+       {phrod::IntegratorMethod::kRadau, phrod::IntegratorMethod::kCvode}) {
+    integrator.method = method;
+    const phrod::ClosedLoopResult run = phrod::simulate_closed_loop(
+        loop, phrod::Trajectory::spiral(spiral), duration, 1e-3, integrator);
+    double max_error = 0.0;
+    for (Eigen::Index k = 0; k < run.time.size(); ++k) {
+      if (run.time[k] <= spiral.duration) {
+        max_error = std::max(max_error, (run.tip.row(k) - run.target.row(k)).norm());
+      }
+    }
+    std::printf("  %-6s wall %.3f s for %.1f s simulated: real-time factor %.1f (aim >= 20)\n",
+                phrod::integrator_method_name(method).c_str(), run.wall_time_s, duration,
+                duration / run.wall_time_s);
+    std::printf("         steps %ld, rhs %ld, Jacobians %ld, linear setups %ld, error-test "
+                "failures %ld; max tracking error %.3f um\n",
+                run.stats.steps, run.stats.rhs_evaluations, run.stats.jacobian_evaluations,
+                run.stats.linear_setups, run.stats.error_test_failures, max_error * 1e6);
+  }
 
   phrod::ClosedLoopOptions observed = options;
   observed.feedback = phrod::Feedback::kObserver;
@@ -59,11 +64,16 @@ int main(int argc, char** argv) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - built).count();
   phrod::SpiralOptions fast = spiral;
   fast.duration = 1.0;
-  const phrod::ClosedLoopResult observer_run = phrod::simulate_closed_loop(
-      observer_loop, phrod::Trajectory::spiral(fast), fast.duration + 0.3, 1e-3, integrator);
-  std::printf("  observer law: model reduction + CARE %.3f s; 1.3 s simulated in %.3f s "
-              "(real-time factor %.1f), %ld steps\n",
-              build_seconds, observer_run.wall_time_s, 1.3 / observer_run.wall_time_s,
-              observer_run.stats.steps);
+  for (phrod::IntegratorMethod method :
+       {phrod::IntegratorMethod::kRadau, phrod::IntegratorMethod::kCvode}) {
+    integrator.method = method;
+    const phrod::ClosedLoopResult observer_run = phrod::simulate_closed_loop(
+        observer_loop, phrod::Trajectory::spiral(fast), fast.duration + 0.3, 1e-3, integrator);
+    std::printf("  observer law, %-6s model reduction + CARE %.3f s; 1.3 s simulated in %.3f s "
+                "(real-time factor %.1f), %ld steps\n",
+                phrod::integrator_method_name(method).c_str(), build_seconds,
+                observer_run.wall_time_s, 1.3 / observer_run.wall_time_s,
+                observer_run.stats.steps);
+  }
   return 0;
 }

@@ -283,7 +283,27 @@ Eigen::MatrixXd PhsRod::input_matrix(const Eigen::Ref<const Eigen::VectorXd>& x,
 }
 
 PhsInput PhsRod::output(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u) const {
-  return input_matrix(x, u).transpose() * gradient(x);  // Eq. (54), y = g' dH/dx
+  // Eq. (54), y = g' dH/dx, from the six nonzero 3 x 3 blocks of g (input_matrix) and
+  // dH/dx = h e, without forming g: the closed loop evaluates this in every right-hand side.
+  // With hat(a)' = -hat(a):
+  //   y_q0 = -N_1 - h/2 u_1^ N_1,   y_w0 = -M_1 - h/2 (v_1^ N_1 + u_1^ M_1),
+  //   y_N  = q_n - h/2 (u_t^ q_n + v_t^ w_n),   y_M = w_n - h/2 u_t^ w_n.
+  check_state(x);
+  const Vector3d N1 = Kse_ * x.segment<3>(index(1, 0));
+  const Vector3d M1 = Kbt_ * x.segment<3>(index(1, 2));
+  const Vector3d u1 = rod_.u_star + x.segment<3>(index(1, 2));
+  const Vector3d v1 = rod_.v_star + x.segment<3>(index(1, 0));
+  const Vector3d qn = x.segment<3>(index(n_, 1)) / rho_a_;
+  const Vector3d wn = rho_j_inverse_ * x.segment<3>(index(n_, 3));
+  const Vector3d ut = rod_.u_star + Kbt_inverse_ * u.segment<3>(9);
+  const Vector3d vt = rod_.v_star + Kse_inverse_ * u.segment<3>(6);
+  const double half_h = 0.5 * h_;
+  PhsInput y;
+  y.segment<3>(0) = -N1 - half_h * u1.cross(N1);
+  y.segment<3>(3) = -M1 - half_h * (v1.cross(N1) + u1.cross(M1));
+  y.segment<3>(6) = qn - half_h * (ut.cross(qn) + vt.cross(wn));
+  y.segment<3>(9) = wn - half_h * ut.cross(wn);
+  return y;
 }
 
 double PhsRod::dissipated_power(const Eigen::Ref<const Eigen::VectorXd>& x) const {

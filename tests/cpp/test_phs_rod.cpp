@@ -97,6 +97,11 @@ TEST(PhsRod, RhsIsTheAssembledPortHamiltonianFormAndBalancesPower) {
             << name << " n=" << n;
         // Power identity dH/dt = grad' f = -grad' R grad + y' u, to round-off.
         const PhsInput y = phs.output(x, u);
+        // The output's block formula is eq. (54), y = g' grad H, with g assembled.
+        const PhsInput y_assembled = g.transpose() * grad;
+        EXPECT_LE((y - y_assembled).norm(), 1e-12 * (g.cwiseAbs().transpose() *
+                                                      grad.cwiseAbs()).norm())
+            << name << " n=" << n;
         const double dissipated = grad.dot(R * grad);
         const double supplied = y.dot(u);
         // Round-off scale: the sum of the magnitudes of the products in grad' f.
