@@ -20,7 +20,8 @@ import numpy as np
 from . import _core
 from .stability import _output_and_input_maps
 
-__all__ = ["apply_shaper", "first_mode", "input_shaper", "shaped_reference", "tip_transfer"]
+__all__ = ["apply_shaper", "first_mode", "input_shaper", "shaped_reference", "shaped_reference_2d",
+           "tip_transfer", "tip_transfer_matrix"]
 
 
 def tip_transfer(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
@@ -38,9 +39,10 @@ def tip_transfer(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarr
     return np.sum((left * right)[None, :] / (s[:, None] - values[None, :]), axis=1)
 
 
-def shaped_reference(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray,
-                     cutoff_hz: Optional[float] = None) -> np.ndarray:
-    """r(t) at ``times`` (uniform, s) for the desired ``path`` (m, shape (T, 2))."""
+def _mirrored_spectrum(times: np.ndarray, path: np.ndarray):
+    """Checks the uniform grid and the (T, 2) path, and returns (frequencies (F,) Hz, spectrum
+    (F, 2) of the mirrored path, its length) on the FFT grid: d on [0, T] followed by
+    d(2T - t), periodic and without a jump at the seams for a path at rest at both ends."""
     times = np.asarray(times, dtype=float)
     path = np.asarray(path, dtype=float)
     if times.ndim != 1 or path.shape != (times.size, 2) or times.size < 4:
@@ -48,26 +50,73 @@ def shaped_reference(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray
     step = np.diff(times)
     if not np.allclose(step, step[0], rtol=1e-9, atol=0.0) or step[0] <= 0:
         raise ValueError("times must be uniformly spaced and increasing")
+    mirrored = np.concatenate([path, path[-2:0:-1]], axis=0)
+    return np.fft.rfftfreq(mirrored.shape[0], d=step[0]), np.fft.rfft(mirrored, axis=0), \
+        mirrored.shape[0]
+
+
+def _inversion_weight(frequencies: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """1 below ``cutoff_hz`` (inverted), 0 above twice it (passed through), a raised cosine
+    in between."""
+    if not cutoff_hz > 0:
+        raise ValueError(f"cutoff_hz = {cutoff_hz} is invalid: must be > 0")
+    weight = np.ones_like(frequencies)
+    band = (frequencies > cutoff_hz) & (frequencies < 2 * cutoff_hz)
+    weight[band] = 0.5 * (1 + np.cos(np.pi * (frequencies[band] - cutoff_hz) / cutoff_hz))
+    weight[frequencies >= 2 * cutoff_hz] = 0.0
+    return weight
+
+
+def shaped_reference(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray,
+                     cutoff_hz: Optional[float] = None) -> np.ndarray:
+    """r(t) at ``times`` (uniform, s) for the desired ``path`` (m, shape (T, 2)), with the x
+    axis's transfer for both axes (see tip_transfer_matrix for where that matters)."""
     if cutoff_hz is None:
         report = loop.stability()
         eigenvalues = np.asarray(report.eigenvalues)
         bending = np.abs(eigenvalues.imag[(np.abs(eigenvalues.imag) > 2 * np.pi) &
                                           (np.abs(eigenvalues.real) < np.abs(eigenvalues.imag))])
         cutoff_hz = 0.5 * (bending.min() / (2 * np.pi) if bending.size else 10.0)
-    if not cutoff_hz > 0:
-        raise ValueError(f"cutoff_hz = {cutoff_hz} is invalid: must be > 0")
-    mirrored = np.concatenate([path, path[-2:0:-1]], axis=0)  # periodic, no jump at the seams
-    count = mirrored.shape[0]
-    frequencies = np.fft.rfftfreq(count, d=step[0])
+    frequencies, spectrum, count = _mirrored_spectrum(times, path)
+    weight = _inversion_weight(frequencies, cutoff_hz)
     transfer = tip_transfer(loop, frequencies)
-    weight = np.ones_like(frequencies)
-    band = (frequencies > cutoff_hz) & (frequencies < 2 * cutoff_hz)
-    weight[band] = 0.5 * (1 + np.cos(np.pi * (frequencies[band] - cutoff_hz) / cutoff_hz))
-    weight[frequencies >= 2 * cutoff_hz] = 0.0
     # Invert below the cut-off, pass through (shaping factor 1) above, blending in between.
     factor = weight / transfer + (1.0 - weight)
-    shaped = np.fft.irfft(np.fft.rfft(mirrored, axis=0) * factor[:, None], n=count, axis=0)
-    return shaped[: times.size]
+    return np.fft.irfft(spectrum * factor[:, None], n=count, axis=0)[: len(times)]
+
+
+def tip_transfer_matrix(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
+    """T(i w), shape (F, 2, 2), complex: tip (x, y) per unit reference (x, y) of the linearised
+    loop, T(s) = C V diag(1 / (s - lambda_k)) V^-1 B in energy coordinates. Both axes and their
+    coupling: the fibre's identified damping (Table 6) differs between the two bending planes
+    (first mode damping ratio 0.0177 in one, 0.0240 in the other, collocated loop), which
+    tip_transfer (x axis only) cannot see; below the resonance this hardly matters, at the
+    resonance it is a 17 % radius error (measured, tests/python/test_resonant.py)."""
+    scaling = np.asarray(loop.energy_scaling())
+    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
+    C, B = _output_and_input_maps(loop)
+    C = C / scaling[None, :]
+    B = scaling[:, None] * B
+    values, vectors = np.linalg.eig(A)
+    left = C @ vectors                    # (2, S)
+    right = np.linalg.solve(vectors, B)   # (S, 2)
+    s = 2j * np.pi * np.asarray(frequencies_hz, dtype=float)
+    poles = 1.0 / (s[:, None] - values[None, :])  # (F, S)
+    return np.einsum("is,fs,sj->fij", left, poles, right)
+
+
+def shaped_reference_2d(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray,
+                        cutoff_hz: float) -> np.ndarray:
+    """As shaped_reference, with the full 2 x 2 transfer: R(w) = T(i w)^-1 D(w) below
+    ``cutoff_hz``, blended to no shaping at twice it."""
+    frequencies, spectrum, count = _mirrored_spectrum(times, path)
+    weight = _inversion_weight(frequencies, cutoff_hz)
+    inverted = np.zeros_like(spectrum)
+    active = weight > 0
+    transfer = tip_transfer_matrix(loop, frequencies[active])
+    inverted[active] = np.linalg.solve(transfer, spectrum[active][:, :, None])[:, :, 0]
+    shaped = weight[:, None] * inverted + (1.0 - weight[:, None]) * spectrum
+    return np.fft.irfft(shaped, n=count, axis=0)[: len(times)]
 
 
 def first_mode(loop: _core.ClosedLoop):

@@ -46,6 +46,38 @@ def register(subparsers) -> None:
                         "shaper's mean delay)")
     _common(spiral)
     spiral.set_defaults(handler=run_spiral)
+    _register_resonant(kinds)
+
+
+def _register_resonant(kinds) -> None:
+    resonant = kinds.add_parser(
+        "resonant", help="resonant spiral at the loop's first bending mode (scanning endoscope)",
+        description="Drive the tip along an outward spiral at the closed loop's first lateral "
+        "mode (frequency from its eigenvalues), the reference shaped by inverting the 2 x 2 "
+        "linearised tip transfer, then brake it to rest (phrod.resonant).")
+    resonant.add_argument("--controller", choices=sorted(scan.CONTROLLERS), default="collocated",
+                          help="closed-loop law (default collocated; observer damps the mode)")
+    resonant.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None,
+                          help="Kt (N/m) and bt (N s/m); default: the controller's")
+    resonant.add_argument("--elements", type=int, default=20, help="rod elements n (default 20)")
+    resonant.add_argument("--radius-um", type=float, default=10.0, help="R, µm (default 10)")
+    resonant.add_argument("--scan-time", type=float, default=0.5,
+                          help="time for r to ramp from 0 to R, s (default 0.5)")
+    resonant.add_argument("--brake-periods", type=float, default=5.0,
+                          help="braking: envelope back to 0 over this many periods (default 5)")
+    resonant.add_argument("--lead-in", type=float, default=0.2, help="rest before, s")
+    resonant.add_argument("--settle", type=float, default=0.3, help="rest after braking, s")
+    resonant.add_argument("--output-dt", type=float, default=2.5e-4,
+                          help="output and reference sampling interval, s (default 2.5e-4: "
+                          "~130 samples per turn at 30 Hz)")
+    resonant.add_argument("--integrator", choices=["radau", "cvode", "ida", "midpoint"],
+                          default="radau", help="time integrator (default radau)")
+    resonant.add_argument("--rtol", type=float, default=1e-6)
+    resonant.add_argument("--json", action="store_true", help="print one JSON object")
+    resonant.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
+    resonant.add_argument("--plot", metavar="FILE", help="write the figure (.png/.pdf)")
+    resonant.add_argument("--csv", metavar="FILE", help="write the time series (units in headers)")
+    resonant.set_defaults(handler=run_resonant)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +91,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--csv", metavar="FILE", help="write the time series (units in headers)")
 
 
-def _finish(args, run, metrics: dict) -> int:
+def _finish(args, run, metrics: dict, plot=None) -> int:
+    """Write the CSV, the figure (``plot(path)``, default scan.plot_scan of ``run``) and the
+    JSON summary (atomically), and print the metrics."""
     summary = {"kind": run.kind, "gains": {"Kt": run.gains[0], "bt": run.gains[1]},
                "feedback": run.feedback, "elements": run.elements, "steps": run.steps,
                "wall_time_s": run.wall_time_s, **metrics}
@@ -69,7 +103,7 @@ def _finish(args, run, metrics: dict) -> int:
         scan.write_csv(run, args.csv)
         summary["csv"] = args.csv
     if args.plot:
-        scan.plot_scan(run, args.plot)
+        (plot or (lambda path: scan.plot_scan(run, path)))(args.plot)
         summary["plot"] = args.plot
     text = json.dumps(summary)
     if args.summary:
@@ -105,3 +139,18 @@ def run_spiral(args: argparse.Namespace) -> int:
                           elements=args.elements, integrator=args.integrator, rtol=args.rtol,
                           feedforward=args.feedforward, ease=args.ease, shaper=args.shaper)
     return _finish(args, run, scan.tracking_metrics(run))
+
+
+def run_resonant(args: argparse.Namespace) -> int:
+    from .. import resonant
+
+    result = resonant.run_resonant(args.controller, radius=args.radius_um * 1e-6,
+                                   scan_time=args.scan_time, brake_periods=args.brake_periods,
+                                   lead_in=args.lead_in, settle=args.settle,
+                                   elements=args.elements, gains=args.gains,
+                                   integrator=args.integrator, rtol=args.rtol,
+                                   output_dt=args.output_dt)
+    metrics = resonant.resonant_metrics(result)
+    metrics["controller"] = args.controller
+    return _finish(args, result.run, metrics,
+                   plot=lambda path: resonant.plot_resonant(result, path))
