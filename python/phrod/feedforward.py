@@ -119,16 +119,23 @@ def shaped_reference_2d(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndar
     return np.fft.irfft(shaped, n=count, axis=0)[: len(times)]
 
 
-def first_mode(loop: _core.ClosedLoop):
-    """(frequency_hz, damping_ratio) of the loop's least damped lateral mode between 10 and
-    100 Hz (the first bending mode), from its eigenvalues."""
+def first_mode_eigenvalue(loop: _core.ClosedLoop) -> complex:
+    """The least damped complex eigenvalue (1/s, Im > 0) of the linearised loop with
+    |lambda| / (2 pi) between 10 and 100 Hz: the first bending mode (axial, shear and torsional
+    waves are above 1 kHz)."""
     values = np.asarray(loop.stability().eigenvalues)
     band = values[(np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
                   (values.imag > 0)]
     if band.size == 0:
         raise RuntimeError("first_mode: no complex mode between 10 and 100 Hz")
-    mode = band[np.argmin(-band.real / np.abs(band))]
-    return float(np.abs(mode) / (2 * np.pi)), float(-mode.real / np.abs(mode))
+    return complex(band[np.argmin(-band.real / np.abs(band))])
+
+
+def first_mode(loop: _core.ClosedLoop):
+    """(natural frequency |lambda| / (2 pi) in Hz, damping ratio) of the first bending mode
+    (first_mode_eigenvalue)."""
+    mode = first_mode_eigenvalue(loop)
+    return float(abs(mode) / (2 * np.pi)), float(-mode.real / abs(mode))
 
 
 def input_shaper(frequency_hz: float, damping_ratio: float, kind: str = "zvd"):

@@ -41,7 +41,7 @@ import numpy as np
 from . import _core
 from .io import save_figure
 from .scan import CONTROLLERS, ScanRun, _run
-from .feedforward import shaped_reference_2d, tip_transfer_matrix
+from .feedforward import first_mode_eigenvalue, shaped_reference_2d, tip_transfer_matrix
 from .stability import make_loop
 
 __all__ = ["ResonantScan", "VOLTAGE_LIMIT", "first_lateral_mode", "plot_resonant",
@@ -71,13 +71,8 @@ def first_lateral_mode(loop: _core.ClosedLoop):
     """(damped frequency Im(lambda) / (2 pi) in Hz, damping ratio -Re(lambda) / |lambda|) of the
     least damped complex eigenvalue of the linearised loop with |lambda| / (2 pi) between 10 and
     100 Hz (the first bending mode; axial, shear and torsional waves are above 1 kHz)."""
-    values = np.asarray(loop.stability().eigenvalues)
-    band = values[(np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
-                  (values.imag > 0)]
-    if band.size == 0:
-        raise RuntimeError("first_lateral_mode: no complex eigenvalue between 10 and 100 Hz")
-    mode = band[np.argmin(-band.real / np.abs(band))]
-    return float(mode.imag / (2 * np.pi)), float(-mode.real / np.abs(mode))
+    mode = first_mode_eigenvalue(loop)
+    return float(mode.imag / (2 * np.pi)), float(-mode.real / abs(mode))
 
 
 def resonant_path(times: np.ndarray, *, frequency_hz: float, radius: float, scan_time: float,
