@@ -37,6 +37,8 @@ int main(int argc, char** argv) {
   for (phrod::IntegratorMethod method :
        {phrod::IntegratorMethod::kRadau, phrod::IntegratorMethod::kCvode}) {
     integrator.method = method;
+    // Radau's step capped at 1/6 of the first mode's period, as the scans do (docs/model.md).
+    integrator.max_step = method == phrod::IntegratorMethod::kRadau ? 5e-3 : 0.0;
     const phrod::ClosedLoopResult run = phrod::simulate_closed_loop(
         loop, phrod::Trajectory::spiral(spiral), duration, 1e-3, integrator);
     double max_error = 0.0;
@@ -67,6 +69,7 @@ int main(int argc, char** argv) {
   for (phrod::IntegratorMethod method :
        {phrod::IntegratorMethod::kRadau, phrod::IntegratorMethod::kCvode}) {
     integrator.method = method;
+    integrator.max_step = method == phrod::IntegratorMethod::kRadau ? 5e-3 : 0.0;
     const phrod::ClosedLoopResult observer_run = phrod::simulate_closed_loop(
         observer_loop, phrod::Trajectory::spiral(fast), fast.duration + 0.3, 1e-3, integrator);
     std::printf("  observer law, %-6s model reduction + CARE %.3f s; 1.3 s simulated in %.3f s "

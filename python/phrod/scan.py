@@ -45,6 +45,9 @@ COLLOCATED_GAINS = (50.0, 1.0)
 #: Gains of the observer law's collocated part (its modal gain: stability.MODAL_GAIN).
 OBSERVER_GAINS = (50.0, 1.0)
 #: Controller name to (fed-back position, default gains).
+# Largest Radau step in closed-loop scans, s: 1/6 of the fibre's first-mode period (30 Hz).
+RADAU_MAX_STEP = 5e-3
+
 CONTROLLERS = {"ida-pbc": ("tip", DEFAULT_GAINS), "collocated": ("actuator", COLLOCATED_GAINS),
                "observer": ("observer", OBSERVER_GAINS)}
 
@@ -104,8 +107,12 @@ def _run(kind: str, trajectory: _core.Trajectory, duration: float, *, gains, fee
                      piezo=plant_piezo, controller_piezo=_core.PiezoParams.pt230_94(),
                      observer_model=model,
                      **({} if modal_gain is None else {"modal_gain": modal_gain}))
+    # Radau's filtered error estimate lets it step over the lightly excited first bending mode
+    # (30 Hz) of a scan and damp it numerically (3 s eased spiral: 0.099 µm tracking error
+    # against 0.0031 µm converged, measured): its step is capped at 1/6 of that mode's period.
+    max_step = RADAU_MAX_STEP if integrator == "radau" else 0.0
     result = _core.simulate_closed_loop(loop, trajectory, duration, output_dt=output_dt,
-                                        integrator=integrator, rtol=rtol)
+                                        integrator=integrator, rtol=rtol, max_step=max_step)
     # With reference shaping the loop follows r(t); the tip is judged against the desired path.
     target = np.asarray(result.target) if desired is None else \
         np.asarray(desired.positions(np.asarray(result.time)))

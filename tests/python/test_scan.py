@@ -146,3 +146,14 @@ def test_controller_flag_selects_feedback_and_gains(capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["feedback"] == "actuator" and summary["gains"] == {"Kt": 50.0, "bt": 1.0}
     assert summary["stable"] is True
+
+
+def test_default_integrator_resolves_the_small_tracking_error_of_an_eased_fast_spiral():
+    # At errors of 1e-4 of the radius the integrator matters: uncapped Radau stepped over the
+    # lightly excited first mode (0.099 µm against 0.0031 µm). The default (Radau, step capped at
+    # scan.RADAU_MAX_STEP) must agree with a much tighter solve of the same scan.
+    kwargs = dict(duration=3.0, settle=0.3, gains=scan.COLLOCATED_GAINS, feedback="actuator",
+                  elements=6, feedforward=True, ease=0.1)
+    default = scan.tracking_metrics(scan.run_spiral(**kwargs))["max_error_um"]
+    tight = scan.tracking_metrics(scan.run_spiral(rtol=1e-9, **kwargs))["max_error_um"]
+    assert default == pytest.approx(tight, rel=0.05)

@@ -82,8 +82,9 @@ def _register_resonant(kinds) -> None:
 
 def _common(parser: argparse.ArgumentParser) -> None:
     add_gain_arguments(parser)
-    parser.add_argument("--integrator", choices=["radau", "cvode", "ida", "midpoint"], default="radau",
-                        help="time integrator (default radau: Radau IIA, order 5)")
+    parser.add_argument("--integrator", choices=["radau", "cvode", "ida", "midpoint"],
+                        default="radau", help="time integrator (default radau: Radau IIA, order "
+                        "5, step capped at 1/6 of the first mode's period)")
     parser.add_argument("--rtol", type=float, default=1e-6)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
