@@ -125,17 +125,15 @@ PHROD_INLINE void project_rotation(Eigen::Matrix3d& r) {
   r = (r * correction).eval();
 }
 
-/// Eq. (17) with the BDF-alpha time derivatives y_t = c0 y + y_h; `out` receives v, u, q, w.
+/// Eq. (17) (evaluate_fast) and its variational equations along the tangents `dy` -> `dys`:
+/// the Jacobian shots. The intermediates of Eq. (17) the tangents need are recomputed here.
 template <class Values, class StageConstants>
 void evaluate(const Constants& k, const Values& history, const StageConstants& constants,
               const State& y, State& ys, Values& out, const Tangent* dy, Tangent* dys) {
+  evaluate_fast(k, history, constants, y, ys, out);
   const Eigen::Matrix3d Rt = y.R.transpose();
-  // n = R (Kse (v - v*) + Bse v_t) solved for v, likewise m for u (Kelvin-Voigt, ref. [8]);
-  // constants.se = Kse v* - Bse v_h, constants.bt = Kbt u* - Bbt u_h.
-  const Eigen::Vector3d v = k.se_solve * (Rt * y.n + constants.se);
-  const Eigen::Vector3d u = k.bt_solve * (Rt * y.m + constants.bt);
-  const Eigen::Vector3d vt = k.c0 * v + history.v;
-  const Eigen::Vector3d ut = k.c0 * u + history.u;
+  const Eigen::Vector3d& v = out.v;
+  const Eigen::Vector3d& u = out.u;
   const Eigen::Vector3d qt = k.c0 * y.q + history.q;
   const Eigen::Vector3d wt = k.c0 * y.w + history.w;
   const Eigen::Matrix3d u_hat = hat(u);
@@ -144,18 +142,6 @@ void evaluate(const Constants& k, const Values& history, const StageConstants& c
   const Eigen::Vector3d Jw = k.rhoJ * y.w;
   const Eigen::Vector3d linear = y.w.cross(y.q) + qt;
   const Eigen::Vector3d angular = y.w.cross(Jw) + k.rhoJ * wt;
-  ys.p = y.R * v;                                            // Eq. (17): p_s = R v
-  ys.R = y.R * u_hat;                                        // Eq. (17): R_s = R u^
-  // f = rho A g - R C (q o |q|).
-  ys.n = y.R * (k.rhoA * linear + drag) - k.rhoA_g;          // Eq. (17): n_s
-  ys.m = y.R * angular - ys.p.cross(y.n);                    // Eq. (17): m_s (l = 0)
-  ys.q = vt - u.cross(y.q) + y.w.cross(v);                   // Eq. (17): q_s
-  ys.w = ut - u.cross(y.w);                                  // Eq. (17): w_s
-  out.v = v;
-  out.u = u;
-  out.q = y.q;
-  out.w = y.w;
-  if (!dy) return;
   const Matrix36d Rt_dn = Rt * dy->dn;
   const Matrix36d Rt_dm = Rt * dy->dm;
   const Eigen::Vector3d two_abs_q = 2.0 * y.q.cwiseAbs();

@@ -341,46 +341,47 @@ struct Integrator::Impl {
       check_sundials_flag(IDASetInitStep(ida, options.initial_step), "IDASetInitStep");
   }
 
-  void fill_cvode_stats(IntegratorStats& stats) {
-    long value = 0;
-    CVodeGetNumSteps(cvode, &value);
-    stats.steps = value;
-    CVodeGetNumRhsEvals(cvode, &value);
-    stats.rhs_evaluations = value;
-    CVodeGetNumJacEvals(cvode, &value);
-    stats.jacobian_evaluations = value;
-    CVodeGetNumLinSolvSetups(cvode, &value);
-    stats.linear_setups = value;
-    CVodeGetNumNonlinSolvIters(cvode, &value);
-    stats.nonlinear_iterations = value;
-    CVodeGetNumNonlinSolvConvFails(cvode, &value);
-    stats.nonlinear_convergence_failures = value;
-    CVodeGetNumErrTestFails(cvode, &value);
-    stats.error_test_failures = value;
-    CVodeGetLastStep(cvode, &stats.last_step);
-    CVodeGetLastOrder(cvode, &stats.last_order);
-    CVodeGetCurrentTime(cvode, &stats.time_reached);
-  }
+  // The statistics getters of CVODE and IDA have the same signatures: one table each.
+  struct StatsGetters {
+    int (*steps)(void*, long*);
+    int (*rhs)(void*, long*);
+    int (*jacobians)(void*, long*);
+    int (*setups)(void*, long*);
+    int (*iterations)(void*, long*);
+    int (*convergence_failures)(void*, long*);
+    int (*error_test_failures)(void*, long*);
+    int (*last_step)(void*, sunrealtype*);
+    int (*last_order)(void*, int*);
+    int (*current_time)(void*, sunrealtype*);
+  };
+  static constexpr StatsGetters kCvodeGetters{
+      CVodeGetNumSteps, CVodeGetNumRhsEvals, CVodeGetNumJacEvals, CVodeGetNumLinSolvSetups,
+      CVodeGetNumNonlinSolvIters, CVodeGetNumNonlinSolvConvFails, CVodeGetNumErrTestFails,
+      CVodeGetLastStep, CVodeGetLastOrder, CVodeGetCurrentTime};
+  static constexpr StatsGetters kIdaGetters{
+      IDAGetNumSteps, IDAGetNumResEvals, IDAGetNumJacEvals, IDAGetNumLinSolvSetups,
+      IDAGetNumNonlinSolvIters, IDAGetNumNonlinSolvConvFails, IDAGetNumErrTestFails,
+      IDAGetLastStep, IDAGetLastOrder, IDAGetCurrentTime};
 
-  void fill_ida_stats(IntegratorStats& stats) {
+  static void fill_stats(void* solver, const StatsGetters& get, IntegratorStats& stats) {
     long value = 0;
-    IDAGetNumSteps(ida, &value);
+    get.steps(solver, &value);
     stats.steps = value;
-    IDAGetNumResEvals(ida, &value);
+    get.rhs(solver, &value);
     stats.rhs_evaluations = value;
-    IDAGetNumJacEvals(ida, &value);
+    get.jacobians(solver, &value);
     stats.jacobian_evaluations = value;
-    IDAGetNumLinSolvSetups(ida, &value);
+    get.setups(solver, &value);
     stats.linear_setups = value;
-    IDAGetNumNonlinSolvIters(ida, &value);
+    get.iterations(solver, &value);
     stats.nonlinear_iterations = value;
-    IDAGetNumNonlinSolvConvFails(ida, &value);
+    get.convergence_failures(solver, &value);
     stats.nonlinear_convergence_failures = value;
-    IDAGetNumErrTestFails(ida, &value);
+    get.error_test_failures(solver, &value);
     stats.error_test_failures = value;
-    IDAGetLastStep(ida, &stats.last_step);
-    IDAGetLastOrder(ida, &stats.last_order);
-    IDAGetCurrentTime(ida, &stats.time_reached);
+    get.last_step(solver, &stats.last_step);
+    get.last_order(solver, &stats.last_order);
+    get.current_time(solver, &stats.time_reached);
   }
 
   [[noreturn]] void fail(const char* function, int flag, const IntegratorStats& stats) {
@@ -440,32 +441,25 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
     first = 1;
   }
 
-  if (options_.method == IntegratorMethod::kCvode) {
-    impl.setup_cvode(t0, x0);
-    for (size_t i = first; i < output_times.size(); ++i) {
-      double reached = t0;
-      const int flag = CVode(impl.cvode, output_times[i], impl.y, &reached, CV_NORMAL);
-      impl.fill_cvode_stats(stats_);
-      if (flag < 0) impl.fail("CVode", flag, stats_);
-      if (stats_.steps > options_.max_steps) {
-        impl.fail("CVode (step budget IntegratorOptions.max_steps)", -1, stats_);
-      }
-      state = impl.states(impl.y);
-      quad = impl.quads(impl.y);
-      if (observer) observer(output_times[i], state, quad);
+  if (options_.method == IntegratorMethod::kCvode || options_.method == IntegratorMethod::kIda) {
+    const bool cvode = options_.method == IntegratorMethod::kCvode;
+    if (cvode) {
+      impl.setup_cvode(t0, x0);
+    } else {
+      impl.setup_ida(t0, x0);
     }
-    return state;
-  }
-
-  if (options_.method == IntegratorMethod::kIda) {
-    impl.setup_ida(t0, x0);
+    const char* function = cvode ? "CVode" : "IDASolve";
     for (size_t i = first; i < output_times.size(); ++i) {
       double reached = t0;
-      const int flag = IDASolve(impl.ida, output_times[i], &reached, impl.y, impl.yp, IDA_NORMAL);
-      impl.fill_ida_stats(stats_);
-      if (flag < 0) impl.fail("IDASolve", flag, stats_);
+      const int flag =
+          cvode ? CVode(impl.cvode, output_times[i], impl.y, &reached, CV_NORMAL)
+                : IDASolve(impl.ida, output_times[i], &reached, impl.y, impl.yp, IDA_NORMAL);
+      Impl::fill_stats(cvode ? impl.cvode : impl.ida,
+                       cvode ? Impl::kCvodeGetters : Impl::kIdaGetters, stats_);
+      if (flag < 0) impl.fail(function, flag, stats_);
       if (stats_.steps > options_.max_steps) {
-        impl.fail("IDASolve (step budget IntegratorOptions.max_steps)", -1, stats_);
+        impl.fail((std::string(function) + " (step budget IntegratorOptions.max_steps)").c_str(),
+                  -1, stats_);
       }
       state = impl.states(impl.y);
       quad = impl.quads(impl.y);

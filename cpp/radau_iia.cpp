@@ -113,10 +113,10 @@ struct RadauIIA::Impl {
   Eigen::VectorXd atol;           // mapped absolute tolerance
   double rtol = 0.0;              // mapped relative tolerance
   // Work arrays (allocated once).
-  Eigen::MatrixXd Z, W, F, G, dW, Z_previous, quad_stages, quad_stages_previous, quad_rates;
-  Eigen::VectorXd f0, scale, weights_x, error, work, solution, stage_state, qdot, x_previous,
-      q_previous;
-  Eigen::VectorXcd complex_rhs, complex_solution;
+  Eigen::MatrixXd Z, W, F, G, dW, Z_previous, quad_stages, quad_rates;
+  Eigen::VectorXd f0, scale, error, work, stage_state, qdot, x_previous, q_previous,
+      output_state, output_quadrature;
+  Eigen::VectorXcd complex_rhs;
 
   // Carried across integrate() calls when a call continues the previous one.
   bool have_history = false;
@@ -151,18 +151,16 @@ struct RadauIIA::Impl {
     dW.setZero(n, 3);
     Z_previous.setZero(n, 3);
     quad_stages.setZero(quad_size, 3);
-    quad_stages_previous.setZero(quad_size, 3);
     quad_rates.setZero(quad_size, 3);
     f0.setZero(n);
     scale.setZero(n);
-    weights_x.setZero(n);
     error.setZero(n);
     work.setZero(n);
-    solution.setZero(n);
     stage_state.setZero(n);
+    output_state.setZero(n);
+    output_quadrature.setZero(quad_size);
     qdot.setZero(quad_size);
     complex_rhs.setZero(n);
-    complex_solution.setZero(n);
     equilibration = Eigen::VectorXd::Ones(n);
     rtol = 0.1 * std::pow(options.rtol, 2.0 / 3.0);
     atol = (options.atol.size() == n ? options.atol
@@ -424,11 +422,11 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
     s.solve_real(s.work, s.error);
     double err = std::max(std::sqrt((s.error.array() / s.scale.array()).square().mean()), 1e-10);
     if (err >= 1.0 && (first || reject)) {
-      Eigen::VectorXd perturbed = x + s.error;  // rare path (first or rejected step)
-      Eigen::VectorXd rate(n);
-      s.rhs(t, perturbed, rate, stats);
-      rate += s.stage_state;
-      s.solve_real(rate, s.error);
+      // A second, sharper estimate on the first or a rejected step (as RADAU5 does).
+      s.output_state = x + s.error;
+      s.rhs(t, s.output_state, s.work, stats);
+      s.work += s.stage_state;
+      s.solve_real(s.work, s.error);
       err = std::max(std::sqrt((s.error.array() / s.scale.array()).square().mean()), 1e-10);
     }
 
@@ -469,7 +467,6 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       stats.last_order = 5;
       stats.time_reached = t;
       s.Z_previous = s.Z;
-      s.quad_stages_previous = s.quad_stages;
       s.h_previous = h;
       // Outputs inside (t_previous, t] from the collocation polynomial.
       while (next_output < output_times.size() && output_times[next_output] <= t) {
@@ -479,10 +476,10 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
             observer(t_out, x, q);
           } else {
             const Eigen::Vector3d w = tab.interpolation_weights((t_out - t_previous) / h);
-            const Eigen::VectorXd x_out = s.x_previous + s.Z * w;
-            const Eigen::VectorXd q_out =
-                s.quad_size > 0 ? Eigen::VectorXd(s.q_previous + s.quad_stages * w) : q;
-            observer(t_out, x_out, q_out);
+            s.output_state.noalias() = s.x_previous + s.Z * w;
+            s.output_quadrature = q;
+            if (s.quad_size > 0) s.output_quadrature.noalias() = s.q_previous + s.quad_stages * w;
+            observer(t_out, s.output_state, s.output_quadrature);
           }
         }
         ++next_output;

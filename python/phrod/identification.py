@@ -269,18 +269,24 @@ def fit_piezo(record: Record, *, free_mass: bool = False,
     )
 
 
-def synthesize_piezo_step(params: Optional[_core.PiezoParams] = None, *, voltage: float = 200.0,
-                          duration: float = 0.2, step_time: float = 0.01,
-                          sample_rate_hz: float = 10_000.0, noise_std: float = 20e-9,
-                          seed: int = 0, axis: str = "x") -> Record:
-    """A voltage step record from known parameters with white sensor noise (std in m; default
-    20 nm, a Keyence LC-2420-class sensor)."""
+def _check_synthetic_sampling(duration: float, sample_rate_hz: float, noise_std: float) -> None:
+    """ValueError naming the first invalid one of a synthetic record's duration (s), sample rate
+    (Hz) and noise standard deviation (m)."""
     if not (duration > 0 and np.isfinite(duration)):
         raise ValueError(f"duration = {duration} s is invalid: must be finite and > 0")
     if not (sample_rate_hz > 0 and np.isfinite(sample_rate_hz)):
         raise ValueError(f"sample_rate_hz = {sample_rate_hz} is invalid: must be finite and > 0")
     if not (noise_std >= 0 and np.isfinite(noise_std)):
         raise ValueError(f"noise_std = {noise_std} m is invalid: must be finite and >= 0")
+
+
+def synthesize_piezo_step(params: Optional[_core.PiezoParams] = None, *, voltage: float = 200.0,
+                          duration: float = 0.2, step_time: float = 0.01,
+                          sample_rate_hz: float = 10_000.0, noise_std: float = 20e-9,
+                          seed: int = 0, axis: str = "x") -> Record:
+    """A voltage step record from known parameters with white sensor noise (std in m; default
+    20 nm, a Keyence LC-2420-class sensor)."""
+    _check_synthetic_sampling(duration, sample_rate_hz, noise_std)
     if not (0 <= step_time < duration):
         raise ValueError(f"step_time = {step_time} s is invalid: must lie in [0, duration)")
     params = params or _core.PiezoParams.pt230_94()
@@ -606,12 +612,7 @@ def synthesize_fiber_release(rod: Optional[_core.RodParams] = None, *,
     """
     if (voltage is None) == (tip_force is None):
         raise ValueError("give exactly one of voltage (V) and tip_force (N)")
-    if not (duration > 0 and np.isfinite(duration)):
-        raise ValueError(f"duration = {duration} s is invalid: must be finite and > 0")
-    if not (sample_rate_hz > 0 and np.isfinite(sample_rate_hz)):
-        raise ValueError(f"sample_rate_hz = {sample_rate_hz} is invalid: must be finite and > 0")
-    if not (noise_std >= 0 and np.isfinite(noise_std)):
-        raise ValueError(f"noise_std = {noise_std} m is invalid: must be finite and >= 0")
+    _check_synthetic_sampling(duration, sample_rate_hz, noise_std)
     _check_axis(axis)
     rod = rod or _core.RodParams.fiber()
     if voltage is not None:
