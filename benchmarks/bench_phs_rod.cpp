@@ -8,8 +8,10 @@
 //                            and Radau at rtol 1e-4 for n = 20: CVODE's accuracy at 1e-6)
 //   bench_phs_rod --smoke    n = 10, 0.05 s, every integrator (well under a second)
 //   bench_phs_rod --orders   CVODE with max_order 1..5 at n = 20 over 0.3 s
-//   bench_phs_rod --only METHOD N [RTOL] [--reference]   one run (for profiling and tolerance
-//                            studies), with the accuracy against the reference on request
+//   bench_phs_rod --only METHOD N [RTOL] [--reference] [--klu]   one run (for profiling and
+//                            tolerance studies), with the accuracy against the reference on
+//                            request; --klu: KLU instead of the default linear solver (for
+//                            Radau the banded LU)
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -23,8 +25,9 @@
 
 namespace {
 
-phrod::PhsReleaseOptions release_options(int n, double duration, phrod::IntegratorMethod method,
-                                         double rtol, int max_order, long max_steps) {
+phrod::PhsReleaseOptions release_options(
+    int n, double duration, phrod::IntegratorMethod method, double rtol, int max_order,
+    long max_steps, phrod::LinearSolverKind solver = phrod::LinearSolverKind::kAuto) {
   phrod::PhsReleaseOptions options;
   options.tip_force = Eigen::Vector3d(-1.6396e-6, 0.0, 0.0);
   options.elements = n;
@@ -34,6 +37,7 @@ phrod::PhsReleaseOptions release_options(int n, double duration, phrod::Integrat
   options.integrator.rtol = rtol;
   options.integrator.max_order = max_order;
   options.integrator.max_steps = max_steps;
+  options.integrator.linear_solver = solver;
   return options;
 }
 
@@ -52,12 +56,16 @@ std::optional<Eigen::VectorXd> reference_tip(int n, double duration) {
 
 void run(int n, double duration, phrod::IntegratorMethod method, int max_order,
          const std::optional<Eigen::VectorXd>& reference, long max_steps = 3000000,
-         double rtol = 1e-6) {
-  const std::string name = phrod::integrator_method_name(method);
+         double rtol = 1e-6, phrod::LinearSolverKind solver = phrod::LinearSolverKind::kAuto) {
+  // Radau's automatic choice on the rod is the banded LU; the other methods use KLU.
+  std::string name = phrod::integrator_method_name(method);
+  if (method == phrod::IntegratorMethod::kRadau) {
+    name += solver == phrod::LinearSolverKind::kKlu ? "/klu" : "/band";
+  }
   try {
     const phrod::PhsReleaseResult r = phrod::simulate_phs_release(
         phrod::RodParams::fiber(),
-        release_options(n, duration, method, rtol, max_order, max_steps));
+        release_options(n, duration, method, rtol, max_order, max_steps, solver));
     const phrod::IntegratorStats& s = r.stats;
     double error = std::nan("");
     if (reference && reference->size() == r.tip_position.rows()) {
@@ -66,7 +74,7 @@ void run(int n, double duration, phrod::IntegratorMethod method, int max_order,
               std::abs((*reference)[0]);
     }
     std::printf(
-        "%-8s n=%4d  rtol %.0e  wall %8.4f s  RTF %8.2f  wall/sim-s/n %8.2e  steps %7ld  rhs %7ld  "
+        "%-10s n=%4d  rtol %.0e  wall %8.4f s  RTF %8.2f  wall/sim-s/n %8.2e  steps %7ld  rhs %7ld  "
         "jac %5ld  setups %5ld  newton %7ld  ncf %3ld  etf %4ld  h_last %.2e  "
         "tip error (RMS/amplitude) %.1e  balance %.1e\n",
         name.c_str(), n, rtol, r.wall_time_s, duration / r.wall_time_s,
@@ -74,7 +82,7 @@ void run(int n, double duration, phrod::IntegratorMethod method, int max_order,
         s.linear_setups, s.nonlinear_iterations, s.nonlinear_convergence_failures,
         s.error_test_failures, s.last_step, error, r.energy_balance_residual);
   } catch (const std::exception& error) {
-    std::printf("%-8s n=%4d ord<=%d  FAILED: %s\n", name.c_str(), n, max_order, error.what());
+    std::printf("%-10s n=%4d ord<=%d  FAILED: %s\n", name.c_str(), n, max_order, error.what());
   }
   std::fflush(stdout);
 }
@@ -96,10 +104,15 @@ int main(int argc, char** argv) {
   }
   if (argc > 3 && std::strcmp(argv[1], "--only") == 0) {
     const int n = std::atoi(argv[3]);
-    const double rtol = argc > 4 ? std::atof(argv[4]) : 1e-6;
-    const bool with_reference = argc > 5 && std::strcmp(argv[5], "--reference") == 0;
+    const double rtol = argc > 4 && argv[4][0] != '-' ? std::atof(argv[4]) : 1e-6;
+    bool with_reference = false, klu = false;
+    for (int i = 4; i < argc; ++i) {
+      with_reference = with_reference || std::strcmp(argv[i], "--reference") == 0;
+      klu = klu || std::strcmp(argv[i], "--klu") == 0;
+    }
     run(n, 1.5, phrod::parse_integrator_method(argv[2]), 2,
-        with_reference ? reference_tip(n, 1.5) : std::nullopt, 3000000, rtol);
+        with_reference ? reference_tip(n, 1.5) : std::nullopt, 3000000, rtol,
+        klu ? phrod::LinearSolverKind::kKlu : phrod::LinearSolverKind::kAuto);
     return 0;
   }
   if (orders) {
@@ -111,6 +124,8 @@ int main(int argc, char** argv) {
   for (int n : {10, 20, 40, 80, 160}) {
     const auto reference = n <= 80 ? reference_tip(n, 1.5) : std::nullopt;
     run(n, 1.5, IntegratorMethod::kRadau, 2, reference);
+    run(n, 1.5, IntegratorMethod::kRadau, 2, reference, 3000000, 1e-6,
+        phrod::LinearSolverKind::kKlu);
     // Radau at the accuracy CVODE reaches at rtol 1e-6 (tip error ~7e-4): rtol 1e-4 suffices.
     if (n == 20) run(n, 1.5, IntegratorMethod::kRadau, 2, reference, 3000000, 1e-4);
     run(n, 1.5, IntegratorMethod::kCvode, 2, reference);

@@ -59,14 +59,7 @@ IntegratorOptions make_options(const std::string& method, double rtol,
   options.max_order = max_order;
   options.midpoint_step = midpoint_step;
   options.max_steps = max_steps;
-  if (linear_solver == "klu") {
-    options.linear_solver = LinearSolverKind::kKlu;
-  } else if (linear_solver == "band") {
-    options.linear_solver = LinearSolverKind::kBand;
-  } else {
-    throw std::invalid_argument("linear_solver '" + linear_solver +
-                                "' is unknown: use 'klu' or 'band'");
-  }
+  options.linear_solver = parse_linear_solver(linear_solver);
   options.stability_limit_detection = stability_limit_detection;
   options.newton_tolerance = newton_tolerance;
   return options;
@@ -91,9 +84,11 @@ void bind_phs_rod(py::module_& module) {
            py::kw_only(), py::arg("method") = "cvode", py::arg("rtol") = 1e-6,
            py::arg("atol") = py::none(), py::arg("max_step") = 0.0, py::arg("max_order") = 2,
            py::arg("midpoint_step") = 1e-4, py::arg("max_steps") = 1000000L,
-           py::arg("linear_solver") = "klu", py::arg("stability_limit_detection") = false,
+           py::arg("linear_solver") = "auto", py::arg("stability_limit_detection") = false,
            py::arg("newton_tolerance") = 1e-6,
-           "method: 'cvode', 'ida' or 'midpoint'. atol: None (energy-scaled in "
+           "method: 'cvode', 'ida', 'midpoint' or 'radau'. linear_solver: 'auto' (Radau: "
+           "banded LU on narrow-band patterns such as the rod's, KLU otherwise; the others: "
+           "KLU), 'klu' or 'band'. atol: None (energy-scaled in "
            "simulate_phs_release, 1e-10 otherwise), a scalar as a 1-vector, or one per state. "
            "max_order caps the BDF order (default 2, see docs). Throws ValueError.")
       .def_property_readonly("method",

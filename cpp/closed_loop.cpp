@@ -133,9 +133,10 @@ Eigen::Vector3d ClosedLoop::tip_position(const Eigen::Ref<const Eigen::VectorXd>
   }
   BasePose base;
   base.position.head<2>() = actuator_position(state);
-  const PhsCentreline line =
-      rod_.centreline(state.head(rod_.state_size()), rod_input(state), base);
-  return line.position.row(line.position.rows() - 1).transpose();
+  Eigen::Vector3d position;
+  Eigen::Matrix3d rotation;
+  rod_.tip_pose(state.head(rod_.state_size()), rod_input(state), base, position, rotation);
+  return position;
 }
 
 Eigen::Vector2d ClosedLoop::feedback_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
@@ -209,8 +210,10 @@ PhsInput ClosedLoop::plant_input(const Eigen::Ref<const Eigen::VectorXd>& state,
     // The rod's tip input is a force in the tip's material frame: N_{n+1} = R(L)' F.
     BasePose base;
     base.position.head<2>() = actuator_position(state);
-    const PhsCentreline line = rod_.centreline(state.head(rod_.state_size()), u, base);
-    u.segment<3>(6) = line.rotation.back().transpose() * tip_force;
+    Eigen::Vector3d position;
+    Eigen::Matrix3d rotation;
+    rod_.tip_pose(state.head(rod_.state_size()), u, base, position, rotation);
+    u.segment<3>(6) = rotation.transpose() * tip_force;
   }
   return u;
 }
@@ -267,13 +270,14 @@ void ClosedLoop::tip_sensitivity(const Eigen::Ref<const Eigen::VectorXd>& state,
       for (int component = 0; component < 3; ++component) {
         const int column = PhsRod::index(k, block) + component;
         perturbed[column] = x[column] + kStrainStep;
-        const PhsCentreline up = rod_.centreline(perturbed, u, base);
+        Eigen::Vector3d up, down;
+        Eigen::Matrix3d rotation;
+        rod_.tip_pose(perturbed, u, base, up, rotation);
         perturbed[column] = x[column] - kStrainStep;
-        const PhsCentreline down = rod_.centreline(perturbed, u, base);
+        rod_.tip_pose(perturbed, u, base, down, rotation);
         perturbed[column] = x[column];
-        const Eigen::Index tip = up.position.rows() - 1;
-        visit(column, (up.position(tip, 0) - down.position(tip, 0)) / (2.0 * kStrainStep),
-              (up.position(tip, 1) - down.position(tip, 1)) / (2.0 * kStrainStep));
+        visit(column, (up[0] - down[0]) / (2.0 * kStrainStep),
+              (up[1] - down[1]) / (2.0 * kStrainStep));
       }
     }
   }

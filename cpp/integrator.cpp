@@ -30,6 +30,14 @@ IntegratorMethod parse_integrator_method(const std::string& name) {
                               "' is unknown: use 'cvode', 'ida', 'midpoint' or 'radau'");
 }
 
+LinearSolverKind parse_linear_solver(const std::string& name) {
+  if (name == "auto") return LinearSolverKind::kAuto;
+  if (name == "klu") return LinearSolverKind::kKlu;
+  if (name == "band") return LinearSolverKind::kBand;
+  throw std::invalid_argument("linear_solver '" + name +
+                              "' is unknown: use 'auto', 'klu' or 'band'");
+}
+
 std::string integrator_method_name(IntegratorMethod method) {
   switch (method) {
     case IntegratorMethod::kCvode: return "cvode";
@@ -172,7 +180,7 @@ struct Integrator::Impl {
   // Copies c0 * jac + cj * I into the SUNDIALS matrix.
   void copy_jacobian(SUNMatrix target, double c0, double cj) {
     const double* values = jac.valuePtr();
-    if (options.linear_solver == LinearSolverKind::kKlu) {
+    if (options.linear_solver != LinearSolverKind::kBand) {
       sunindextype* columns = SM_INDEXPTRS_S(target);
       sunindextype* rows = SM_INDEXVALS_S(target);
       double* data = SM_DATA_S(target);
@@ -253,7 +261,7 @@ struct Integrator::Impl {
     check_sundials_pointer(y, "N_VNew_Serial");
     atol = N_VNew_Serial(aug_size, context);
     check_sundials_pointer(atol, "N_VNew_Serial");
-    if (options.linear_solver == LinearSolverKind::kKlu) {
+    if (options.linear_solver != LinearSolverKind::kBand) {
       matrix = SUNSparseMatrix(aug_size, aug_size, nnz + quad_size, CSC_MAT, context);
       check_sundials_pointer(matrix, "SUNSparseMatrix");
       solver = SUNLinSol_KLU(y, matrix, context);

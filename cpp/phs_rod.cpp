@@ -169,28 +169,37 @@ void PhsRod::rhs(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
   const bool gravity = !options_.gravity.isZero(0.0);
   if (gravity) node_rotations(x, options_.base.rotation, rotation_scratch_);
 
+  // One pass over the grid indices; every effort and strain is evaluated once and carried to
+  // the next index (node k - 1 and half node k + 1 are each shared by two rows).
+  Vector3d q_previous = q(0), w_previous = w(0);
+  Vector3d qk = q(1), wk = w(1);
+  Vector3d Nk = force(1), Mk = moment(1), uk = curvature(1), vk = strain(1);
   for (int k = 1; k <= n_; ++k) {
+    const Vector3d N_next = force(k + 1), M_next = moment(k + 1);
+    const Vector3d u_next = curvature(k + 1), v_next = strain(k + 1);
     // Half node k: x1 and x3 rows (eqs. 29, 31, 50-51 on the staggered grid).
-    const Vector3d qk = q(k), qkm = q(k - 1), wk = w(k), wkm = w(k - 1);
-    const Vector3d uk = curvature(k), vk = strain(k);
-    xdot.segment<3>(index(k, 0)) = (qk - qkm) * inv_h + 0.5 * uk.cross(qk + qkm) +
-                                   0.5 * vk.cross(wk + wkm);  // Eq. (29)
-    xdot.segment<3>(index(k, 2)) = (wk - wkm) * inv_h + 0.5 * uk.cross(wk + wkm);  // Eq. (31)
-  }
-  for (int j = 1; j <= n_; ++j) {
-    // Node j: x2 and x4 rows (eqs. 30, 32, 52), minus the transpose of the half-node rows.
-    const Vector3d Nj = force(j), Nj1 = force(j + 1), Mj = moment(j), Mj1 = moment(j + 1);
-    const Vector3d uj = curvature(j), uj1 = curvature(j + 1);
-    const Vector3d vj = strain(j), vj1 = strain(j + 1);
-    const Vector3d qj = q(j), wj = w(j);
-    const auto x4j = x.segment<3>(index(j, 3));
-    Vector3d f2 = (Nj1 - Nj) * inv_h + 0.5 * (uj.cross(Nj) + uj1.cross(Nj1)) -
-                  rho_a_ * wj.cross(qj) - Bse_ * qj;  // Eq. (30)
-    if (gravity) f2 += rho_a_ * rotation_scratch_[j].transpose() * options_.gravity;
-    xdot.segment<3>(index(j, 1)) = f2;
-    xdot.segment<3>(index(j, 3)) = (Mj1 - Mj) * inv_h + 0.5 * (uj.cross(Mj) + uj1.cross(Mj1)) +
-                                   0.5 * (vj.cross(Nj) + vj1.cross(Nj1)) + x4j.cross(wj) -
-                                   Bbt_ * wj;  // Eq. (32), gyroscopic block hat(x4)
+    xdot.segment<3>(index(k, 0)) = (qk - q_previous) * inv_h + 0.5 * uk.cross(qk + q_previous) +
+                                   0.5 * vk.cross(wk + w_previous);  // Eq. (29)
+    xdot.segment<3>(index(k, 2)) =
+        (wk - w_previous) * inv_h + 0.5 * uk.cross(wk + w_previous);  // Eq. (31)
+    // Node k: x2 and x4 rows (eqs. 30, 32, 52), minus the transpose of the half-node rows.
+    const auto x4k = x.segment<3>(index(k, 3));
+    Vector3d f2 = (N_next - Nk) * inv_h + 0.5 * (uk.cross(Nk) + u_next.cross(N_next)) -
+                  rho_a_ * wk.cross(qk) - Bse_ * qk;  // Eq. (30)
+    if (gravity) f2 += rho_a_ * rotation_scratch_[k].transpose() * options_.gravity;
+    xdot.segment<3>(index(k, 1)) = f2;
+    xdot.segment<3>(index(k, 3)) = (M_next - Mk) * inv_h + 0.5 * (uk.cross(Mk) + u_next.cross(M_next)) +
+                                   0.5 * (vk.cross(Nk) + v_next.cross(N_next)) + x4k.cross(wk) -
+                                   Bbt_ * wk;  // Eq. (32), gyroscopic block hat(x4)
+    if (k == n_) break;
+    q_previous = qk;
+    w_previous = wk;
+    qk = q(k + 1);
+    wk = w(k + 1);
+    Nk = N_next;
+    Mk = M_next;
+    uk = u_next;
+    vk = v_next;
   }
 }
 
@@ -439,18 +448,13 @@ Eigen::SparseMatrix<double> PhsRod::jacobian(const Eigen::Ref<const Eigen::Vecto
   return result;
 }
 
-PhsCentreline PhsRod::centreline(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
-                                 const BasePose& base) const {
+template <typename PointSink>
+void PhsRod::integrate_centreline(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
+                                  const BasePose& base, PointSink&& sink) const {
   check_state(x);
-  PhsCentreline line;
-  line.arclength.resize(n_ + 2);
-  line.position.resize(n_ + 2, 3);
-  line.rotation.resize(n_ + 2);
   Matrix3d R = base.rotation;
   Vector3d p = base.position;
-  line.arclength[0] = 0.0;
-  line.position.row(0) = p.transpose();
-  line.rotation[0] = R;
+  sink(0, 0.0, p, R);
   for (int k = 1; k <= n_ + 1; ++k) {
     const bool tip = k == n_ + 1;
     const double length = tip ? 0.5 * h_ : h_;
@@ -460,12 +464,38 @@ PhsCentreline PhsRod::centreline(const Eigen::Ref<const Eigen::VectorXd>& x, con
                            : Vector3d(rod_.u_star + x.segment<3>(index(k, 2)));
     const Vector3d theta = length * c;
     p += R * se3_translation_integral(theta) * (length * v);  // p_s = R v (eq. 17)
-    R = orthonormalize(R * exp_so3(theta));                   // R_s = R u^ (eq. 17)
-    line.arclength[k] = tip ? rod_.length : k * h_;
-    line.position.row(k) = p.transpose();
-    line.rotation[k] = R;
+    R = R * exp_so3(theta);                                   // R_s = R u^ (eq. 17)
+    // Back onto SO(3) by one Newton-Schulz step R (3 I - R'R) / 2: the product of exact
+    // rotations drifts by ~1e-16 per cell, and the step's error is quadratic in R'R - I.
+    R = (R * (1.5 * Matrix3d::Identity() - 0.5 * (R.transpose() * R))).eval();
+    sink(k, tip ? rod_.length : k * h_, p, R);
   }
+}
+
+PhsCentreline PhsRod::centreline(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
+                                 const BasePose& base) const {
+  PhsCentreline line;
+  line.arclength.resize(n_ + 2);
+  line.position.resize(n_ + 2, 3);
+  line.rotation.resize(n_ + 2);
+  integrate_centreline(x, u, base,
+                       [&](int k, double s, const Vector3d& p, const Matrix3d& R) {
+                         line.arclength[k] = s;
+                         line.position.row(k) = p.transpose();
+                         line.rotation[k] = R;
+                       });
   return line;
+}
+
+void PhsRod::tip_pose(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
+                      const BasePose& base, Eigen::Vector3d& position,
+                      Eigen::Matrix3d& rotation) const {
+  integrate_centreline(x, u, base, [&](int k, double, const Vector3d& p, const Matrix3d& R) {
+    if (k == n_ + 1) {
+      position = p;
+      rotation = R;
+    }
+  });
 }
 
 Eigen::VectorXd PhsRod::state_from_statics(const StaticsSolution& solution) const {
@@ -649,15 +679,17 @@ PhsReleaseResult simulate_phs_release(const RodParams& rod, const PhsReleaseOpti
   size_t next_frame = 0;
   const PhsInput zero_input = PhsInput::Zero();
   auto observer = [&](double t, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
-    const PhsCentreline line = phs.centreline(x, zero_input);
+    Eigen::Vector3d tip_position;
+    Eigen::Matrix3d tip_rotation;
+    phs.tip_pose(x, zero_input, phs.options().base, tip_position, tip_rotation);
     result.time[output] = t;
-    result.tip_position.row(output) = line.position.row(line.position.rows() - 1);
+    result.tip_position.row(output) = tip_position.transpose();
     result.energy[output] = phs.hamiltonian(x);
     result.dissipated[output] = q[0];
     result.supplied[output] = q[1];
     while (next_frame < frame_indices.size() && frame_indices[next_frame] == output) {
       result.frame_times[static_cast<long>(next_frame)] = t;
-      result.frames.push_back(line.position);
+      result.frames.push_back(phs.centreline(x, zero_input).position);
       ++next_frame;
     }
     ++output;

@@ -1,5 +1,6 @@
 #include "phrod/radau_iia.hpp"
 
+#include "band_factorization.hpp"
 #include "klu_factorization.hpp"
 
 #include <algorithm>
@@ -75,11 +76,12 @@ struct Tableau {
 /// out.col(k) = sum_j M(k, j) in.col(j) for the n x 3 stage arrays (out = in M').
 void combine_stages(const Eigen::MatrixXd& in, const Eigen::Matrix3d& M, Eigen::MatrixXd& out) {
   const Eigen::Index n = in.rows();
-  const double* a = in.data();
-  const double* b = a + n;
-  const double* c = b + n;
+  // `out` never aliases `in` (the callers pass different matrices): restrict lets it vectorise.
+  const double* __restrict a = in.data();
+  const double* __restrict b = a + n;
+  const double* __restrict c = b + n;
   for (int k = 0; k < 3; ++k) {
-    double* o = out.data() + k * n;
+    double* __restrict o = out.data() + k * n;
     const double m0 = M(k, 0), m1 = M(k, 1), m2 = M(k, 2);
     for (Eigen::Index i = 0; i < n; ++i) o[i] = m0 * a[i] + m1 * b[i] + m2 * c[i];
   }
@@ -107,8 +109,12 @@ struct RadauIIA::Impl {
   int n = 0, quad_size = 0;
   Eigen::SparseMatrix<double> jac, e1;
   ComplexSparse e2;
+  // The Newton matrices' LUs: banded (use_band) or KLU.
+  bool use_band = false;
   internal::KluFactorization<double> lu1;
   internal::KluFactorization<Complex> lu2;
+  std::unique_ptr<internal::BandFactorization<double>> band1;
+  std::unique_ptr<internal::BandFactorization<Complex>> band2;
   Eigen::VectorXd equilibration;  // D of D E D^-1, fixed between factorisations
   Eigen::VectorXd atol;           // mapped absolute tolerance
   double rtol = 0.0;              // mapped relative tolerance
@@ -144,6 +150,15 @@ struct RadauIIA::Impl {
     e1 = jac;
     e2 = jac.cast<Complex>();
     e2.makeCompressed();
+    if (options.linear_solver != LinearSolverKind::kKlu) {
+      internal::BandProfile profile = internal::best_band_profile(jac);
+      use_band = options.linear_solver == LinearSolverKind::kBand ||
+                 internal::band_is_preferable(profile, jac.nonZeros());
+      if (use_band) {
+        band1 = std::make_unique<internal::BandFactorization<double>>(jac, profile);
+        band2 = std::make_unique<internal::BandFactorization<Complex>>(jac, profile);
+      }
+    }
     Z.setZero(n, 3);
     W.setZero(n, 3);
     F.setZero(n, 3);
@@ -198,16 +213,24 @@ struct RadauIIA::Impl {
     const int* inner = jac.innerIndexPtr();
     const double real_shift = tab.gamma / h;
     const Complex complex_shift(tab.alpha / h, tab.beta / h);
+    // D E D^-1 entry by entry: (D)_row / (D)_col = scale_col / scale_row (one division per
+    // column, not per entry).
     for (int col = 0; col < n; ++col) {
+      const double column_scale = scale[col];
       for (int p = outer[col]; p < outer[col + 1]; ++p) {
         const int row = inner[p];
-        const double ratio = equilibration[row] / equilibration[col];
-        real_values[p] = ((row == col ? real_shift : 0.0) - values[p]) * ratio;
-        complex_values[p] = ((row == col ? complex_shift : Complex(0.0)) - values[p]) * ratio;
+        const double ratio = column_scale * equilibration[row];
+        const double entry = -values[p] * ratio;
+        real_values[p] = entry;
+        complex_values[p] = Complex(entry, 0.0);
+        if (row == col) {
+          real_values[p] += real_shift;
+          complex_values[p] += complex_shift;
+        }
       }
     }
-    const bool real_ok = lu1.factor(e1);
-    const bool complex_ok = lu2.factor(e2);
+    const bool real_ok = use_band ? band1->factor(e1) : lu1.factor(e1);
+    const bool complex_ok = use_band ? band2->factor(e2) : lu2.factor(e2);
     ++stats.linear_setups;
     factored = real_ok && complex_ok;
     factored_step = h;
@@ -217,7 +240,11 @@ struct RadauIIA::Impl {
   // x = (gamma/h I - J)^-1 b
   void solve_real(const Eigen::Ref<const Eigen::VectorXd>& b, Eigen::Ref<Eigen::VectorXd> x) {
     work = b.cwiseProduct(equilibration);
-    lu1.solve(work.data());
+    if (use_band) {
+      band1->solve(work.data());
+    } else {
+      lu1.solve(work.data());
+    }
     x = work.cwiseQuotient(equilibration);
   }
 
@@ -363,7 +390,11 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       s.solve_real(s.G.col(0), s.dW.col(0));
       s.complex_rhs.real() = s.G.col(1).cwiseProduct(s.equilibration);
       s.complex_rhs.imag() = s.G.col(2).cwiseProduct(s.equilibration);
-      s.lu2.solve(s.complex_rhs.data());
+      if (s.use_band) {
+        s.band2->solve(s.complex_rhs.data());
+      } else {
+        s.lu2.solve(s.complex_rhs.data());
+      }
       s.dW.col(1) = s.complex_rhs.real().cwiseQuotient(s.equilibration);
       s.dW.col(2) = s.complex_rhs.imag().cwiseQuotient(s.equilibration);
       const double norm = s.weighted_rms(s.dW);

@@ -61,11 +61,21 @@ enum class IntegratorMethod {
   kRadau             ///< Variable-step Radau IIA, 3 stages, order 5 (radau_iia.hpp).
 };
 
-/// Direct linear solver used by CVODE and IDA.
+/// Direct linear solver of the Newton matrices.
 enum class LinearSolverKind {
-  kKlu,  ///< SUNLinSol_KLU on the CSC Jacobian (symbolic analysis reused).
-  kBand  ///< SUNLinSol_Band; bandwidths computed from the Jacobian pattern.
+  /// The default: KLU for CVODE, IDA and the implicit midpoint rule; for Radau IIA the banded
+  /// LU when the pattern has a narrow band (natural or reverse Cuthill-McKee order, band
+  /// storage at most 4x the pattern's nonzeros, as on the rod), KLU otherwise.
+  kAuto,
+  kKlu,  ///< SuiteSparse KLU on the CSC Jacobian (symbolic analysis reused).
+  /// A banded LU with partial pivoting: SUNLinSol_Band for CVODE and IDA (natural order,
+  /// bandwidths from the pattern); phrod's own for Radau IIA (real and complex, in the better
+  /// of the natural and the reverse Cuthill-McKee order). The midpoint rule uses KLU.
+  kBand
 };
+
+/// Parses "auto", "klu" or "band"; throws std::invalid_argument otherwise.
+LinearSolverKind parse_linear_solver(const std::string& name);
 
 /// Parses "cvode", "ida", "midpoint" or "radau"; throws std::invalid_argument otherwise.
 IntegratorMethod parse_integrator_method(const std::string& name);
@@ -75,7 +85,7 @@ std::string integrator_method_name(IntegratorMethod method);
 /// Options of all integrators (documented defaults).
 struct IntegratorOptions {
   IntegratorMethod method = IntegratorMethod::kCvode;
-  LinearSolverKind linear_solver = LinearSolverKind::kKlu;
+  LinearSolverKind linear_solver = LinearSolverKind::kAuto;
   /// Relative tolerance (CVODE/IDA/Radau; midpoint: weights of the Newton test).
   double rtol = 1e-6;
   /// Absolute tolerance per state (size of the system), or empty to use `atol_scalar`.

@@ -142,6 +142,11 @@ class PhsRod {
   PhsCentreline centreline(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u) const {
     return centreline(x, u, options_.base);
   }
+  /// The last point of centreline() alone, p(L) (m) and R(L), without allocating (the closed
+  /// loop's tip feedback evaluates it in every right-hand side).
+  void tip_pose(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
+                const BasePose& base, Eigen::Vector3d& position,
+                Eigen::Matrix3d& rotation) const;
   /// Rotations of the nodes 0..n only (used by gravity); allocation-free into `rotations`.
   void node_rotations(const Eigen::Ref<const Eigen::VectorXd>& x, const Eigen::Matrix3d& base,
                       std::vector<Eigen::Matrix3d>& rotations) const;
@@ -163,6 +168,10 @@ class PhsRod {
 
  private:
   void check_state(const Eigen::Ref<const Eigen::VectorXd>& x) const;
+  /// The SE(3) integration of centreline(): sink(k, s_k, p_k, R_k) for k = 0..n+1.
+  template <typename PointSink>
+  void integrate_centreline(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
+                            const BasePose& base, PointSink&& sink) const;
   template <typename BlockSink>
   void jacobian_blocks(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
                        BlockSink&& sink) const;

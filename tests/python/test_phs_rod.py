@@ -144,3 +144,22 @@ def test_integrate_binding_returns_states_and_closes_the_energy_balance(integrat
     balance = energy - energy[0] + quadratures[:, 0] - quadratures[:, 1]
     assert np.abs(balance).max() < 1e-4 * energy[0]
     assert energy[-1] < energy[0] and stats["steps"] > 0
+
+
+def test_radau_linear_solvers_agree_and_a_bad_name_is_refused():
+    # The banded LU (Radau's automatic choice on the rod) and KLU solve the same Newton
+    # systems: the trajectories agree to far below the tolerance.
+    rod = _core.RodParams.fiber()
+    phs = _core.PhsRod(rod, elements=8)
+    statics = phs.solve_statics(_core.StaticsLoads(tip_force=np.array([-1.6396e-6, 0.0, 0.0])))
+    x0 = np.asarray(phs.state_from_statics(statics))
+    times = list(np.linspace(0.0, 0.05, 26))
+    runs = {}
+    for solver in ("auto", "band", "klu"):
+        options = _core.IntegratorOptions(method="radau", rtol=1e-8, linear_solver=solver)
+        runs[solver] = phs.integrate(x0, times, np.zeros(12), options)[1]
+    scale = np.abs(runs["klu"]).max()
+    assert np.abs(runs["band"] - runs["klu"]).max() < 1e-9 * scale
+    np.testing.assert_array_equal(runs["auto"], runs["band"])
+    with pytest.raises(ValueError, match="linear_solver 'lu' is unknown"):
+        _core.IntegratorOptions(method="radau", linear_solver="lu")
