@@ -4,7 +4,8 @@
 // microseconds per step, Newton iterations, shots and Jacobians per step, and the largest tip
 // distance over the run from (a) the same discretisation solved to tolerance 1e-12 (the error
 // the Newton settings cause) and (b) a fine reference (RK4, 40 points, dt 0.5 ms, alpha -0.45,
-// tolerance 1e-9: the discretisation error of the configuration). Asserts nothing about time.
+// tolerance 1e-9: the discretisation error of the configuration); the last two cases use
+// multiple shooting (4 and 8 segments). Asserts nothing about time.
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -69,6 +70,7 @@ int main(int argc, char** argv) {
       phrod::SpatialScheme scheme;
       double time_error_fraction;
       bool linear_prediction;
+      int shooting_segments = 1;
     };
     const Case cases[] = {
         {"rk4, tolerance 1e-9 only, quadratic extrapolation (last session's Newton)",
@@ -80,12 +82,19 @@ int main(int argc, char** argv) {
         {"midpoint, default Newton", phrod::SpatialScheme::kMidpoint, 1e-4, true},
         {"euler (the published examples' scheme), default Newton", phrod::SpatialScheme::kEuler,
          1e-4, true},
+        // Multiple shooting where single shooting suffices: the cost of the larger Newton
+        // space (it is needed below dt ~0.5 ms, see docs).
+        {"rk4, default Newton, multiple shooting, 4 segments", phrod::SpatialScheme::kRk4, 1e-4,
+         true, 4},
+        {"rk4, default Newton, multiple shooting, 8 segments", phrod::SpatialScheme::kRk4, 1e-4,
+         true, 8},
     };
     for (const Case& c : cases) {
       phrod::CosseratDynamicsOptions options = base;
       options.spatial_scheme = c.scheme;
       options.time_error_fraction = c.time_error_fraction;
       options.linear_prediction = c.linear_prediction;
+      options.shooting_segments = c.shooting_segments;
       std::vector<double> walls;
       phrod::CosseratReleaseResult result;
       for (int r = 0; r < repeats; ++r) {

@@ -70,7 +70,8 @@ void bind_cosserat_dynamics(py::module_& module) {
                        const Eigen::Matrix3d& kelvin_voigt_shear,
                        const Eigen::Matrix3d& kelvin_voigt_bending, const Eigen::Matrix3d& drag,
                        const Eigen::Vector3d& gravity, int max_iterations, double tolerance,
-                       SpatialScheme spatial_scheme, double time_error_fraction) {
+                       SpatialScheme spatial_scheme, double time_error_fraction,
+                       int shooting_segments) {
              CosseratDynamicsOptions options;
              options.points = points;
              options.time_step = time_step;
@@ -83,6 +84,7 @@ void bind_cosserat_dynamics(py::module_& module) {
              options.tolerance = tolerance;
              options.spatial_scheme = spatial_scheme;
              options.time_error_fraction = time_error_fraction;
+             options.shooting_segments = shooting_segments;
              options.validate();
              return options;
            }),
@@ -93,7 +95,7 @@ void bind_cosserat_dynamics(py::module_& module) {
            py::arg("drag") = Eigen::Matrix3d::Zero().eval(),
            py::arg("gravity") = Eigen::Vector3d::Zero().eval(), py::arg("max_iterations") = 25,
            py::arg("tolerance") = 1e-9, py::arg("spatial_scheme") = SpatialScheme::kRk4,
-           py::arg("time_error_fraction") = 1e-4)
+           py::arg("time_error_fraction") = 1e-4, py::arg("shooting_segments") = 0)
       .def_readwrite("points", &CosseratDynamicsOptions::points)
       .def_readwrite("time_step", &CosseratDynamicsOptions::time_step, "dt, s.")
       .def_readwrite("alpha", &CosseratDynamicsOptions::alpha, "BDF-alpha, in [-0.5, 0].")
@@ -108,7 +110,12 @@ void bind_cosserat_dynamics(py::module_& module) {
       .def_readwrite("time_error_fraction", &CosseratDynamicsOptions::time_error_fraction,
                      "Newton also stops at this fraction of the step's local time error "
                      "(0: tolerance only).")
+      .def_readwrite("shooting_segments", &CosseratDynamicsOptions::shooting_segments,
+                     "Shooting segments along s: 0 automatic (default), 1 single shooting, M > 1 "
+                     "multiple shooting (needed below dt ~0.5 ms on the steel rod); in "
+                     "[0, points - 1].")
       .def("validate", &CosseratDynamicsOptions::validate);
+  module.attr("AUTOMATIC_SEGMENT_LAYERS") = kAutomaticSegmentLayers;
 
   py::class_<CosseratDynamics>(module, "CosseratDynamics",
                                "Classic Cosserat rod dynamics (thesis eq. 17, ref. [8]).")
@@ -137,6 +144,10 @@ void bind_cosserat_dynamics(py::module_& module) {
       .def_property_readonly("dissipation_rate", &CosseratDynamics::dissipation_rate)
       .def_property_readonly("last_iterations", &CosseratDynamics::last_iterations)
       .def_property_readonly("force_scale", &CosseratDynamics::force_scale)
+      .def_property_readonly("shooting_segments", &CosseratDynamics::shooting_segments,
+                             "Shooting segments in use (the automatic choice resolved).")
+      .def_property_readonly("boundary_layer_length", &CosseratDynamics::boundary_layer_length,
+                             "l = (EI / (rho A c0^2))^(1/4), m.")
       .def_property_readonly("stats",
                              [](const CosseratDynamics& self) { return stats_dict(self.stats()); });
 
@@ -160,6 +171,7 @@ void bind_cosserat_dynamics(py::module_& module) {
         out["steps"] = result.steps;
         out["wall_time_s"] = result.wall_time_s;
         out["stats"] = stats_dict(result.stats);
+        out["shooting_segments"] = result.shooting_segments;
         return out;
       },
       py::arg("rod"), py::arg("options"), py::arg("hold_force"), py::arg("duration"),

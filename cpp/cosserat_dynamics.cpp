@@ -12,7 +12,6 @@ namespace phrod {
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
-using Matrix36d = Eigen::Matrix<double, 3, 6>;
 
 void CosseratDynamicsOptions::validate() const {
   require_count("CosseratDynamicsOptions.points", points, 2, 100000);
@@ -24,6 +23,8 @@ void CosseratDynamicsOptions::validate() const {
   require_symmetric_psd("CosseratDynamicsOptions.drag", drag, "kg/m^2");
   require_finite("CosseratDynamicsOptions.gravity", gravity, "m/s^2");
   require_count("CosseratDynamicsOptions.max_iterations", max_iterations, 1, 1000);
+  // 0 = automatic; at most one segment per grid interval (the interfaces are grid points).
+  require_count("CosseratDynamicsOptions.shooting_segments", shooting_segments, 0, points - 1);
   require_in_range("CosseratDynamicsOptions.tolerance", tolerance, 1e-15, 1e-2, "");
   require_in_range("CosseratDynamicsOptions.time_error_fraction", time_error_fraction, 0.0, 0.1,
                    "");
@@ -42,11 +43,18 @@ struct State {
   Eigen::Matrix3d R;
 };
 
-/// Derivative of a State along the six base-wrench directions (variational equations).
-struct Tangent {
-  Matrix36d dp, dn, dm, dq, dw;
-  Eigen::Matrix3d dR[6];
+/// Derivative of a State along `Cols` directions (variational equations): the six base-wrench
+/// directions of single shooting and of the first segment, or the 15 start-state directions
+/// (theta, n, m, q, w) of an interior segment in multiple shooting.
+template <int Cols>
+struct TangentOf {
+  Eigen::Matrix<double, 3, Cols> dp, dn, dm, dq, dw;
+  Eigen::Matrix3d dR[Cols];
 };
+using Tangent = TangentOf<6>;
+/// Unknowns of an interior segment's start in multiple shooting: theta, n, m, q, w.
+constexpr int kInterfaceSize = 15;
+using InterfaceTangent = TangentOf<kInterfaceSize>;
 
 /// Constant data of one integration pass.
 struct Constants {
@@ -56,6 +64,27 @@ struct Constants {
   double rhoA, c0;
   bool has_drag;
 };
+
+/// The constants of one shot from the solver's fields (c0 = 0 and the static solves at rest).
+Constants shot_constants(const CosseratDynamicsOptions& options, const Eigen::Matrix3d& se_solve,
+                         const Eigen::Matrix3d& bt_solve, const Eigen::Matrix3d& rhoJ,
+                         const Eigen::Vector3d& Kse_vstar, const Eigen::Vector3d& Kbt_ustar,
+                         double rhoA, double c0, bool has_drag) {
+  Constants k;
+  k.se_solve = se_solve;
+  k.bt_solve = bt_solve;
+  k.Bse = options.kelvin_voigt_shear;
+  k.Bbt = options.kelvin_voigt_bending;
+  k.C = options.drag;
+  k.rhoJ = rhoJ;
+  k.Kse_vstar = Kse_vstar;
+  k.Kbt_ustar = Kbt_ustar;
+  k.rhoA_g = rhoA * options.gravity;
+  k.rhoA = rhoA;
+  k.c0 = c0;
+  k.has_drag = has_drag;
+  return k;
+}
 
 // The small helpers of the stage loop must be inlined (GCC kept them out of line at -O3).
 #if defined(__GNUC__)
@@ -127,9 +156,10 @@ PHROD_INLINE void project_rotation(Eigen::Matrix3d& r) {
 
 /// Eq. (17) (evaluate_fast) and its variational equations along the tangents `dy` -> `dys`:
 /// the Jacobian shots. The intermediates of Eq. (17) the tangents need are recomputed here.
-template <class Values, class StageConstants>
+template <class Values, class StageConstants, int Cols>
 void evaluate(const Constants& k, const Values& history, const StageConstants& constants,
-              const State& y, State& ys, Values& out, const Tangent* dy, Tangent* dys) {
+              const State& y, State& ys, Values& out, const TangentOf<Cols>* dy,
+              TangentOf<Cols>* dys) {
   evaluate_fast(k, history, constants, y, ys, out);
   const Eigen::Matrix3d Rt = y.R.transpose();
   const Eigen::Vector3d& v = out.v;
@@ -142,10 +172,10 @@ void evaluate(const Constants& k, const Values& history, const StageConstants& c
   const Eigen::Vector3d Jw = k.rhoJ * y.w;
   const Eigen::Vector3d linear = y.w.cross(y.q) + qt;
   const Eigen::Vector3d angular = y.w.cross(Jw) + k.rhoJ * wt;
-  const Matrix36d Rt_dn = Rt * dy->dn;
-  const Matrix36d Rt_dm = Rt * dy->dm;
+  const Eigen::Matrix<double, 3, Cols> Rt_dn = Rt * dy->dn;
+  const Eigen::Matrix<double, 3, Cols> Rt_dm = Rt * dy->dm;
   const Eigen::Vector3d two_abs_q = 2.0 * y.q.cwiseAbs();
-  for (int j = 0; j < 6; ++j) {
+  for (int j = 0; j < Cols; ++j) {
     const Eigen::Matrix3d& dR = dy->dR[j];
     const Eigen::Vector3d dq = dy->dq.col(j);
     const Eigen::Vector3d dw = dy->dw.col(j);
@@ -176,9 +206,11 @@ void axpy(const State& y, double step, const State& k, State& out) {
   out.w = y.w + step * k.w;
 }
 
-void axpy(const Tangent& y, double step, const Tangent& k, Tangent& out) {
+template <int Cols>
+void axpy(const TangentOf<Cols>& y, double step, const TangentOf<Cols>& k,
+          TangentOf<Cols>& out) {
   out.dp = y.dp + step * k.dp;
-  for (int j = 0; j < 6; ++j) out.dR[j] = y.dR[j] + step * k.dR[j];
+  for (int j = 0; j < Cols; ++j) out.dR[j] = y.dR[j] + step * k.dR[j];
   out.dn = y.dn + step * k.dn;
   out.dm = y.dm + step * k.dm;
   out.dq = y.dq + step * k.dq;
@@ -194,13 +226,148 @@ void add(State& y, double weight, const State& k) {
   y.w += weight * k.w;
 }
 
-void add(Tangent& y, double weight, const Tangent& k) {
+template <int Cols>
+void add(TangentOf<Cols>& y, double weight, const TangentOf<Cols>& k) {
   y.dp += weight * k.dp;
-  for (int j = 0; j < 6; ++j) y.dR[j] += weight * k.dR[j];
+  for (int j = 0; j < Cols; ++j) y.dR[j] += weight * k.dR[j];
   y.dn += weight * k.dn;
   y.dm += weight * k.dm;
   y.dq += weight * k.dq;
   y.dw += weight * k.dw;
+}
+
+/// The per-stage arrays of one integration pass along s: the BDF-alpha history and constants
+/// of every stage (null at rest: the rest values are used), and the stage outputs written.
+template <class Values, class StageConstants>
+struct StageArrays {
+  const Values* history;
+  const StageConstants* constants;
+  const Values& rest_history;
+  const StageConstants& rest_constants;
+  Values* trial;
+  Eigen::Vector3d* stage_position;
+};
+
+/// Integrates eq. (17) (and, when `tangent` is set, its variational equations) over the grid
+/// intervals [first, last) from the state `y` at grid point `first`, with `per_interval` stages
+/// of the scheme per interval of length h; `record(i)` stores grid point i after each interval.
+/// Shared by single shooting (one pass over [0, points - 1)) and every multiple-shooting
+/// segment. Allocation-free.
+template <class Values, class StageConstants, class TangentType, class Record>
+PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, double h, int first,
+                                      int last,
+                                      const StageArrays<Values, StageConstants>& arrays,
+                                      State& y, TangentType* tangent, Record&& record) {
+  State k1, k2, k3, k4, stage;
+  TangentType dk1, dk2, dk3, dk4, dstage;
+  TangentType* d1 = tangent ? &dk1 : nullptr;
+  TangentType* d2 = tangent ? &dk2 : nullptr;
+  TangentType* d3 = tangent ? &dk3 : nullptr;
+  TangentType* d4 = tangent ? &dk4 : nullptr;
+  const TangentType* ds = tangent ? &dstage : nullptr;
+  constexpr int kCols = decltype(TangentType::dn)::ColsAtCompileTime;
+  // The residual-only shots take the inlined path; the variational shots the general one.
+  auto stage_eval = [&k](const Values& history, const StageConstants& constants,
+                         const State& state, State& derivative, Values& out,
+                         const TangentType* dstate, TangentType* dderivative) {
+    if (dderivative) {
+      evaluate(k, history, constants, state, derivative, out, dstate, dderivative);
+    } else {
+      evaluate_fast(k, history, constants, state, derivative, out);
+    }
+  };
+  const Values& rest_history = arrays.rest_history;
+  const StageConstants& rest_constants = arrays.rest_constants;
+  for (int interval = first; interval < last; ++interval) {
+    const std::size_t base = static_cast<std::size_t>(per_interval) * interval;
+    const Values* hist = arrays.history ? &arrays.history[base] : nullptr;
+    const StageConstants* cst = arrays.constants ? &arrays.constants[base] : nullptr;
+    Values* trial = &arrays.trial[base];
+    Eigen::Vector3d* stage_position = &arrays.stage_position[base];
+    // Each stage has its own BDF-alpha history (the stage values are the unknowns of the time
+    // discretisation).
+    stage_position[0] = y.p;
+    stage_eval(hist ? hist[0] : rest_history, cst ? cst[0] : rest_constants, y, k1, trial[0],
+               tangent, d1);
+    if (per_interval == 1) {
+      // Explicit Euler (the scheme of the published examples of ref. [8]).
+      add(y, h, k1);
+      if (tangent) add(*tangent, h, dk1);
+    } else if (per_interval == 2) {
+      // Explicit midpoint rule: stages at s_i and s_i + h/2.
+      axpy(y, 0.5 * h, k1, stage);
+      if (tangent) axpy(*tangent, 0.5 * h, dk1, dstage);
+      stage_position[1] = stage.p;
+      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
+                 trial[1], ds, d2);
+      add(y, h, k2);
+      if (tangent) add(*tangent, h, dk2);
+    } else {
+      // Classic RK4.
+      axpy(y, 0.5 * h, k1, stage);
+      if (tangent) axpy(*tangent, 0.5 * h, dk1, dstage);
+      stage_position[1] = stage.p;
+      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
+                 trial[1], ds, d2);
+      axpy(y, 0.5 * h, k2, stage);
+      if (tangent) axpy(*tangent, 0.5 * h, dk2, dstage);
+      stage_position[2] = stage.p;
+      stage_eval(hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3,
+                 trial[2], ds, d3);
+      axpy(y, h, k3, stage);
+      if (tangent) axpy(*tangent, h, dk3, dstage);
+      stage_position[3] = stage.p;
+      stage_eval(hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4,
+                 trial[3], ds, d4);
+      const double weight = h / 6.0;
+      y.p += weight * (k1.p + 2.0 * k2.p + 2.0 * k3.p + k4.p);
+      y.R += weight * (k1.R + 2.0 * k2.R + 2.0 * k3.R + k4.R);
+      y.n += weight * (k1.n + 2.0 * k2.n + 2.0 * k3.n + k4.n);
+      y.m += weight * (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m);
+      y.q += weight * (k1.q + 2.0 * k2.q + 2.0 * k3.q + k4.q);
+      y.w += weight * (k1.w + 2.0 * k2.w + 2.0 * k3.w + k4.w);
+      if (tangent) {
+        tangent->dp += weight * (dk1.dp + 2.0 * dk2.dp + 2.0 * dk3.dp + dk4.dp);
+        for (int j = 0; j < kCols; ++j) {
+          tangent->dR[j] += weight * (dk1.dR[j] + 2.0 * dk2.dR[j] + 2.0 * dk3.dR[j] + dk4.dR[j]);
+        }
+        tangent->dn += weight * (dk1.dn + 2.0 * dk2.dn + 2.0 * dk3.dn + dk4.dn);
+        tangent->dm += weight * (dk1.dm + 2.0 * dk2.dm + 2.0 * dk3.dm + dk4.dm);
+        tangent->dq += weight * (dk1.dq + 2.0 * dk2.dq + 2.0 * dk3.dq + dk4.dq);
+        tangent->dw += weight * (dk1.dw + 2.0 * dk2.dw + 2.0 * dk3.dw + dk4.dw);
+      }
+    }
+    // As StaticsSolver: project R back onto SO(3) so the grid matches the statics exactly.
+    project_rotation(y.R);
+    record(interval + 1);
+  }
+}
+
+/// The tangents of the base-wrench unknowns at s = 0: dn = [I 0], dm = [0 I], the rest zero.
+void start_base_wrench_tangent(Tangent& tangent) {
+  tangent.dp.setZero();
+  for (auto& dR : tangent.dR) dR.setZero();
+  tangent.dn.setZero();
+  tangent.dm.setZero();
+  tangent.dq.setZero();
+  tangent.dw.setZero();
+  tangent.dn.leftCols<3>().setIdentity();
+  tangent.dm.rightCols<3>().setIdentity();
+}
+
+/// Backtracking on |residual| along a Newton direction: halves the step (up to 12 times) until
+/// the residual norm falls by 1e-4 of the fraction taken; `shoot_at(fraction)` evaluates the
+/// residual norm at that fraction of the step. True when the residual decreased.
+template <typename ShootAt>
+bool backtrack_along_step(ShootAt&& shoot_at, double old_norm, double& fraction,
+                          double& residual_norm) {
+  for (int halving = 0; halving < 12 && !(std::isfinite(residual_norm) &&
+                                           residual_norm < (1.0 - 1e-4 * fraction) * old_norm);
+       ++halving) {
+    fraction *= 0.5;
+    residual_norm = shoot_at(fraction);
+  }
+  return std::isfinite(residual_norm) && residual_norm < old_norm;
 }
 
 int stages_of(SpatialScheme scheme) {
@@ -277,6 +444,47 @@ CosseratDynamics::CosseratDynamics(const RodParams& rod, const CosseratDynamicsO
   force_ = trial_force_;
   moment_ = trial_moment_;
   rotation_ = trial_rotation_;
+
+  // Multiple shooting: M segments of about equal length, their ends at grid points.
+  segments_ = options_.shooting_segments;
+  if (segments_ == 0) {
+    const double layers = rod_.length / boundary_layer_length();
+    segments_ = static_cast<int>(std::ceil(layers / kAutomaticSegmentLayers - 1e-12));
+    segments_ = std::max(1, std::min(segments_, points - 1));
+  }
+  segment_start_.resize(static_cast<std::size_t>(segments_) + 1);
+  for (int segment = 0; segment <= segments_; ++segment) {
+    segment_start_[static_cast<std::size_t>(segment)] = static_cast<int>(
+        std::lround(static_cast<double>(segment) * (points - 1) / segments_));
+  }
+  if (segments_ > 1) {
+    const double L = rod_.length;
+    const double EI = std::min(Kbt_(0, 0), Kbt_(1, 1));
+    // Interface rows in force units (file comment): a rotation mismatch theta costs the moment
+    // EI theta / L over the rod, a velocity mismatch the displacement it makes in one step.
+    rotation_scale_ = EI / (L * L);
+    velocity_scale_ = EI * dt / (L * L * L);
+    angular_velocity_scale_ = EI * dt / (L * L);
+    const Eigen::Index size = 6 + kInterfaceSize * (segments_ - 1);
+    interface_rotation_.assign(static_cast<std::size_t>(segments_), Eigen::Matrix3d::Identity());
+    previous_interface_rotation_ = interface_rotation_;
+    previous_interface_values_.setZero(size);
+    for (auto* vector : {&segment_unknowns_, &segment_trial_, &segment_step_, &segment_residual_,
+                         &segment_old_residual_}) {
+      vector->setZero(size);
+    }
+    segment_row_.setZero(size);
+    segment_trial_jacobian_.setZero(size, size);
+    segment_inverse_.setZero(size, size);
+    segment_jacobian_lu_ = Eigen::PartialPivLU<Eigen::MatrixXd>(size);
+  }
+}
+
+double CosseratDynamics::boundary_layer_length() const {
+  // Linearised eq. (17) about the straight rod at rest: m_s = -hat(e3) n, n_s = rho A c0^2 (p
+  // deflection) and EI u = m give EI p'''' + rho A c0^2 p = 0, decaying or growing over l.
+  const double EI = std::min(Kbt_(0, 0), Kbt_(1, 1));
+  return std::pow(EI / (rhoA_ * c0_ * c0_), 0.25);
 }
 
 Eigen::VectorXd CosseratDynamics::arclength() const {
@@ -317,19 +525,9 @@ void CosseratDynamics::set_base_state(const Eigen::Vector3d& position,
 double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool at_rest) {
   const int points = options_.points;
   const double h = rod_.length / (points - 1);
-  Constants k;
-  k.se_solve = at_rest ? se_static_solve_ : se_solve_;
-  k.bt_solve = at_rest ? bt_static_solve_ : bt_solve_;
-  k.Bse = options_.kelvin_voigt_shear;
-  k.Bbt = options_.kelvin_voigt_bending;
-  k.C = options_.drag;
-  k.rhoJ = rhoJ_;
-  k.Kse_vstar = Kse_vstar_;
-  k.Kbt_ustar = Kbt_ustar_;
-  k.rhoA_g = rhoA_ * options_.gravity;
-  k.rhoA = rhoA_;
-  k.c0 = at_rest ? 0.0 : c0_;
-  k.has_drag = has_drag_;
+  const Constants k = shot_constants(options_, at_rest ? se_static_solve_ : se_solve_,
+                                     at_rest ? bt_static_solve_ : bt_solve_, rhoJ_, Kse_vstar_,
+                                     Kbt_ustar_, rhoA_, at_rest ? 0.0 : c0_, has_drag_);
   const StageValues rest_history{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
                                  Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   const StageConstants rest_constants{Kse_vstar_, Kbt_ustar_};
@@ -344,14 +542,7 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
   Tangent dy;
   Tangent* tangent = nullptr;
   if (with_jacobian) {
-    dy.dp.setZero();
-    for (auto& dR : dy.dR) dR.setZero();
-    dy.dn.setZero();
-    dy.dm.setZero();
-    dy.dq.setZero();
-    dy.dw.setZero();
-    dy.dn.leftCols<3>().setIdentity();
-    dy.dm.rightCols<3>().setIdentity();
+    start_base_wrench_tangent(dy);
     tangent = &dy;
   }
   auto record = [&](int index) {
@@ -362,85 +553,10 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
   };
   record(0);
 
-  State k1, k2, k3, k4, stage;
-  Tangent dk1, dk2, dk3, dk4, dstage;
-  Tangent* d1 = tangent ? &dk1 : nullptr;
-  Tangent* d2 = tangent ? &dk2 : nullptr;
-  Tangent* d3 = tangent ? &dk3 : nullptr;
-  Tangent* d4 = tangent ? &dk4 : nullptr;
-  const Tangent* ds = tangent ? &dstage : nullptr;
-  const int per_interval = stages_per_interval_;
-  // The residual-only shots take the inlined path; the variational shots the general one.
-  auto stage_eval = [&k](const StageValues& history, const StageConstants& constants,
-                         const State& state, State& derivative, StageValues& out,
-                         const Tangent* dstate, Tangent* dderivative) {
-    if (dderivative) {
-      evaluate(k, history, constants, state, derivative, out, dstate, dderivative);
-    } else {
-      evaluate_fast(k, history, constants, state, derivative, out);
-    }
-  };
-  for (int interval = 0; interval + 1 < points; ++interval) {
-    const std::size_t base = static_cast<std::size_t>(per_interval) * interval;
-    const StageValues* hist = at_rest ? nullptr : &history_[base];
-    const StageConstants* cst = at_rest ? nullptr : &constants_[base];
-    // Each stage has its own BDF-alpha history (the stage values are the unknowns of the time
-    // discretisation).
-    trial_stage_position_[base] = y.p;
-    stage_eval(hist ? hist[0] : rest_history, cst ? cst[0] : rest_constants, y, k1,
-               trial_[base], tangent, d1);
-    if (per_interval == 1) {
-      // Explicit Euler (the scheme of the published examples of ref. [8]).
-      add(y, h, k1);
-      if (tangent) add(dy, h, dk1);
-    } else if (per_interval == 2) {
-      // Explicit midpoint rule: stages at s_i and s_i + h/2.
-      axpy(y, 0.5 * h, k1, stage);
-      if (tangent) axpy(dy, 0.5 * h, dk1, dstage);
-      trial_stage_position_[base + 1] = stage.p;
-      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
-                 trial_[base + 1], ds, d2);
-      add(y, h, k2);
-      if (tangent) add(dy, h, dk2);
-    } else {
-      // Classic RK4.
-      axpy(y, 0.5 * h, k1, stage);
-      if (tangent) axpy(dy, 0.5 * h, dk1, dstage);
-      trial_stage_position_[base + 1] = stage.p;
-      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
-                 trial_[base + 1], ds, d2);
-      axpy(y, 0.5 * h, k2, stage);
-      if (tangent) axpy(dy, 0.5 * h, dk2, dstage);
-      trial_stage_position_[base + 2] = stage.p;
-      stage_eval(hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3,
-                 trial_[base + 2], ds, d3);
-      axpy(y, h, k3, stage);
-      if (tangent) axpy(dy, h, dk3, dstage);
-      trial_stage_position_[base + 3] = stage.p;
-      stage_eval(hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4,
-                 trial_[base + 3], ds, d4);
-      const double weight = h / 6.0;
-      y.p += weight * (k1.p + 2.0 * k2.p + 2.0 * k3.p + k4.p);
-      y.R += weight * (k1.R + 2.0 * k2.R + 2.0 * k3.R + k4.R);
-      y.n += weight * (k1.n + 2.0 * k2.n + 2.0 * k3.n + k4.n);
-      y.m += weight * (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m);
-      y.q += weight * (k1.q + 2.0 * k2.q + 2.0 * k3.q + k4.q);
-      y.w += weight * (k1.w + 2.0 * k2.w + 2.0 * k3.w + k4.w);
-      if (tangent) {
-        dy.dp += weight * (dk1.dp + 2.0 * dk2.dp + 2.0 * dk3.dp + dk4.dp);
-        for (int j = 0; j < 6; ++j) {
-          dy.dR[j] += weight * (dk1.dR[j] + 2.0 * dk2.dR[j] + 2.0 * dk3.dR[j] + dk4.dR[j]);
-        }
-        dy.dn += weight * (dk1.dn + 2.0 * dk2.dn + 2.0 * dk3.dn + dk4.dn);
-        dy.dm += weight * (dk1.dm + 2.0 * dk2.dm + 2.0 * dk3.dm + dk4.dm);
-        dy.dq += weight * (dk1.dq + 2.0 * dk2.dq + 2.0 * dk3.dq + dk4.dq);
-        dy.dw += weight * (dk1.dw + 2.0 * dk2.dw + 2.0 * dk3.dw + dk4.dw);
-      }
-    }
-    // As StaticsSolver: project R back onto SO(3) so the grid matches the statics exactly.
-    project_rotation(y.R);
-    record(interval + 1);
-  }
+  const StageArrays<StageValues, StageConstants> arrays{
+      at_rest ? nullptr : history_.data(), at_rest ? nullptr : constants_.data(),
+      rest_history, rest_constants, trial_.data(), trial_stage_position_.data()};
+  integrate_intervals(k, stages_per_interval_, h, 0, points - 1, arrays, y, tangent, record);
   // Tip conditions n(L) = F_tip, m(L) = M_tip; moments scaled by 1/L to share the force unit.
   const double L = rod_.length;
   trial_residual_.head<3>() = y.n - tip_force_;
@@ -507,14 +623,11 @@ bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobia
     }
     if (increased || (damped && residual_norm > (1.0 - 1e-4) * old_norm)) {
       // Backtracking on |residual| along the exact Newton direction.
-      for (int halving = 0; halving < 12 && !(std::isfinite(residual_norm) &&
-                                               residual_norm < (1.0 - 1e-4 * fraction) * old_norm);
-           ++halving) {
-        fraction *= 0.5;
-        trial = wrench + fraction * step;
-        residual_norm = shoot(trial, false, at_rest);
-      }
-      if (!(std::isfinite(residual_norm) && residual_norm < old_norm)) {
+      const auto shoot_at = [&](double taken) {
+        trial = wrench + taken * step;
+        return shoot(trial, false, at_rest);
+      };
+      if (!backtrack_along_step(shoot_at, old_norm, fraction, residual_norm)) {
         // No decrease along the Newton direction: restore the state of `wrench` and stop.
         residual_norm = shoot(wrench, false, at_rest);
         return false;
@@ -538,6 +651,318 @@ bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobia
   }
   correction_norm = scaled_norm(jacobian_lu_.solve(trial_residual_));
   return correction_norm <= tolerance_at(wrench);
+}
+
+void CosseratDynamics::start_interfaces_from_accepted(Eigen::VectorXd& unknowns,
+                                                      bool extrapolate) {
+  // The warm start of the interface states: the accepted (last step's) grid state there, or,
+  // with `extrapolate`, its linear extrapolation from the last two accepted levels (R along
+  // the geodesic). The continuation starts from the accepted state itself (the solution of
+  // the last step's problem).
+  const std::size_t per_interval = static_cast<std::size_t>(stages_per_interval_);
+  const bool linear = extrapolate && has_previous_interfaces_;
+  for (int segment = 1; segment < segments_; ++segment) {
+    const std::size_t index = static_cast<std::size_t>(segment);
+    const int point = segment_start_[index];
+    const Eigen::Index column = 6 + kInterfaceSize * (segment - 1);
+    const StageValues& values = current_[per_interval * static_cast<std::size_t>(point)];
+    const Eigen::Matrix3d& rotation = rotation_[static_cast<std::size_t>(point)];
+    Eigen::Matrix<double, 12, 1> accepted;
+    accepted << force_.row(point).transpose(), moment_.row(point).transpose(),
+        values.q, values.w;  // stage 0 of interval `point` is the grid point
+    unknowns.segment<3>(column).setZero();
+    if (linear) {
+      interface_rotation_[index] =
+          rotation * exp_so3(log_so3(previous_interface_rotation_[index].transpose() * rotation));
+      unknowns.segment<12>(column + 3) =
+          2.0 * accepted - previous_interface_values_.segment<12>(column + 3);
+    } else {
+      interface_rotation_[index] = rotation;
+      unknowns.segment<12>(column + 3) = accepted;
+    }
+    if (extrapolate) {
+      previous_interface_rotation_[index] = rotation;
+      previous_interface_values_.segment<12>(column + 3) = accepted;
+    }
+  }
+  has_previous_interfaces_ = has_previous_interfaces_ || extrapolate;
+}
+
+void CosseratDynamics::retract_interfaces(Eigen::VectorXd& unknowns) {
+  // Moves the rotation increments into the reference rotations, so that every Jacobian is
+  // taken at theta = 0 (where d R / d theta_i = R_ref hat(e_i) exactly).
+  for (int segment = 1; segment < segments_; ++segment) {
+    const Eigen::Index column = 6 + kInterfaceSize * (segment - 1);
+    Eigen::Matrix3d& reference = interface_rotation_[static_cast<std::size_t>(segment)];
+    reference = (reference * exp_so3(unknowns.segment<3>(column))).eval();
+    project_rotation(reference);
+    unknowns.segment<3>(column).setZero();
+  }
+}
+
+double CosseratDynamics::segments_correction_norm(const Eigen::VectorXd& correction) const {
+  // The single-shooting norm |[dn(0); dm(0)/L]| extended by every interface's correction in
+  // the force units of its residual row.
+  const double L = rod_.length;
+  double sum = correction.head<3>().squaredNorm() + correction.segment<3>(3).squaredNorm() /
+                                                        (L * L);
+  for (int segment = 1; segment < segments_; ++segment) {
+    const Eigen::Index column = 6 + kInterfaceSize * (segment - 1);
+    sum += rotation_scale_ * rotation_scale_ * correction.segment<3>(column).squaredNorm() +
+           correction.segment<3>(column + 3).squaredNorm() +
+           correction.segment<3>(column + 6).squaredNorm() / (L * L) +
+           velocity_scale_ * velocity_scale_ * correction.segment<3>(column + 9).squaredNorm() +
+           angular_velocity_scale_ * angular_velocity_scale_ *
+               correction.segment<3>(column + 12).squaredNorm();
+  }
+  return std::sqrt(sum);
+}
+
+double CosseratDynamics::shoot_segments(const Eigen::VectorXd& unknowns, bool with_jacobian) {
+  // Multiple shooting (file comment): each segment integrated from its own start state, the
+  // interface continuity and tip conditions as residuals (rows: interfaces 1..M-1, 15 each,
+  // then the tip, 6), the block-bidiagonal Jacobian from the variational equations.
+  const int points = options_.points;
+  const double h = rod_.length / (points - 1);
+  const double L = rod_.length;
+  const Constants k = shot_constants(options_, se_solve_, bt_solve_, rhoJ_, Kse_vstar_,
+                                     Kbt_ustar_, rhoA_, c0_, has_drag_);
+  const StageValues rest_history{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+                                 Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  const StageConstants rest_constants{Kse_vstar_, Kbt_ustar_};
+  const StageArrays<StageValues, StageConstants> arrays{
+      history_.data(), constants_.data(), rest_history, rest_constants, trial_.data(),
+      trial_stage_position_.data()};
+
+  State y;
+  auto record = [&](int index) {
+    trial_position_.row(index) = y.p.transpose();
+    trial_rotation_[index] = y.R;
+    trial_force_.row(index) = y.n.transpose();
+    trial_moment_.row(index) = y.m.transpose();
+  };
+  Tangent base_tangent;              // first segment: the six base-wrench directions
+  InterfaceTangent segment_tangent;  // interior segments: theta, n, m, q, w at their start
+  if (with_jacobian) segment_trial_jacobian_.setZero();
+  const Eigen::Index tip_row = kInterfaceSize * (segments_ - 1);
+  for (int segment = 0; segment < segments_; ++segment) {
+    const int first = segment_start_[static_cast<std::size_t>(segment)];
+    const int last = segment_start_[static_cast<std::size_t>(segment) + 1];
+    const Eigen::Index column = segment == 0 ? 0 : 6 + kInterfaceSize * (segment - 1);
+    if (segment == 0) {
+      y.p = base_position_;
+      y.R = base_rotation_;
+      y.n = unknowns.head<3>();
+      y.m = unknowns.segment<3>(3);
+      y.q = base_rotation_.transpose() * base_velocity_;
+      y.w = base_rotation_.transpose() * base_angular_velocity_;
+    } else {
+      // p is carried from the previous segment's end: no right-hand side of eq. (17) reads it.
+      y.R = interface_rotation_[static_cast<std::size_t>(segment)] *
+            exp_so3(unknowns.segment<3>(column));
+      y.n = unknowns.segment<3>(column + 3);
+      y.m = unknowns.segment<3>(column + 6);
+      y.q = unknowns.segment<3>(column + 9);
+      y.w = unknowns.segment<3>(column + 12);
+    }
+    record(first);
+    if (segment == 0) {
+      Tangent* tangent = nullptr;
+      if (with_jacobian) {
+        start_base_wrench_tangent(base_tangent);
+        tangent = &base_tangent;
+      }
+      integrate_intervals(k, stages_per_interval_, h, first, last, arrays, y, tangent, record);
+    } else {
+      InterfaceTangent* tangent = nullptr;
+      if (with_jacobian) {
+        // d/d theta_i of R_ref exp(hat(theta)) at theta = 0 (the Jacobian shots are taken
+        // at retracted iterates) is R hat(e_i).
+        segment_tangent.dp.setZero();
+        segment_tangent.dn.setZero();
+        segment_tangent.dm.setZero();
+        segment_tangent.dq.setZero();
+        segment_tangent.dw.setZero();
+        for (int j = 0; j < kInterfaceSize; ++j) segment_tangent.dR[j].setZero();
+        for (int i = 0; i < 3; ++i) {
+          mul_hat(y.R, Eigen::Vector3d::Unit(i), segment_tangent.dR[i]);
+          segment_tangent.dn(i, 3 + i) = 1.0;
+          segment_tangent.dm(i, 6 + i) = 1.0;
+          segment_tangent.dq(i, 9 + i) = 1.0;
+          segment_tangent.dw(i, 12 + i) = 1.0;
+        }
+        tangent = &segment_tangent;
+      }
+      integrate_intervals(k, stages_per_interval_, h, first, last, arrays, y, tangent, record);
+    }
+    const int columns = segment == 0 ? 6 : kInterfaceSize;
+    if (segment + 1 < segments_) {
+      // Continuity at the next segment's start (rows of interface segment + 1).
+      const Eigen::Index row = kInterfaceSize * segment;
+      const Eigen::Index next = 6 + kInterfaceSize * segment;
+      const Eigen::Matrix3d start_rotation =
+          interface_rotation_[static_cast<std::size_t>(segment) + 1] *
+          exp_so3(unknowns.segment<3>(next));
+      const Eigen::Matrix3d mismatch = start_rotation.transpose() * y.R;
+      segment_residual_.segment<3>(row) = rotation_scale_ * vee(mismatch);
+      segment_residual_.segment<3>(row + 3) = y.n - unknowns.segment<3>(next + 3);
+      segment_residual_.segment<3>(row + 6) = (y.m - unknowns.segment<3>(next + 6)) / L;
+      segment_residual_.segment<3>(row + 9) =
+          velocity_scale_ * (y.q - unknowns.segment<3>(next + 9));
+      segment_residual_.segment<3>(row + 12) =
+          angular_velocity_scale_ * (y.w - unknowns.segment<3>(next + 12));
+      if (with_jacobian) {
+        // This segment's block: the end state's tangents.
+        for (int j = 0; j < columns; ++j) {
+          const Eigen::Matrix3d& dR = segment == 0 ? base_tangent.dR[j] : segment_tangent.dR[j];
+          segment_trial_jacobian_.block<3, 1>(row, column + j) =
+              rotation_scale_ * vee(start_rotation.transpose() * dR);
+        }
+        auto block = [&](const auto& tangent) {
+          segment_trial_jacobian_.block(row + 3, column, 3, columns) = tangent.dn;
+          segment_trial_jacobian_.block(row + 6, column, 3, columns) = tangent.dm / L;
+          segment_trial_jacobian_.block(row + 9, column, 3, columns) =
+              velocity_scale_ * tangent.dq;
+          segment_trial_jacobian_.block(row + 12, column, 3, columns) =
+              angular_velocity_scale_ * tangent.dw;
+        };
+        if (segment == 0) block(base_tangent); else block(segment_tangent);
+        // The next segment's start: d vee(exp(-hat(theta)) E) / d theta = -(tr(E) I - E) / 2
+        // at theta = 0 (E = R_ref' R_end), and -I for n, m, q, w.
+        segment_trial_jacobian_.block<3, 3>(row, next) =
+            -0.5 * rotation_scale_ *
+            (mismatch.trace() * Eigen::Matrix3d::Identity() - mismatch);
+        for (int i = 0; i < 3; ++i) {
+          segment_trial_jacobian_(row + 3 + i, next + 3 + i) = -1.0;
+          segment_trial_jacobian_(row + 6 + i, next + 6 + i) = -1.0 / L;
+          segment_trial_jacobian_(row + 9 + i, next + 9 + i) = -velocity_scale_;
+          segment_trial_jacobian_(row + 12 + i, next + 12 + i) = -angular_velocity_scale_;
+        }
+      }
+    } else {
+      // Tip conditions n(L) = F_tip, m(L) = M_tip, moments scaled by 1/L as in shoot().
+      segment_residual_.segment<3>(tip_row) = y.n - tip_force_;
+      segment_residual_.segment<3>(tip_row + 3) = (y.m - tip_moment_) / L;
+      if (with_jacobian) {
+        auto block = [&](const auto& tangent) {
+          segment_trial_jacobian_.block(tip_row, column, 3, columns) = tangent.dn;
+          segment_trial_jacobian_.block(tip_row + 3, column, 3, columns) = tangent.dm / L;
+        };
+        if (segment == 0) block(base_tangent); else block(segment_tangent);
+      }
+    }
+  }
+  ++stats_.shots;
+  if (with_jacobian) ++stats_.jacobian_evaluations;
+  return segment_residual_.norm();
+}
+
+bool CosseratDynamics::newton_segments(Eigen::VectorXd& unknowns, bool fresh_jacobian,
+                                       bool damped, int& iterations, double& residual_norm,
+                                       double& correction_norm) {
+  // newton() in the space of all segment unknowns: the same line search, Broyden updates and
+  // refresh rule, the interface rotations retracted after every accepted iterate. Broyden's
+  // update is applied to the inverse (Sherman-Morrison, O(N^2)): refactorising the N x N
+  // matrix after every update cost more than the shots (N = 111 at M = 8).
+  const double base_tolerance = options_.tolerance * force_scale_;
+  auto refresh_inverse = [this]() {
+    segment_jacobian_lu_.compute(segment_trial_jacobian_);
+    segment_inverse_ = segment_jacobian_lu_.inverse();
+  };
+  const bool want_jacobian = fresh_jacobian || !has_segment_jacobian_;
+  residual_norm = shoot_segments(unknowns, want_jacobian);
+  if (want_jacobian && std::isfinite(residual_norm)) {
+    refresh_inverse();
+    has_segment_jacobian_ = true;
+  }
+  const double L = rod_.length;
+  auto tolerance_at = [&](const Eigen::VectorXd& iterate) {
+    if (!time_error_tolerance_) return base_tolerance;
+    Vector6d scaled = iterate.head<6>();
+    scaled.tail<3>() /= L;
+    return std::max(base_tolerance,
+                    options_.time_error_fraction * (scaled - extrapolation_).norm());
+  };
+  bool fresh = want_jacobian;
+  for (int iteration = 0; iteration < options_.max_iterations; ++iteration) {
+    if (!std::isfinite(residual_norm)) return false;
+    segment_old_residual_ = segment_residual_;
+    const double old_norm = residual_norm;
+    segment_step_.noalias() = -segment_inverse_ * segment_old_residual_;
+    if (!segment_step_.allFinite()) return false;
+    correction_norm = segments_correction_norm(segment_step_);
+    if (correction_norm <= tolerance_at(unknowns)) return true;
+    ++iterations;
+    ++stats_.newton_iterations;
+    double fraction = 1.0;
+    segment_trial_ = unknowns + segment_step_;
+    residual_norm = shoot_segments(segment_trial_, false);
+    const bool increased = !(std::isfinite(residual_norm) && residual_norm < old_norm);
+    if (increased && !fresh) {
+      // The Broyden-updated Jacobian misled the step: re-linearise at the current iterate.
+      residual_norm = shoot_segments(unknowns, true);
+      if (!std::isfinite(residual_norm)) return false;
+      refresh_inverse();
+      fresh = true;
+      continue;
+    }
+    if (increased || (damped && residual_norm > (1.0 - 1e-4) * old_norm)) {
+      // Backtracking on |residual| along the exact Newton direction.
+      const auto shoot_at = [&](double taken) {
+        segment_trial_ = unknowns + taken * segment_step_;
+        return shoot_segments(segment_trial_, false);
+      };
+      if (!backtrack_along_step(shoot_at, old_norm, fraction, residual_norm)) {
+        // No decrease along the Newton direction: restore the state of `unknowns` and stop.
+        residual_norm = shoot_segments(unknowns, false);
+        return false;
+      }
+    }
+    unknowns = segment_trial_;
+    retract_interfaces(unknowns);
+    if (residual_norm > kSlowContraction * old_norm) {
+      // Slow contraction: re-linearise at the new iterate.
+      residual_norm = shoot_segments(unknowns, true);
+      if (!std::isfinite(residual_norm)) return false;
+      refresh_inverse();
+      fresh = true;
+    } else {
+      // Broyden's rank-one update along the step taken s, y the change of the residual:
+      // H += (s - H y) s' H / (s' H y). The retraction changes the chart of the rotations by
+      // O(theta), which the following updates absorb.
+      segment_step_ *= fraction;
+      segment_old_residual_ = segment_residual_ - segment_old_residual_;  // y
+      segment_trial_.noalias() = segment_inverse_ * segment_old_residual_;  // H y
+      const double denominator = segment_step_.dot(segment_trial_);
+      if (std::isfinite(denominator) && std::abs(denominator) > 0.0) {
+        segment_trial_ = (segment_step_ - segment_trial_) / denominator;
+        segment_row_.noalias() = segment_step_.transpose() * segment_inverse_;  // s' H
+        segment_inverse_.noalias() += segment_trial_ * segment_row_;
+      }
+      fresh = false;
+    }
+  }
+  segment_step_.noalias() = segment_inverse_ * segment_residual_;
+  correction_norm = segments_correction_norm(segment_step_);
+  return correction_norm <= tolerance_at(unknowns);
+}
+
+bool CosseratDynamics::solve_step(Vector6d& wrench, bool warm_interfaces, bool extrapolate,
+                                  bool fresh_jacobian, bool damped, int& iterations,
+                                  double& residual, double& correction) {
+  // Newton's method on this step's BVP: single shooting (exactly the earlier code) or multiple
+  // shooting from the predicted base wrench and the interface states (when warm_interfaces,
+  // the accepted ones, extrapolated in time when `extrapolate`; else those of the last solve:
+  // the continuation's substeps).
+  if (segments_ == 1) {
+    return newton(wrench, false, fresh_jacobian, damped, iterations, residual, correction);
+  }
+  if (warm_interfaces) start_interfaces_from_accepted(segment_unknowns_, extrapolate);
+  segment_unknowns_.head<6>() = wrench;
+  const bool converged = newton_segments(segment_unknowns_, fresh_jacobian, damped, iterations,
+                                         residual, correction);
+  wrench = segment_unknowns_.head<6>();
+  return converged;
 }
 
 void CosseratDynamics::remember_boundary() {
@@ -661,6 +1086,8 @@ void CosseratDynamics::initialize_static(const Eigen::Vector3d& tip_force,
   linear_prediction_error_ = extrapolation_error_ = 0.0;
   record_wrench(wrench);
   has_jacobian_ = false;  // the static Jacobian lacks the inertia terms
+  has_segment_jacobian_ = false;
+  has_previous_interfaces_ = false;
   energy_ = compute_energy();
   dissipation_rate_ = 0.0;
   last_iterations_ = iterations;
@@ -706,7 +1133,7 @@ bool CosseratDynamics::continuation(Vector6d& wrench, int& iterations, double& r
     bool ok = true;
     for (int k = 1; k <= substeps && ok; ++k) {
       blend_problem(static_cast<double>(k) / substeps, target, boundary);
-      ok = newton(x, false, true, true, iterations, residual, correction);
+      ok = solve_step(x, k == 1, false, true, true, iterations, residual, correction);
     }
     if (ok) {
       wrench = x;
@@ -829,7 +1256,8 @@ void CosseratDynamics::step() {
   double residual = 0.0;
   double correction = 0.0;
   time_error_tolerance_ = options_.time_error_fraction > 0.0 && wrench_count_ >= 3;
-  bool converged = newton(wrench, false, false, false, iterations, residual, correction);
+  bool converged =
+      solve_step(wrench, true, true, false, false, iterations, residual, correction);
   time_error_tolerance_ = false;
   if (!converged) {
     // Fallback: continuation from the last step's problem (whose solution is known) to this one.
@@ -844,6 +1272,10 @@ void CosseratDynamics::step() {
             << format_value(residual) << " N, after " << iterations
             << " iterations (max_iterations " << options_.max_iterations
             << " per attempt, continuation up to " << kMaxContinuationSubsteps << " substeps)";
+    if (segments_ > 1) {
+      // The correction is then that of all unknowns (segments_correction_norm).
+      message << "; multiple shooting with " << segments_ << " segments";
+    }
     throw std::runtime_error(message.str());
   }
   last_history_ = history_;
@@ -934,6 +1366,7 @@ CosseratReleaseResult simulate_cosserat_release(const RodParams& rod,
   result.energy_balance_residual = worst / scale;
   result.steps = steps;
   result.stats = model.stats();
+  result.shooting_segments = model.shooting_segments();
   return result;
 }
 

@@ -6,7 +6,6 @@
 #include <sstream>
 #include <stdexcept>
 
-#include <Eigen/SparseLU>
 #include <cvode/cvode.h>
 #include <ida/ida.h>
 #include <nvector/nvector_serial.h>
@@ -15,6 +14,8 @@
 #include <sunmatrix/sunmatrix_band.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 
+#include "band_factorization.hpp"
+#include "klu_factorization.hpp"
 #include "phrod/radau_iia.hpp"
 #include "phrod/sundials_context.hpp"
 #include "phrod/validation.hpp"
@@ -109,7 +110,10 @@ struct Integrator::Impl {
   // simulated rig) reuses the factorisation and the predictor instead of redoing them per call.
   bool midpoint_ready = false;
   Eigen::SparseMatrix<double> midpoint_matrix;
-  Eigen::SparseLU<Eigen::SparseMatrix<double>> midpoint_lu;
+  // The Newton matrix's LU: banded or KLU, by the rule of LinearSolverKind (integrator.hpp).
+  bool midpoint_use_band = false;
+  std::unique_ptr<internal::BandFactorization<double>> midpoint_band;
+  internal::KluFactorization<double> midpoint_klu;
   bool midpoint_factored = false;
   double midpoint_factored_step = 0.0;
   Eigen::VectorXd midpoint_scaling, midpoint_increment, midpoint_end_state;
@@ -488,13 +492,33 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
   Eigen::SparseMatrix<double>& jac = impl.jac;
   if (!impl.midpoint_ready) {
     impl.midpoint_matrix = jac;
-    impl.midpoint_lu.analyzePattern(impl.midpoint_matrix);
+    impl.midpoint_matrix.makeCompressed();
+    if (options_.linear_solver != LinearSolverKind::kKlu) {
+      internal::BandProfile profile = internal::best_band_profile(impl.midpoint_matrix);
+      impl.midpoint_use_band = options_.linear_solver == LinearSolverKind::kBand ||
+                               internal::band_is_preferable(profile, jac.nonZeros());
+      if (impl.midpoint_use_band) {
+        impl.midpoint_band = std::make_unique<internal::BandFactorization<double>>(
+            impl.midpoint_matrix, profile);
+      }
+    }
     impl.midpoint_scaling = Eigen::VectorXd::Ones(size);
     impl.midpoint_increment = Eigen::VectorXd::Zero(size);
     impl.midpoint_ready = true;
   }
   Eigen::SparseMatrix<double>& newton_matrix = impl.midpoint_matrix;
-  Eigen::SparseLU<Eigen::SparseMatrix<double>>& lu = impl.midpoint_lu;
+  // Factorises newton_matrix (false if singular) and solves with it in place.
+  auto lu_factor = [&impl]() {
+    return impl.midpoint_use_band ? impl.midpoint_band->factor(impl.midpoint_matrix)
+                                  : impl.midpoint_klu.factor(impl.midpoint_matrix);
+  };
+  auto lu_solve = [&impl](Eigen::VectorXd& values) {
+    if (impl.midpoint_use_band) {
+      impl.midpoint_band->solve(values.data());
+    } else {
+      impl.midpoint_klu.solve(values.data());
+    }
+  };
   bool& factored = impl.midpoint_factored;
   double& factored_step = impl.midpoint_factored_step;
   Eigen::VectorXd next(size), mid(size), residual(size), delta(size), weights(size);
@@ -525,9 +549,9 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
         target[p] = (r == c ? 1.0 : 0.0) - 0.5 * dt * values[p] * scaling[r] / scaling[c];
       }
     }
-    lu.factorize(newton_matrix);
+    const bool factorised = lu_factor();
     ++stats_.linear_setups;
-    if (lu.info() != Eigen::Success) {
+    if (!factorised) {
       std::ostringstream message;
       message << "implicit midpoint: the Newton matrix is singular at t = " << stats_.time_reached
               << " s (step " << dt << " s)";
@@ -571,7 +595,8 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
           ++stats_.nonlinear_iterations;
           residual = next - state - dt * residual;
           residual.array() *= scaling.array();
-          delta = lu.solve(residual);
+          delta = residual;
+          lu_solve(delta);
           delta.array() /= scaling.array();
           next -= delta;
           const double norm = std::sqrt((delta.array() * weights.array()).square().mean());

@@ -36,6 +36,32 @@
 /// squares over the last 40 steps, or quadratic extrapolation while that predicts worse); a step
 /// that fails from the warm start is retried by continuation from the previous step's problem
 /// (2, 4, ..., 64 substeps).
+///
+/// Multiple shooting (shooting_segments = M > 1). The implicit inertia makes the BVP in s stiff:
+/// linearised, eq. (17) has the bending boundary-layer solutions exp(+-s/l) with
+/// l = (EI / (rho A c0^2))^(1/4) (0.02 m on the steel rod at dt 0.25 ms), so one shot over L
+/// amplifies a change of the base wrench by ~exp(L/l) (5e8 there) and Newton's basin collapses
+/// (single shooting fails below dt ~0.5 ms, L/l ~14). [0, L] is then split at grid points into M
+/// segments of about equal length; the unknowns are the base wrench (6) and, at the start of
+/// every interior segment, R (as a rotation increment R_ref exp(hat(theta)), 3), n, m, q and w
+/// (15 per interface). p needs no unknown: it enters no right-hand side of eq. (17) (p_s = R v
+/// uses R and v only), so it is carried through from the previous segment's end. The residuals
+/// are the continuity of R (vee of the skew part of R_start' R_end), n, m, q, w at each
+/// interface and the 6 tip conditions, all scaled to forces (m / L, theta EI / L^2,
+/// q EI dt / L^3, w EI dt / L^2). The segment Jacobians come from the variational equations
+/// (6 tangent columns on the first segment, 15 on the others); the block-bidiagonal Newton
+/// matrix, size 6 + 15 (M - 1), is factorised densely (LU with partial pivoting; condensing it
+/// to the 6x6 single-shooting matrix would bring the exp(L/l) conditioning back). Newton, its
+/// line search and Broyden updates, the tolerance test (the scaled correction of all unknowns,
+/// interface rotations by EI / L^2 and velocities by EI dt / L^3, EI dt / L^2) and the
+/// continuation fallback are those of single shooting; Broyden's update is applied to the
+/// inverse (O(N^2) instead of a refactorisation). The base wrench is warm-started by the
+/// predictor above, the interface states by linear extrapolation of the last two accepted
+/// levels. M = 1 runs the single-shooting code unchanged (bit for bit). Measured on the steel
+/// release (40 points): multiple shooting runs dt 0.25 and 0.125 ms; at dt 62.5 us and
+/// alpha -0.45 the discretisation itself goes unstable (energy x990 by 13 ms at M = 8, Newton
+/// then fails at ~13 ms for M = 5, 8 and 16 alike; alpha -0.3 ran the 50 ms tried), a limit of
+/// the scheme, not of the solver.
 
 #include <Eigen/Dense>
 #include <vector>
@@ -51,6 +77,13 @@ enum class SpatialScheme {
   kMidpoint, ///< Explicit midpoint rule, 2 stages, 2nd order.
   kEuler,    ///< Explicit Euler, 1 stage, 1st order (the published examples of ref. [8]).
 };
+
+/// Segment length of the automatic choice of shooting segments (shooting_segments = 0), in
+/// boundary layers l = (EI / (rho A c0^2))^(1/4): a segment amplifies by at most ~exp(this).
+/// Measured on the steel release (alpha -0.45): segments of ~7 l (M = 2 at dt 0.5 ms, 4 at
+/// 0.125 ms) need no continuation retry; ~14 l (M = 1 at 0.5 ms, 2 at 0.125 ms) need 111 and
+/// 73 retries and cost 4x and 2.4x the time per step.
+constexpr double kAutomaticSegmentLayers = 8.0;
 
 /// Options of the classic Cosserat dynamics solver.
 ///
@@ -89,6 +122,12 @@ struct CosseratDynamicsOptions {
   /// fitted to the last 40 base wrenches, used while it predicts better than the quadratic
   /// extrapolation); false: quadratic extrapolation only (the earlier behaviour).
   bool linear_prediction = true;
+  /// Shooting segments M along s (see the file comment): 1 = single shooting on the base
+  /// wrench; M > 1 = multiple shooting with the interfaces at grid points (needed at small dt:
+  /// single shooting fails on the steel rod below dt ~0.5 ms); 0 = automatic (the default), the
+  /// smallest M whose segments span at most kAutomaticSegmentLayers boundary layers l (1 when
+  /// one suffices, as at the default dt 2 ms on the steel rod). In [0, points - 1].
+  int shooting_segments = 0;
 
   /// Throws std::invalid_argument naming the first invalid field, its value and its range.
   void validate() const;
@@ -170,6 +209,11 @@ class CosseratDynamics {
   const CosseratDynamicsOptions& options() const { return options_; }
   /// Arclength of the grid points, m, shape (points).
   Eigen::VectorXd arclength() const;
+  /// Shooting segments in use (options().shooting_segments, or the automatic choice for 0).
+  int shooting_segments() const { return segments_; }
+  /// Bending boundary-layer length of the time-discretised BVP, l = (EI / (rho A c0^2))^(1/4),
+  /// m, EI the smaller bending stiffness (see the file comment).
+  double boundary_layer_length() const;
 
  private:
   struct StageValues {
@@ -195,6 +239,19 @@ class CosseratDynamics {
                     double& correction);
   void accept_trial();
   void remember_boundary();
+  // Multiple shooting (segments_ > 1): the shot of all segments from the unknowns x =
+  // [n(0); m(0); per interface theta, n, m, q, w] (the rotations relative to
+  // interface_rotation_), its Newton iteration, the interface warm start from the accepted
+  // grid state, and the retraction theta -> interface_rotation_.
+  double shoot_segments(const Eigen::VectorXd& unknowns, bool with_jacobian);
+  bool newton_segments(Eigen::VectorXd& unknowns, bool fresh_jacobian, bool damped,
+                       int& iterations, double& residual_norm, double& correction_norm);
+  void start_interfaces_from_accepted(Eigen::VectorXd& unknowns, bool extrapolate);
+  void retract_interfaces(Eigen::VectorXd& unknowns);
+  double segments_correction_norm(const Eigen::VectorXd& correction) const;
+  bool solve_step(Eigen::Matrix<double, 6, 1>& wrench, bool warm_interfaces, bool extrapolate,
+                  bool fresh_jacobian, bool damped, int& iterations, double& residual,
+                  double& correction);
   double compute_energy() const;
   double compute_dissipation() const;
 
@@ -265,6 +322,24 @@ class CosseratDynamics {
   double linear_prediction_error_ = 0.0, extrapolation_error_ = 0.0;
   int last_iterations_ = 0;
   CosseratDynamicsStats stats_;
+
+  // Multiple shooting state (sized in the constructor; unused when segments_ == 1).
+  int segments_ = 1;
+  std::vector<int> segment_start_;  // grid index of each segment's start, and points - 1 last
+  std::vector<Eigen::Matrix3d> interface_rotation_;  // R_ref of each segment start (0 unused)
+  // Residual scale factors of the interface rows (file comment): theta, q and w to force units.
+  double rotation_scale_ = 0.0, velocity_scale_ = 0.0, angular_velocity_scale_ = 0.0;
+  Eigen::VectorXd segment_unknowns_, segment_trial_, segment_step_;
+  Eigen::VectorXd segment_residual_, segment_old_residual_;
+  Eigen::RowVectorXd segment_row_;
+  // The Jacobian of the last variational shot, its LU factors and the Broyden-updated inverse.
+  Eigen::MatrixXd segment_trial_jacobian_, segment_inverse_;
+  Eigen::PartialPivLU<Eigen::MatrixXd> segment_jacobian_lu_;
+  bool has_segment_jacobian_ = false;
+  // The interface states of the previous accepted level (the warm start's extrapolation).
+  std::vector<Eigen::Matrix3d> previous_interface_rotation_;
+  Eigen::VectorXd previous_interface_values_;
+  bool has_previous_interfaces_ = false;
 };
 
 /// Result of simulate_cosserat_release. Row k of the time series is t_k = k dt, k = 0..steps.
@@ -282,6 +357,7 @@ struct CosseratReleaseResult {
   long steps = 0;
   double wall_time_s = 0.0;  ///< Wall time of the stepping loop, s.
   CosseratDynamicsStats stats;
+  int shooting_segments = 0;  ///< Shooting segments used (the automatic choice resolved).
 };
 
 /// The release test of thesis §2.5: the rod at rest under `hold_force` (N, global) with the

@@ -63,14 +63,15 @@ enum class IntegratorMethod {
 
 /// Direct linear solver of the Newton matrices.
 enum class LinearSolverKind {
-  /// The default: KLU for CVODE, IDA and the implicit midpoint rule; for Radau IIA the banded
-  /// LU when the pattern has a narrow band (natural or reverse Cuthill-McKee order, band
+  /// The default: KLU for CVODE and IDA; for Radau IIA and the implicit midpoint rule phrod's
+  /// banded LU when the pattern has a narrow band (natural or reverse Cuthill-McKee order, band
   /// storage at most 4x the pattern's nonzeros, as on the rod), KLU otherwise.
   kAuto,
   kKlu,  ///< SuiteSparse KLU on the CSC Jacobian (symbolic analysis reused).
-  /// A banded LU with partial pivoting: SUNLinSol_Band for CVODE and IDA (natural order,
-  /// bandwidths from the pattern); phrod's own for Radau IIA (real and complex, in the better
-  /// of the natural and the reverse Cuthill-McKee order). The midpoint rule uses KLU.
+  /// A banded LU: SUNLinSol_Band for CVODE and IDA (natural order, bandwidths from the
+  /// pattern, partial pivoting); phrod's own for Radau IIA (real and complex) and the midpoint
+  /// rule (threshold partial pivoting, in the better of the natural and the reverse
+  /// Cuthill-McKee order).
   kBand
 };
 

@@ -71,6 +71,7 @@ def simulate_release(
     damping_bt=None,
     frame_count: int = 0,
     scheme: str = "rk4",
+    shooting_segments: int = 0,
     progress: bool = False,
 ) -> ReleaseResult:
     """Release test of the classic Cosserat rod (thesis §2.5, Figs. 7/8).
@@ -92,12 +93,18 @@ def simulate_release(
         frame_count: centreline frames to store, evenly spread over the steps.
         scheme: integration along s: "rk4" (4th order, default), "midpoint" (2nd order, ~2x
             faster) or "euler" (1st order, the published examples' scheme, ~3x faster).
+        shooting_segments: segments of the shooting method along s: 0 automatic (default:
+            segments of at most 8 boundary layers (EI / (rho A c0^2))^(1/4), single shooting
+            when one suffices), 1 single shooting on the base wrench, M > 1 multiple shooting
+            (needed below dt ~0.5 ms on the steel rod, whose single-shooting Newton then
+            diverges); in [0, points - 1].
         progress: step from Python with a tqdm bar on stderr (slower by the per-step call).
 
     Returns:
         ReleaseResult with model "cosserat": time (T,), tip_position (T, 3), energy (T,),
         energy_balance_residual (max |H - H0 + dissipated| / H0, which contains the BDF-alpha
-        numerical dissipation), frames (F, points, 3), stats (Newton counts, tip_rotation).
+        numerical dissipation), frames (F, points, 3), stats (Newton counts, tip_rotation,
+        shooting_segments: the number used).
 
     Raises:
         ValueError: invalid input. RuntimeError: a step's Newton iteration did not converge.
@@ -114,6 +121,15 @@ def simulate_release(
         raise ValueError(f"frame_count must be an integer >= 0; got {frame_count!r}")
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {SCHEMES}; got {scheme!r}")
+    if isinstance(shooting_segments, bool) or not isinstance(shooting_segments, numbers.Integral):
+        raise ValueError(  # noqa: TRY004
+            f"shooting_segments must be an integer in [0, points - 1]; got {shooting_segments!r}"
+        )
+    if not 0 <= shooting_segments <= points - 1:
+        raise ValueError(
+            f"shooting_segments = {shooting_segments} is invalid: it must lie in "
+            f"[0, {points - 1}] (points - 1; 0 automatic)"
+        )
     options = _core.CosseratDynamicsOptions(
         points=int(points),
         time_step=float(dt),
@@ -122,12 +138,14 @@ def simulate_release(
         kelvin_voigt_bending=kelvin_voigt_matrix("damping_bt", damping_bt, "N m^2 s"),
         gravity=g,
         spatial_scheme=getattr(_core.SpatialScheme, scheme),
+        shooting_segments=int(shooting_segments),
     )
     if progress:
         return _simulate_stepping(rod, options, tip, float(duration), int(frame_count))
     raw = _core.simulate_cosserat_release(rod, options, tip, float(duration), int(frame_count))
     stats = dict(raw["stats"])
-    stats.update(points=int(points), dt=float(dt), alpha=float(alpha), scheme=scheme)
+    stats.update(points=int(points), dt=float(dt), alpha=float(alpha), scheme=scheme,
+                 shooting_segments=int(raw["shooting_segments"]))
     stats["tip_rotation"] = np.asarray(raw["tip_rotation"])
     return ReleaseResult(
         model="cosserat",
@@ -190,7 +208,7 @@ def _simulate_stepping(rod, options, tip, duration: float, frame_count: int) -> 
     wall = _time.perf_counter() - start
     stats = dict(model.stats)
     stats.update(points=options.points, dt=dt, alpha=options.alpha, tip_rotation=rotations,
-                 scheme=options.spatial_scheme.name)
+                 scheme=options.spatial_scheme.name, shooting_segments=model.shooting_segments)
     scale = abs(energy[0]) if energy[0] != 0 else 1.0
     return ReleaseResult(
         model="cosserat",

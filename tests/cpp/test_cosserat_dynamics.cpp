@@ -408,21 +408,27 @@ TEST(CosseratDynamics, RejectsInvalidInput) {
 }
 
 TEST(CosseratDynamics, NonConvergenceReportsTimeResidualAndIterations) {
-  const RodParams rod = RodParams::steel();
-  CosseratDynamicsOptions options = steel_options(20, 2e-3, -0.48);
-  options.max_iterations = 1;
-  options.tolerance = 1e-15;
-  CosseratDynamics model(rod, options);
-  model.initialize_static(Eigen::Vector3d::Zero());
-  model.set_tip_wrench(Eigen::Vector3d(2.0, 0.0, 0.0), Eigen::Vector3d::Zero());
-  try {
-    model.step();
-    FAIL() << "a single Newton iteration at tolerance 1e-15 converged";
-  } catch (const std::runtime_error& error) {
-    const std::string message = error.what();
-    EXPECT_NE(message.find("t = 0.002"), std::string::npos) << message;
-    EXPECT_NE(message.find("residual"), std::string::npos) << message;
-    EXPECT_NE(message.find("iterations"), std::string::npos) << message;
+  // Single shooting and multiple shooting (which also names its segment count).
+  for (const int segments : {1, 4}) {
+    CosseratDynamicsOptions options = steel_options(20, 2e-3, -0.48);
+    options.shooting_segments = segments;
+    options.max_iterations = 1;
+    options.tolerance = 1e-15;
+    CosseratDynamics model(RodParams::steel(), options);
+    model.initialize_static(Eigen::Vector3d::Zero());
+    model.set_tip_wrench(Eigen::Vector3d(2.0, 0.0, 0.0), Eigen::Vector3d::Zero());
+    try {
+      model.step();
+      FAIL() << "a single Newton iteration at tolerance 1e-15 converged";
+    } catch (const std::runtime_error& error) {
+      const std::string message = error.what();
+      EXPECT_NE(message.find("t = 0.002"), std::string::npos) << message;
+      EXPECT_NE(message.find("residual"), std::string::npos) << message;
+      EXPECT_NE(message.find("iterations"), std::string::npos) << message;
+      if (segments > 1) {
+        EXPECT_NE(message.find("4 segments"), std::string::npos) << message;
+      }
+    }
   }
 }
 
@@ -470,4 +476,110 @@ TEST(CosseratDynamics, TrapezoidalLimitIsOnlyMarginallyStableOnCoarseGrids) {
   EXPECT_FALSE(damped_failed);
   EXPECT_LT(damped_growth, 1.0 + 1e-3) << "alpha -0.49, 20 points: H rose to " << damped_growth
                                         << " H1";
+}
+
+/// Steel release (0.5 N, 40 points) with `segments` shooting segments; the tip trajectory.
+phrod::CosseratReleaseResult segmented_release(double dt, double alpha, int segments,
+                                               double duration, double tolerance = 1e-9,
+                                               double time_error_fraction = 1e-4) {
+  CosseratDynamicsOptions options = steel_options(40, dt, alpha);
+  options.shooting_segments = segments;
+  options.tolerance = tolerance;
+  options.time_error_fraction = time_error_fraction;
+  return phrod::simulate_cosserat_release(RodParams::steel(), options,
+                                          Eigen::Vector3d(0.5, 0.0, 0.0), duration);
+}
+
+/// Bending boundary-layer length of the BDF-alpha BVP, (EI / (rho A c0^2))^(1/4), m, from the
+/// rod data (written out here, independently of the solver's).
+double boundary_layer(const RodParams& rod, double dt, double alpha) {
+  const double c0 = (1.5 + alpha) / (dt * (1.0 + alpha));
+  const double EI = rod.youngs_modulus * rod.second_moment_of_area();
+  return std::pow(EI / (rod.mass_per_length() * c0 * c0), 0.25);
+}
+
+TEST(CosseratDynamics, MultipleShootingMatchesSingleShooting) {
+  // Multiple shooting solves the same discrete BVP as single shooting, so at the Newton
+  // tolerance the trajectories agree. Newton at tolerance 1e-12 (pure tolerance test);
+  // measured max |tip(M) - tip(1)| over 1.5 s: dt 2 ms 2.8e-13 m (M = 4), 2.9e-13 m (M = 8);
+  // dt 1 ms 9.0e-12 m (both), against a tip amplitude of 0.031 m. At the default tolerance
+  // 1e-9 they differ by 6.3e-10 m (2 ms) and 2.8e-9 m (1 ms), the Newton error of either.
+  for (const double dt : {2e-3, 1e-3}) {
+    const auto single = segmented_release(dt, -0.48, 1, 1.5, 1e-12, 0.0);
+    EXPECT_EQ(single.shooting_segments, 1);
+    for (const int segments : {4, 8}) {
+      const auto multiple = segmented_release(dt, -0.48, segments, 1.5, 1e-12, 0.0);
+      EXPECT_EQ(multiple.shooting_segments, segments);
+      ASSERT_EQ(multiple.tip_position.rows(), single.tip_position.rows());
+      const double difference =
+          (multiple.tip_position - single.tip_position).rowwise().norm().maxCoeff();
+      RecordProperty("difference_dt" + std::to_string(static_cast<int>(dt * 1e6)) + "us_m" +
+                         std::to_string(segments),
+                     std::to_string(difference));
+      EXPECT_LT(difference, 1e-10) << "dt " << dt << " s, M = " << segments;
+      EXPECT_GT(multiple.stats.jacobian_evaluations, 0);
+      EXPECT_GE(multiple.stats.shots, multiple.stats.newton_iterations);
+    }
+  }
+}
+
+TEST(CosseratDynamics, MultipleShootingRunsBelowTheSingleShootingTimeStepLimit) {
+  // At dt 0.25 ms the spatial BVP has boundary layers of l = 0.020 m (L / l = 20): single
+  // shooting's Newton diverges within a few steps (measured: at t = 1.75 ms), multiple shooting
+  // runs the whole release and keeps the first frequency of the beam reference.
+  const RodParams rod = RodParams::steel();
+  const double reference = reference_frequency(rod);
+  EXPECT_THROW(segmented_release(2.5e-4, -0.45, 1, 0.01), std::runtime_error);
+  struct Case {
+    double dt, alpha;
+    int segments;
+  };
+  for (const Case& c : {Case{2.5e-4, -0.45, 4}, Case{2.5e-4, -0.48, 4}, Case{1.25e-4, -0.45, 0}}) {
+    const auto result = segmented_release(c.dt, c.alpha, c.segments, 1.5);
+    if (c.segments == 0) {
+      // The automatic choice: segments of at most kAutomaticSegmentLayers layers.
+      const double layers = rod.length / boundary_layer(rod, c.dt, c.alpha);
+      EXPECT_NEAR(layers, 28.3, 0.05);
+      EXPECT_EQ(result.shooting_segments,
+                static_cast<int>(std::ceil(layers / phrod::kAutomaticSegmentLayers)));
+    }
+    EXPECT_EQ(result.steps, std::lround(1.5 / c.dt));
+    const double frequency = crossing_frequency(result.time, column(result.tip_position, 0));
+    EXPECT_NEAR(frequency / reference, 1.0, 0.005)
+        << "dt " << c.dt << " s, alpha " << c.alpha << ": " << frequency << " Hz against "
+        << reference << " Hz";
+  }
+}
+
+TEST(CosseratDynamics, AutomaticShootingSegmentsKeepSingleShootingAtLargeSteps) {
+  // L / l = 7.2 at dt 2 ms (alpha -0.48): one segment; 10.1 at 1 ms: two.
+  const RodParams rod = RodParams::steel();
+  CosseratDynamicsOptions options = steel_options(40, 2e-3, -0.48);
+  options.shooting_segments = 0;
+  const CosseratDynamics coarse(rod, options);
+  EXPECT_EQ(coarse.shooting_segments(), 1);
+  EXPECT_NEAR(coarse.boundary_layer_length(), boundary_layer(rod, 2e-3, -0.48), 1e-12);
+  options.time_step = 1e-3;
+  const CosseratDynamics fine(rod, options);
+  EXPECT_EQ(fine.shooting_segments(), 2);
+}
+
+TEST(CosseratDynamics, RejectsInvalidShootingSegments) {
+  const RodParams rod = RodParams::steel();
+  for (const int segments : {-1, 40, 1000}) {
+    CosseratDynamicsOptions options = steel_options(40, 2e-3, -0.48);
+    options.shooting_segments = segments;
+    try {
+      CosseratDynamics model(rod, options);
+      FAIL() << "shooting_segments = " << segments << " was accepted with 40 points";
+    } catch (const std::invalid_argument& error) {
+      const std::string message = error.what();
+      EXPECT_NE(message.find("shooting_segments"), std::string::npos) << message;
+      EXPECT_NE(message.find(std::to_string(segments)), std::string::npos) << message;
+      EXPECT_NE(message.find("[0, 39]"), std::string::npos) << message;
+    }
+  }
+  CosseratDynamicsOptions options = steel_options(40, 2e-3, -0.48);
+  options.shooting_segments = 39;  // one segment per interval is the upper limit
+  EXPECT_NO_THROW(CosseratDynamics(rod, options));
 }

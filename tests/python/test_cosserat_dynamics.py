@@ -141,11 +141,59 @@ def test_gil_is_released_during_simulation():
         ({"damping_bt": -np.eye(3)}, "kelvin_voigt_bending"),
         ({"gravity": (0.0, np.nan, 0.0)}, "gravity"),
         ({"scheme": "rk45"}, "scheme"),
+        ({"shooting_segments": 40}, "shooting_segments"),
+        ({"shooting_segments": -1}, "shooting_segments"),
+        ({"shooting_segments": 2.5}, "shooting_segments"),
+        ({"shooting_segments": True}, "shooting_segments"),
     ],
 )
 def test_invalid_input_is_rejected_with_the_parameter_name(kwargs, fragment):
     with pytest.raises(ValueError, match=fragment):
         simulate_release("steel", (0.5, 0.0, 0.0), 0.01, **kwargs)
+
+
+def test_multiple_shooting_runs_at_small_time_steps():
+    # Below dt ~0.5 ms single shooting's Newton diverges on the steel rod (the implicit inertia
+    # makes the BVP in s stiff, boundary layers of 0.02 m at dt 0.25 ms); multiple shooting
+    # runs the 1.5 s release and keeps the Euler-Bernoulli first frequency (within the
+    # Timoshenko correction, -0.05 %).
+    reference = euler_bernoulli_first_frequency(_core.RodParams.steel())
+    with pytest.raises(RuntimeError, match="did not converge"):
+        simulate_release("steel", (0.5, 0.0, 0.0), 0.01, dt=2.5e-4, alpha=-0.45,
+                         shooting_segments=1)
+    for dt, alpha, segments in ((2.5e-4, -0.45, 4), (2.5e-4, -0.48, 4), (1.25e-4, -0.45, 0)):
+        result = simulate_release("steel", (0.5, 0.0, 0.0), 1.5, dt=dt, alpha=alpha,
+                                  shooting_segments=segments)
+        assert result.steps == round(1.5 / dt)
+        assert result.stats["shooting_segments"] == (segments or 4)  # automatic: 28.3 l / 8
+        frequency = analysis.first_frequency(result.time, result.tip_position[:, 0])
+        assert frequency == pytest.approx(reference, rel=0.005)
+
+
+def test_time_step_convergence_of_the_release_below_the_single_shooting_limit():
+    # dt 1, 0.5, 0.25, 0.125 ms (4 segments, alpha -0.45, 40 points, 1.5 s). The first mode's
+    # frequency (damped-sinusoid fit) converges at second order: measured 10.67009, 10.67395,
+    # 10.67489, 10.67513 Hz, successive differences falling by 4.08 and 4.01 (Richardson:
+    # 10.67521 Hz). The tip trajectories' successive differences (RMS / amplitude 3.2e-2,
+    # 2.2e-2, 7.5e-3) fall more slowly: the abrupt release excites modes up to 1/dt, which are
+    # not yet in the asymptotic range.
+    dts = (1e-3, 5e-4, 2.5e-4, 1.25e-4)
+    frequencies, tips = [], []
+    for k, dt in enumerate(dts):
+        result = simulate_release("steel", (0.5, 0.0, 0.0), 1.5, dt=dt, alpha=-0.45,
+                                  shooting_segments=4)
+        fit = analysis.fit_damped_sinusoid(result.time, result.tip_position[:, 0])
+        frequencies.append(fit.frequency_hz)
+        tips.append(result.tip_position[:: 2**k, 0])  # at the 1 ms grid
+    differences = np.diff(frequencies)
+    ratios = differences[:-1] / differences[1:]
+    assert np.all((ratios > 3.0) & (ratios < 5.0)), (frequencies, ratios)
+    richardson = frequencies[-1] + differences[-1] / 3.0
+    reference = euler_bernoulli_first_frequency(_core.RodParams.steel())
+    assert richardson == pytest.approx(reference, rel=0.002)
+    amplitude = 0.5 * np.ptp(tips[-1])
+    rms = [np.sqrt(np.mean((b - a) ** 2)) / amplitude for a, b in zip(tips, tips[1:])]
+    assert rms[0] > rms[1] > rms[2] and rms[2] < 0.01, rms
 
 
 def test_invalid_rod_force_and_duration():

@@ -45,31 +45,53 @@ def test_trajectories_converge_to_each_other_as_the_classic_step_shrinks():
     assert errors[1] < 0.10, errors
 
 
-def test_trajectory_difference_at_a_converged_classic_step_measures_the_phs_rod():
-    # The classic solver at dt 1 ms and 0.5 ms (alpha -0.45, 40 points; dt 0.25 ms still fails
-    # right after the release, and alpha -0.5 is only marginally stable): second order in dt, so
-    # x_ref = x(0.5 ms) + (x(0.5 ms) - x(1 ms)) / 3 removes its leading error. Its own
-    # remaining error is then far below the port-Hamiltonian rod's, and the RMS difference
-    # measures the port-Hamiltonian rod (n = 20: 5.7 % of the amplitude, measured; its first
-    # frequency is 1.1e-3 high, which alone predicts ~4.8 % over 16 periods; n = 40: 3.6 %).
-    coarse = cosserat_dynamics.simulate_release(STEEL, [0.5, 0, 0], 1.5, points=40, dt=1e-3,
-                                                alpha=-0.45)
-    fine = cosserat_dynamics.simulate_release(STEEL, [0.5, 0, 0], 1.5, points=40, dt=5e-4,
-                                              alpha=-0.45)
-    x_fine = fine.tip_position[:, 0]
-    x_coarse = np.interp(fine.time, coarse.time, coarse.tip_position[:, 0])
-    reference = x_fine + (x_fine - x_coarse) / 3.0
-    amplitude = 0.5 * (x_fine.max() - x_fine.min())
-    classic_error = np.sqrt(np.mean((x_fine - reference) ** 2)) / amplitude  # measured 1.0 %
+def classic_reference(gravity):
+    """The classic solver converged in time: 40 points, alpha -0.45, dt 0.25 and 0.125 ms
+    (multiple shooting, chosen automatically: single shooting fails below dt ~0.5 ms).
+
+    Two corrections of its own time error, both tested below: (1) BDF-alpha applies the
+    released load at the new time level, which acts like a release at t = dt/2 (an O(dt) phase
+    lag, measured: the fitted phase of the first mode is -pi f dt), so each run's time axis is
+    shifted by -dt/2; (2) the remaining error is second order, so Richardson's
+    x(dt/2) + (x(dt/2) - x(dt)) / 3 removes its leading term."""
+    runs = {}
+    for dt in (2.5e-4, 1.25e-4):
+        runs[dt] = cosserat_dynamics.simulate_release(STEEL, [0.5, 0, 0], 1.5, points=40, dt=dt,
+                                                      alpha=-0.45, gravity=gravity)
+    fine, coarse = runs[1.25e-4], runs[2.5e-4]
+    time = fine.time
+    shifted_fine = np.interp(time, fine.time - 0.5 * 1.25e-4, fine.tip_position[:, 0])
+    shifted_coarse = np.interp(time, coarse.time - 0.5 * 2.5e-4, coarse.tip_position[:, 0])
+    plain_coarse = np.interp(time, coarse.time, coarse.tip_position[:, 0])
+    amplitude = 0.5 * (shifted_fine.max() - shifted_fine.min())
+    window = time <= 1.5 - 2.5e-4  # where the shifted runs have data
+    shift_gain = (np.sqrt(np.mean((fine.tip_position[window, 0] - plain_coarse[window]) ** 2)),
+                  np.sqrt(np.mean((shifted_fine[window] - shifted_coarse[window]) ** 2)))
+    reference = shifted_fine + (shifted_fine - shifted_coarse) / 3.0
+    own_error = np.sqrt(np.mean((shifted_fine[window] - reference[window]) ** 2)) / amplitude
+    return time[window], reference[window], own_error, shift_gain, fine.stats
+
+
+@pytest.mark.parametrize("gravity", [(0.0, 0.0, 0.0), (-9.81, 0.0, 0.0)])
+def test_trajectories_agree_within_5_percent_against_the_converged_classic_solver(gravity):
+    # Issue 4: the steel release, the same loads in both models, tip trajectory within 5 % (RMS
+    # over 1.5 s relative to the amplitude) at n = 20 and tighter as n grows. Measured without
+    # gravity: n = 20 4.75 %, n = 40 1.32 % (the port-Hamiltonian rod's own second-order grid
+    # error: against its own n = 80/160 Richardson limit 4.75 % and 1.37 %); the classic
+    # reference's own remaining error 0.21 %; the converged classic and port-Hamiltonian rods
+    # differ by 0.32 %.
+    time, reference, own_error, shift_gain, stats = classic_reference(gravity)
+    assert stats["shooting_segments"] > 1  # dt 0.125 ms needs multiple shooting
+    # The release-time correction makes the two classic steps agree better (measured: RMS
+    # difference 2.4e-4 m plain, 2.0e-4 m shifted, with or without gravity).
+    assert shift_gain[1] < 0.9 * shift_gain[0], shift_gain
     errors = {}
     for elements in (20, 40):
         phs = phs_rod.simulate_release(STEEL, [0.5, 0, 0], 1.5, elements=elements,
-                                       integrator="midpoint", damping="none", output_dt=5e-4)
-        errors[elements] = relative_rms(fine.time, reference, phs.time, phs.tip_position[:, 0],
+                                       integrator="midpoint", damping="none", gravity=gravity,
+                                       output_dt=5e-4)
+        errors[elements] = relative_rms(time, reference, phs.time, phs.tip_position[:, 0],
                                         until=1.5)
-    assert classic_error < 0.25 * errors[20], (classic_error, errors)
-    # Issue 4 asks for 5 % at n = 20: not met (5.7 %), the port-Hamiltonian rod's own
-    # discretisation error; the bound pins the measured figure.
-    assert errors[20] < 0.065, errors
-    assert errors[40] < 0.05, errors
-    assert errors[40] < 0.75 * errors[20], errors
+    assert own_error < 0.1 * errors[20], (own_error, errors)
+    assert errors[20] < 0.05, errors
+    assert errors[40] < 0.5 * errors[20], errors

@@ -61,6 +61,9 @@ def test_text_output(capsys):
         (["--dt", "0"], "time_step"),
         (["--points", "1"], "points"),
         (["--damping", "identified"], "--damping identified"),
+        (["--shooting-segments", "20"], "shooting_segments"),
+        (["--shooting-segments", "-1"], "shooting_segments"),
+        (["--model", "phs", "--shooting-segments", "4"], "--shooting-segments"),
     ],
 )
 def test_bad_values_give_a_clear_error(capsys, extra, fragment):
@@ -97,3 +100,15 @@ def test_phs_model_through_the_same_command(capsys):
                 "realtime_factor"):
         assert key in summary, key
     assert summary["tip_initial"][0] == pytest.approx(0.0314, rel=0.03)
+
+
+def test_shooting_segments_flag(capsys):
+    # Multiple shooting solves the same discrete problem, to the default Newton settings
+    # (time_error_fraction 1e-4: each run is ~2e-6 m from the fully converged trajectory).
+    # Measured between M = 1 and 4: frequency 2.0e-6 relative, final tip 3.5e-7 m.
+    single = run_json(capsys, SHORT)
+    multiple = run_json(capsys, SHORT + ["--shooting-segments", "4"])
+    assert single["stats"]["shooting_segments"] == 1
+    assert multiple["stats"]["shooting_segments"] == 4
+    assert multiple["first_frequency_hz"] == pytest.approx(single["first_frequency_hz"], rel=2e-5)
+    np.testing.assert_allclose(multiple["tip_final"], single["tip_final"], atol=5e-6)

@@ -48,6 +48,10 @@ def register(subparsers) -> None:
     parser.add_argument("--scheme", choices=["rk4", "midpoint", "euler"], default="rk4",
                         help="cosserat: integration along s (rk4 4th order, midpoint 2nd, euler "
                         "1st; default rk4)")
+    parser.add_argument("--shooting-segments", type=int, default=None, metavar="M",
+                        help="cosserat: shooting segments along s: 0 automatic from dt (default), "
+                        "1 single shooting, M > 1 multiple shooting (needed below dt ~0.5 ms on "
+                        "the steel rod); in [0, points - 1]")
     parser.add_argument("--elements", type=int, default=20,
                         help="phs: staggered-grid elements (default 20)")
     parser.add_argument("--integrator", choices=INTEGRATORS, default="radau",
@@ -81,12 +85,18 @@ def _simulate(args: argparse.Namespace, rod):
             )
         from ..cosserat_dynamics import simulate_release
 
+        segments = 0 if args.shooting_segments is None else args.shooting_segments
         steps = args.duration / args.dt if args.dt > 0 else 0
         progress = sys.stderr.isatty() and not args.json and steps > 5000
         return simulate_release(
             rod, args.tip_force, args.duration, gravity=args.gravity, points=args.points,
             dt=args.dt, alpha=args.alpha, frame_count=frames, scheme=args.scheme,
-            progress=progress,
+            shooting_segments=segments, progress=progress,
+        )
+    if args.shooting_segments is not None:
+        raise ValueError(
+            f"--shooting-segments = {args.shooting_segments} is only for --model cosserat (the "
+            "port-Hamiltonian rod is integrated in time, not shot along s)"
         )
     from .. import phs_rod
 
