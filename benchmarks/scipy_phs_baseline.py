@@ -4,6 +4,10 @@
 side (tests/python/test_phs_rod.py) and measures the speed ratio phrod / SciPy.
 
 Usage:  python benchmarks/scipy_phs_baseline.py [--elements 20] [--duration 0.1] [--method Radau]
+                                                [--repeats 3]
+
+Each solver runs `repeats` times and the best wall time counts (as timeit does: the other runs
+measure the machine's load, not the solver).
 
 SciPy's BDF (variable order up to 5) is not stable next to the imaginary axis where the rod's
 lightly damped waves live (MODEL_NOTES "Stiffness"), so the default method is Radau.
@@ -106,7 +110,7 @@ class NumpyPhsRod:
         return scipy.sparse.kron(blocks, np.ones((12, 12)), format="csr")
 
 
-def run(elements: int, duration: float, method: str, rtol: float) -> None:
+def run(elements: int, duration: float, method: str, rtol: float, repeats: int = 3) -> None:
     """Integrates the fibre release with SciPy and with phrod (Radau IIA and CVODE) at the same
     rtol and the same energy-scaled atol, and prints the wall times, the speed ratios, and each
     run's tip error against a tight phrod Radau IIA reference (rtol 1e-10)."""
@@ -115,8 +119,12 @@ def run(elements: int, duration: float, method: str, rtol: float) -> None:
 
     rod = _core.RodParams.fiber()
     tip_force = np.array([-1.6396e-6, 0.0, 0.0])
-    runs = {name: simulate_release(rod, tip_force, duration, elements=elements, rtol=rtol,
-                                   integrator=name) for name in ("radau", "cvode")}
+    runs, phrod_wall = {}, {}
+    for name in ("radau", "cvode"):
+        for _ in range(repeats):
+            runs[name] = simulate_release(rod, tip_force, duration, elements=elements, rtol=rtol,
+                                          integrator=name)
+            phrod_wall[name] = min(phrod_wall.get(name, np.inf), runs[name].wall_time_s)
     reference = simulate_release(rod, tip_force, duration, elements=elements, rtol=1e-10,
                                  integrator="radau").tip_position[:, 0]
 
@@ -127,24 +135,27 @@ def run(elements: int, duration: float, method: str, rtol: float) -> None:
     atol = np.asarray(_core.energy_scaled_atol(phs, rtol, phs.hamiltonian(x0)))
     u = np.zeros(12)
     times = np.linspace(0.0, duration, round(duration / 1e-3) + 1)
-    start = time.perf_counter()
-    solution = solve_ivp(lambda t, x: model.rhs(x, u), (0.0, duration), x0, method=method,
-                         t_eval=times, rtol=rtol, atol=atol,
-                         jac_sparsity=model.jacobian_sparsity())
-    scipy_wall = time.perf_counter() - start
+    scipy_wall = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        solution = solve_ivp(lambda t, x: model.rhs(x, u), (0.0, duration), x0, method=method,
+                             t_eval=times, rtol=rtol, atol=atol,
+                             jac_sparsity=model.jacobian_sparsity())
+        scipy_wall = min(scipy_wall, time.perf_counter() - start)
     tip_scipy = np.array([np.asarray(phs.centreline(solution.y[:, k], u)[1])[-1, 0]
                           for k in range(solution.t.size)])
 
     def error(tip: np.ndarray) -> float:
         return float(np.sqrt(np.mean((tip - reference) ** 2)) / abs(reference[0]))
 
-    print(f"fibre release, n = {elements}, {duration} s, rtol {rtol}, energy-scaled atol")
+    print(f"fibre release, n = {elements}, {duration} s, rtol {rtol}, energy-scaled atol; "
+          f"best of {repeats} runs each")
     print(f"SciPy {method}: {scipy_wall:.3f} s, nfev {solution.nfev}, njev {solution.njev}, "
           f"status {solution.status}, tip error (RMS/amplitude) {error(tip_scipy):.1e}")
     for name, result in runs.items():
-        print(f"phrod {name}: {result.wall_time_s:.4f} s, {result.steps} steps, tip error "
+        print(f"phrod {name}: {phrod_wall[name]:.4f} s, {result.steps} steps, tip error "
               f"{error(result.tip_position[:, 0]):.1e}; speed ratio phrod/SciPy = "
-              f"{scipy_wall / result.wall_time_s:.0f}")
+              f"{scipy_wall / phrod_wall[name]:.0f}")
 
 
 if __name__ == "__main__":
@@ -153,5 +164,9 @@ if __name__ == "__main__":
     parser.add_argument("--duration", type=float, default=0.1)
     parser.add_argument("--method", default="Radau")
     parser.add_argument("--rtol", type=float, default=1e-6)
+    parser.add_argument("--repeats", type=int, default=3, help="runs per solver, best counts")
     arguments = parser.parse_args()
-    run(arguments.elements, arguments.duration, arguments.method, arguments.rtol)
+    if arguments.repeats < 1:
+        parser.error(f"--repeats = {arguments.repeats} is invalid: it must be >= 1")
+    run(arguments.elements, arguments.duration, arguments.method, arguments.rtol,
+        arguments.repeats)
