@@ -454,6 +454,85 @@ void BandFactorization<Scalar>::solve(Scalar* values) {
   }
 }
 
+void solve_pair(BandFactorization<double>& real_lu, double* real_values,
+                BandFactorization<std::complex<double>>& complex_lu,
+                std::complex<double>* complex_values) {
+  const bool same_shape = real_lu.profile_.order == complex_lu.profile_.order &&
+                          real_lu.lower_width_ == complex_lu.lower_width_ &&
+                          real_lu.solve_upper_width_ == complex_lu.solve_upper_width_ &&
+                          real_lu.leading_ == complex_lu.leading_ &&
+                          real_lu.diagonal_ == complex_lu.diagonal_ &&
+                          real_lu.lower_width_ <= 32 && real_lu.solve_upper_width_ <= 32;
+  if (!same_shape) {
+    real_lu.solve(real_values);
+    complex_lu.solve(complex_values);
+    return;
+  }
+  // The two substitutions interleaved column by column: each is a chain of dependent column
+  // updates (latency-bound), and the two chains are independent, so the processor overlaps
+  // them.
+  const int n = real_lu.n_;
+  const std::vector<int>& order = real_lu.profile_.order;
+  const int offset = real_lu.pivoted_upper_width_;
+  double* __restrict r = real_lu.work_real_.data() + offset;
+  double* __restrict c_re = complex_lu.work_real_.data() + offset;
+  double* __restrict c_im = complex_lu.work_imag_.data() + offset;
+  for (int i = 0; i < n; ++i) {
+    r[i] = real_values[order[i]];
+    c_re[i] = complex_values[order[i]].real();
+    c_im[i] = complex_values[order[i]].imag();
+  }
+  const double* __restrict a = real_lu.real_.data();
+  const double* __restrict b_re = complex_lu.real_.data();
+  const double* __restrict b_im = complex_lu.imag_.data();
+  const int* real_pivot = real_lu.pivot_.data();
+  const int* complex_pivot = complex_lu.pivot_.data();
+  with_width(real_lu.lower_width_, [&](auto width_constant) {
+    constexpr int W = decltype(width_constant)::value;
+    if constexpr (W > 0) {
+      for (int j = 0; j + 1 < n; ++j) {
+        if (real_pivot[j] != j) std::swap(r[j], r[real_pivot[j]]);
+        if (complex_pivot[j] != j) {
+          std::swap(c_re[j], c_re[complex_pivot[j]]);
+          std::swap(c_im[j], c_im[complex_pivot[j]]);
+        }
+        const int first = real_lu.slot(j + 1, j);
+        update_real<W>(r + j + 1, a + first, r[j]);
+        update_complex<W>(c_re + j + 1, c_im + j + 1, b_re + first, b_im + first, c_re[j],
+                          c_im[j]);
+      }
+    }
+  });
+  with_width(real_lu.solve_upper_width_, [&](auto width_constant) {
+    constexpr int W = decltype(width_constant)::value;
+    if constexpr (W > 0) {
+      const double* real_inverse = real_lu.inverse_real_.data();
+      const double* complex_inverse_re = complex_lu.inverse_real_.data();
+      const double* complex_inverse_im = complex_lu.inverse_imag_.data();
+      for (int j = n - 1; j >= 0; --j) {
+        const int first = real_lu.slot(j - W, j);
+        const double v = r[j] * real_inverse[j];
+        r[j] = v;
+        const double p = c_re[j], q = c_im[j];
+        const double v_re = p * complex_inverse_re[j] - q * complex_inverse_im[j];
+        const double v_im = p * complex_inverse_im[j] + q * complex_inverse_re[j];
+        c_re[j] = v_re;
+        c_im[j] = v_im;
+        update_real<W>(r + j - W, a + first, v);
+        update_complex<W>(c_re + j - W, c_im + j - W, b_re + first, b_im + first, v_re, v_im);
+      }
+    }
+  });
+  for (int i = 0; i < n; ++i) {
+    real_values[order[i]] = r[i];
+    complex_values[order[i]] = std::complex<double>(c_re[i], c_im[i]);
+  }
+  for (auto* lu_work : {&real_lu.work_real_, &complex_lu.work_real_, &complex_lu.work_imag_}) {
+    std::fill(lu_work->begin(), lu_work->begin() + offset, 0.0);
+    std::fill(lu_work->begin() + offset + n, lu_work->end(), 0.0);
+  }
+}
+
 template class BandFactorization<double>;
 template class BandFactorization<std::complex<double>>;
 

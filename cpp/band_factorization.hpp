@@ -50,6 +50,16 @@ BandProfile best_band_profile(const Eigen::SparseMatrix<double>& pattern);
 /// loop's tube and observer states make, has a band of the matrix size: n / 10 or more).
 bool band_is_preferable(const BandProfile& profile, long nonzeros);
 
+template <typename Scalar>
+class BandFactorization;
+
+/// real_lu.solve(real_values) and complex_lu.solve(complex_values) at once, interleaved (the
+/// Newton iteration of Radau IIA solves one real and one complex system with the same band).
+/// Factorisations of different shapes fall back to the two solves one after the other.
+void solve_pair(BandFactorization<double>& real_lu, double* real_values,
+                BandFactorization<std::complex<double>>& complex_lu,
+                std::complex<double>* complex_values);
+
 template <typename Scalar>  // double or std::complex<double>
 class BandFactorization {
  public:
@@ -72,6 +82,8 @@ class BandFactorization {
   double pivot_threshold = 1e-3;
 
  private:
+  friend void solve_pair(BandFactorization<double>&, double*,
+                         BandFactorization<std::complex<double>>&, std::complex<double>*);
   static constexpr bool kComplex = !std::is_same<Scalar, double>::value;
   // Storage index of entry (row, col) of the band.
   int slot(int row, int col) const { return diagonal_ + row - col + col * leading_; }

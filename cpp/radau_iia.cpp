@@ -387,12 +387,15 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       s.G.col(0) -= (tab.gamma / h) * s.W.col(0);
       s.G.col(1) -= (tab.alpha * s.W.col(1) - tab.beta * s.W.col(2)) / h;
       s.G.col(2) -= (tab.beta * s.W.col(1) + tab.alpha * s.W.col(2)) / h;
-      s.solve_real(s.G.col(0), s.dW.col(0));
       s.complex_rhs.real() = s.G.col(1).cwiseProduct(s.equilibration);
       s.complex_rhs.imag() = s.G.col(2).cwiseProduct(s.equilibration);
       if (s.use_band) {
-        s.band2->solve(s.complex_rhs.data());
+        // Both Newton systems at once (two independent substitution chains).
+        s.work = s.G.col(0).cwiseProduct(s.equilibration);
+        internal::solve_pair(*s.band1, s.work.data(), *s.band2, s.complex_rhs.data());
+        s.dW.col(0) = s.work.cwiseQuotient(s.equilibration);
       } else {
+        s.solve_real(s.G.col(0), s.dW.col(0));
         s.lu2.solve(s.complex_rhs.data());
       }
       s.dW.col(1) = s.complex_rhs.real().cwiseQuotient(s.equilibration);

@@ -121,6 +121,54 @@ TEST(BandFactorization, PivotsWhenTheDiagonalIsSmallOrZero) {
   }
 }
 
+TEST(BandFactorization, SolvingAPairInterleavedEqualsTheTwoSolves) {
+  // solve_pair runs the real and the complex substitutions interleaved; each system's
+  // arithmetic is unchanged, so the results are bit for bit those of the separate solves. With
+  // a near-zero diagonal in the complex matrix only (interchanges, a wider U), the shapes differ
+  // and solve_pair falls back to the two solves.
+  std::mt19937 rng(5);
+  const int n = 120;
+  const auto order = identity_order(n);
+  for (double complex_diagonal : {4.0, 1e-9}) {
+    const auto real = random_band<double>(n, 11, 11, 0.8, 4.0, order, rng);
+    Eigen::SparseMatrix<Complex> complex = real.cast<Complex>();
+    std::normal_distribution<double> normal;
+    for (int col = 0; col < n; ++col) {
+      for (Eigen::SparseMatrix<Complex>::InnerIterator it(complex, col); it; ++it) {
+        it.valueRef() = it.row() == col ? Complex(complex_diagonal, 0.5 * complex_diagonal)
+                                        : Complex(normal(rng), normal(rng));
+      }
+    }
+    const Eigen::SparseMatrix<double> pattern = real;
+    const auto profile = phrod::internal::band_profile_of(pattern, order);
+    BandFactorization<double> real_lu(pattern, profile);
+    BandFactorization<Complex> complex_lu(pattern, profile);
+    ASSERT_TRUE(real_lu.factor(real));
+    ASSERT_TRUE(complex_lu.factor(complex));
+    if (complex_diagonal < 1.0) {
+      EXPECT_GT(complex_lu.interchanges, 0);  // the fallback
+    } else {
+      EXPECT_EQ(real_lu.interchanges + complex_lu.interchanges, 0);  // the interleaved path
+    }
+    Eigen::VectorXd real_rhs = Eigen::VectorXd::Random(n);
+    Eigen::VectorXcd complex_rhs = Eigen::VectorXcd::Random(n);
+    Eigen::VectorXd real_separate = real_rhs, real_paired = real_rhs;
+    Eigen::VectorXcd complex_separate = complex_rhs, complex_paired = complex_rhs;
+    real_lu.solve(real_separate.data());
+    complex_lu.solve(complex_separate.data());
+    phrod::internal::solve_pair(real_lu, real_paired.data(), complex_lu, complex_paired.data());
+    EXPECT_EQ((real_paired - real_separate).cwiseAbs().maxCoeff(), 0.0) << complex_diagonal;
+    EXPECT_EQ((complex_paired - complex_separate).cwiseAbs().maxCoeff(), 0.0) << complex_diagonal;
+    // And the paired solutions solve their systems.
+    const Eigen::MatrixXd dense_real = Eigen::MatrixXd(real);
+    const Eigen::MatrixXcd dense_complex = Eigen::MatrixXcd(complex);
+    EXPECT_LT((dense_real * real_paired - real_rhs).norm(), 1e-12 * real_rhs.norm() *
+                                                             dense_real.norm());
+    EXPECT_LT((dense_complex * complex_paired - complex_rhs).norm(),
+              1e-10 * complex_rhs.norm() * dense_complex.norm());
+  }
+}
+
 TEST(BandFactorization, ReportsASingularMatrix) {
   // A zero column: no pivot.
   Eigen::SparseMatrix<double> matrix(3, 3);
