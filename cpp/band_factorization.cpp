@@ -108,43 +108,32 @@ std::vector<int> reverse_cuthill_mckee(const Adjacency& neighbours) {
   return order;
 }
 
-// The inner loops: y -= a s over a column segment of compile-time length W (the padded band
-// width), so the compiler unrolls and vectorises them; the padding entries are zeros.
+// The inner loops: y -= a s over a column segment of `width` entries, a compile-time constant
+// W (the padded band width) when W > 0 so the compiler unrolls and vectorises them; the
+// padding entries are zeros.
 template <int W>
-PHROD_BAND_INLINE void update_real(double* __restrict y, const double* __restrict a, double s) {
-#pragma GCC ivdep
-  for (int i = 0; i < W; ++i) y[i] -= a[i] * s;
-}
-
-template <int W>
-PHROD_BAND_INLINE void update_complex(double* __restrict y_re, double* __restrict y_im,
-                                      const double* __restrict a_re,
-                                      const double* __restrict a_im, double s_re, double s_im) {
-#pragma GCC ivdep
-  for (int i = 0; i < W; ++i) {
-    y_re[i] -= a_re[i] * s_re - a_im[i] * s_im;
-    y_im[i] -= a_re[i] * s_im + a_im[i] * s_re;
-  }
-}
-
-// A length known only at run time (bands wider than the largest kernel).
 PHROD_BAND_INLINE void update_real(double* __restrict y, const double* __restrict a, double s,
-                                   int count) {
-  for (int i = 0; i < count; ++i) y[i] -= a[i] * s;
+                                   int width) {
+  const int length = W > 0 ? W : width;
+#pragma GCC ivdep
+  for (int i = 0; i < length; ++i) y[i] -= a[i] * s;
 }
 
+template <int W>
 PHROD_BAND_INLINE void update_complex(double* __restrict y_re, double* __restrict y_im,
                                       const double* __restrict a_re,
                                       const double* __restrict a_im, double s_re, double s_im,
-                                      int count) {
-  for (int i = 0; i < count; ++i) {
+                                      int width) {
+  const int length = W > 0 ? W : width;
+#pragma GCC ivdep
+  for (int i = 0; i < length; ++i) {
     y_re[i] -= a_re[i] * s_re - a_im[i] * s_im;
     y_im[i] -= a_re[i] * s_im + a_im[i] * s_re;
   }
 }
 
 // Calls body(std::integral_constant<int, W>) for the kernel width W = width (a multiple of 4
-// up to 32), or body(std::integral_constant<int, 0>) for the run-time loop.
+// up to 32), or body(std::integral_constant<int, 0>) for a run-time width.
 template <typename Body>
 void with_width(int width, Body&& body) {
   switch (width) {
@@ -162,6 +151,15 @@ void with_width(int width, Body&& body) {
 
 int padded_width(int width) { return std::max(4, (width + 3) / 4 * 4); }
 
+// position[old index] = new index, for order[new] = old.
+std::vector<int> positions_of(const std::vector<int>& order) {
+  std::vector<int> position(order.size());
+  for (std::size_t index = 0; index < order.size(); ++index) {
+    position[static_cast<std::size_t>(order[index])] = static_cast<int>(index);
+  }
+  return position;
+}
+
 }  // namespace
 
 double BandProfile::factor_cost() const {
@@ -178,8 +176,7 @@ BandProfile band_profile_of(const Eigen::SparseMatrix<double>& pattern, std::vec
     throw std::invalid_argument("band_profile_of: the order has " + std::to_string(order.size()) +
                                 " entries for a matrix of size " + std::to_string(n));
   }
-  std::vector<int> position(n, -1);
-  for (int index = 0; index < n; ++index) position[order[index]] = index;
+  const std::vector<int> position = positions_of(order);
   BandProfile profile;
   for (int col = 0; col < n; ++col) {
     for (Eigen::SparseMatrix<double>::InnerIterator it(pattern, col); it; ++it) {
@@ -218,16 +215,15 @@ BandFactorization<Scalar>::BandFactorization(const Eigen::SparseMatrix<double>& 
   }
   kl_ = profile.lower;
   ku_ = profile.upper;
-  // Storage: column j holds rows j - upper_storage .. j + lower_width (diagonal at offset
-  // upper_storage), the widths padded to the kernels' multiples of 4; the rows outside the
-  // matrix (above row 0, below row n - 1) are zeros that the fixed-length loops run over.
+  // Storage: column j holds rows j - pivoted_upper_width_ .. j + lower_width_ (the diagonal at
+  // offset pivoted_upper_width_), the widths padded to the kernels' multiples of 4; the rows
+  // outside the matrix (above row 0, below row n - 1) are zeros the loops run over.
   lower_width_ = padded_width(kl_);
   upper_width_ = padded_width(ku_);
   pivoted_upper_width_ = padded_width(kl_ + ku_);
   diagonal_ = pivoted_upper_width_;
   leading_ = pivoted_upper_width_ + lower_width_ + 1;
-  std::vector<int> position(n_);
-  for (int index = 0; index < n_; ++index) position[profile.order[index]] = index;
+  const std::vector<int> position = positions_of(profile.order);
   slot_.resize(pattern.nonZeros());
   for (int col = 0; col < n_; ++col) {
     for (int p = pattern.outerIndexPtr()[col]; p < pattern.outerIndexPtr()[col + 1]; ++p) {
@@ -246,10 +242,12 @@ BandFactorization<Scalar>::BandFactorization(const Eigen::SparseMatrix<double>& 
   // The solution vector with room for the padded rows: pivoted_upper_width_ before row 0,
   // lower_width_ after row n - 1.
   work_real_.assign(n_ + pivoted_upper_width_ + lower_width_, 0.0);
+  x_real_ = work_real_.data() + pivoted_upper_width_;
   if (kComplex) {
     imag_.assign(storage, 0.0);
     inverse_imag_.assign(n_, 0.0);
     work_imag_.assign(work_real_.size(), 0.0);
+    x_imag_ = work_imag_.data() + pivoted_upper_width_;
   }
 }
 
@@ -294,7 +292,7 @@ bool BandFactorization<Scalar>::factor(const Eigen::SparseMatrix<Scalar>& matrix
         ok = false;
         return;
       }
-      // Keep the diagonal unless it is below kPivotThreshold of the largest candidate: without
+      // Keep the diagonal unless it is below pivot_threshold of the largest candidate: without
       // interchanges U stays inside the original upper band.
       const double diagonal_magnitude =
           std::abs(re[diagonal]) + (kComplex ? std::abs(im[diagonal]) : 0.0);
@@ -343,20 +341,11 @@ bool BandFactorization<Scalar>::factor(const Eigen::SparseMatrix<Scalar>& matrix
         if constexpr (kComplex) {
           const double value_im = im[pivot_row];
           if (value_re == 0.0 && value_im == 0.0) continue;
-          if constexpr (W > 0) {
-            update_complex<W>(re + pivot_row + 1, im + pivot_row + 1, multiplier_re,
-                              multiplier_im, value_re, value_im);
-          } else {
-            update_complex(re + pivot_row + 1, im + pivot_row + 1, multiplier_re,
-                           multiplier_im, value_re, value_im, below);
-          }
+          update_complex<W>(re + pivot_row + 1, im + pivot_row + 1, multiplier_re,
+                            multiplier_im, value_re, value_im, below);
         } else {
           if (value_re == 0.0) continue;
-          if constexpr (W > 0) {
-            update_real<W>(re + pivot_row + 1, multiplier_re, value_re);
-          } else {
-            update_real(re + pivot_row + 1, multiplier_re, value_re, below);
-          }
+          update_real<W>(re + pivot_row + 1, multiplier_re, value_re, below);
         }
       }
     }
@@ -366,171 +355,125 @@ bool BandFactorization<Scalar>::factor(const Eigen::SparseMatrix<Scalar>& matrix
 }
 
 template <typename Scalar>
-void BandFactorization<Scalar>::solve(Scalar* values) {
+void BandFactorization<Scalar>::load(const Scalar* values) {
   const std::vector<int>& order = profile_.order;
-  // x[i] is work[offset + i]; the padding around it stays zero.
-  const int offset = pivoted_upper_width_;
-  double* __restrict x_re = work_real_.data() + offset;
-  double* __restrict x_im = kComplex ? work_imag_.data() + offset : nullptr;
   for (int i = 0; i < n_; ++i) {
     if constexpr (kComplex) {
-      x_re[i] = values[order[i]].real();
-      x_im[i] = values[order[i]].imag();
+      x_real_[i] = values[order[i]].real();
+      x_imag_[i] = values[order[i]].imag();
     } else {
-      x_re[i] = values[order[i]];
+      x_real_[i] = values[order[i]];
     }
   }
-  const double* __restrict re = real_.data();
-  const double* __restrict im = kComplex ? imag_.data() : nullptr;
-  // L y = P b, with the interchanges in the order they were made.
+}
+
+template <typename Scalar>
+void BandFactorization<Scalar>::store(Scalar* values) {
+  const std::vector<int>& order = profile_.order;
+  for (int i = 0; i < n_; ++i) {
+    if constexpr (kComplex) {
+      values[order[i]] = Scalar(x_real_[i], x_imag_[i]);
+    } else {
+      values[order[i]] = x_real_[i];
+    }
+  }
+  // The padded rows must be zero again for the next solve.
+  const int front = pivoted_upper_width_;
+  std::fill(work_real_.begin(), work_real_.begin() + front, 0.0);
+  std::fill(work_real_.begin() + front + n_, work_real_.end(), 0.0);
+  if constexpr (kComplex) {
+    std::fill(work_imag_.begin(), work_imag_.begin() + front, 0.0);
+    std::fill(work_imag_.begin() + front + n_, work_imag_.end(), 0.0);
+  }
+}
+
+template <typename Scalar>
+template <int W>
+PHROD_BAND_INLINE void BandFactorization<Scalar>::forward_column(int j) {
+  // L y = P b: the interchange of step j, then column j of L (the padded rows below n - 1 have
+  // zero multipliers).
+  double* __restrict x_re = x_real_;
+  const int p = pivot_[j];
+  if (p != j) std::swap(x_re[j], x_re[p]);
+  const int first = slot(j + 1, j);
+  if constexpr (kComplex) {
+    double* __restrict x_im = x_imag_;
+    if (p != j) std::swap(x_im[j], x_im[p]);
+    update_complex<W>(x_re + j + 1, x_im + j + 1, real_.data() + first, imag_.data() + first,
+                      x_re[j], x_im[j], lower_width_);
+  } else {
+    update_real<W>(x_re + j + 1, real_.data() + first, x_re[j], lower_width_);
+  }
+}
+
+template <typename Scalar>
+template <int W>
+PHROD_BAND_INLINE void BandFactorization<Scalar>::backward_column(int j) {
+  // U x = y: x_j = y_j / u_jj, then column j of U over the upper band this factorisation has.
+  double* __restrict x_re = x_real_;
+  const int width = W > 0 ? W : solve_upper_width_;
+  const int first = slot(j - width, j);
+  if constexpr (kComplex) {
+    double* __restrict x_im = x_imag_;
+    const double a = x_re[j], b = x_im[j];
+    const double v_re = a * inverse_real_[j] - b * inverse_imag_[j];
+    const double v_im = a * inverse_imag_[j] + b * inverse_real_[j];
+    x_re[j] = v_re;
+    x_im[j] = v_im;
+    update_complex<W>(x_re + j - width, x_im + j - width, real_.data() + first,
+                      imag_.data() + first, v_re, v_im, width);
+  } else {
+    const double v = x_re[j] * inverse_real_[j];
+    x_re[j] = v;
+    update_real<W>(x_re + j - width, real_.data() + first, v, width);
+  }
+}
+
+template <typename Scalar>
+void BandFactorization<Scalar>::solve(Scalar* values) {
+  load(values);
   with_width(lower_width_, [&](auto width_constant) {
     constexpr int W = decltype(width_constant)::value;
-    for (int j = 0; j + 1 < n_; ++j) {
-      const int p = pivot_[j];
-      if (p != j) {
-        std::swap(x_re[j], x_re[p]);
-        if constexpr (kComplex) std::swap(x_im[j], x_im[p]);
-      }
-      const int first = slot(j + 1, j);
-      if constexpr (kComplex) {
-        if constexpr (W > 0) {
-          update_complex<W>(x_re + j + 1, x_im + j + 1, re + first, im + first, x_re[j],
-                            x_im[j]);
-        } else {
-          update_complex(x_re + j + 1, x_im + j + 1, re + first, im + first, x_re[j], x_im[j],
-                         std::min(kl_, n_ - 1 - j));
-        }
-      } else {
-        if constexpr (W > 0) {
-          update_real<W>(x_re + j + 1, re + first, x_re[j]);
-        } else {
-          update_real(x_re + j + 1, re + first, x_re[j], std::min(kl_, n_ - 1 - j));
-        }
-      }
-    }
+    for (int j = 0; j + 1 < n_; ++j) forward_column<W>(j);
   });
-  // U x = y, column by column, over the upper band this factorisation has.
   with_width(solve_upper_width_, [&](auto width_constant) {
     constexpr int W = decltype(width_constant)::value;
-    const int width = W > 0 ? W : solve_upper_width_;
-    for (int j = n_ - 1; j >= 0; --j) {
-      const int first = slot(j - width, j);
-      if constexpr (kComplex) {
-        const double a = x_re[j], b = x_im[j];
-        const double v_re = a * inverse_real_[j] - b * inverse_imag_[j];
-        const double v_im = a * inverse_imag_[j] + b * inverse_real_[j];
-        x_re[j] = v_re;
-        x_im[j] = v_im;
-        if constexpr (W > 0) {
-          update_complex<W>(x_re + j - W, x_im + j - W, re + first, im + first, v_re, v_im);
-        } else {
-          update_complex(x_re + j - width, x_im + j - width, re + first, im + first, v_re, v_im,
-                         width);
-        }
-      } else {
-        const double v = x_re[j] * inverse_real_[j];
-        x_re[j] = v;
-        if constexpr (W > 0) {
-          update_real<W>(x_re + j - W, re + first, v);
-        } else {
-          update_real(x_re + j - width, re + first, v, width);
-        }
-      }
-    }
+    for (int j = n_ - 1; j >= 0; --j) backward_column<W>(j);
   });
-  for (int i = 0; i < n_; ++i) {
-    if constexpr (kComplex) {
-      values[order[i]] = Scalar(x_re[i], x_im[i]);
-    } else {
-      values[order[i]] = x_re[i];
-    }
-  }
-  // The padded rows must stay zero for the next solve.
-  std::fill(work_real_.begin(), work_real_.begin() + offset, 0.0);
-  std::fill(work_real_.begin() + offset + n_, work_real_.end(), 0.0);
-  if constexpr (kComplex) {
-    std::fill(work_imag_.begin(), work_imag_.begin() + offset, 0.0);
-    std::fill(work_imag_.begin() + offset + n_, work_imag_.end(), 0.0);
-  }
+  store(values);
 }
 
 void solve_pair(BandFactorization<double>& real_lu, double* real_values,
                 BandFactorization<std::complex<double>>& complex_lu,
                 std::complex<double>* complex_values) {
-  const bool same_shape = real_lu.profile_.order == complex_lu.profile_.order &&
-                          real_lu.lower_width_ == complex_lu.lower_width_ &&
-                          real_lu.solve_upper_width_ == complex_lu.solve_upper_width_ &&
-                          real_lu.leading_ == complex_lu.leading_ &&
-                          real_lu.diagonal_ == complex_lu.diagonal_ &&
-                          real_lu.lower_width_ <= 32 && real_lu.solve_upper_width_ <= 32;
-  if (!same_shape) {
+  if (real_lu.n_ != complex_lu.n_ || real_lu.lower_width_ != complex_lu.lower_width_ ||
+      real_lu.solve_upper_width_ != complex_lu.solve_upper_width_) {
     real_lu.solve(real_values);
     complex_lu.solve(complex_values);
     return;
   }
   // The two substitutions interleaved column by column: each is a chain of dependent column
   // updates (latency-bound), and the two chains are independent, so the processor overlaps
-  // them.
+  // them. Each system's arithmetic is that of its own solve().
   const int n = real_lu.n_;
-  const std::vector<int>& order = real_lu.profile_.order;
-  const int offset = real_lu.pivoted_upper_width_;
-  double* __restrict r = real_lu.work_real_.data() + offset;
-  double* __restrict c_re = complex_lu.work_real_.data() + offset;
-  double* __restrict c_im = complex_lu.work_imag_.data() + offset;
-  for (int i = 0; i < n; ++i) {
-    r[i] = real_values[order[i]];
-    c_re[i] = complex_values[order[i]].real();
-    c_im[i] = complex_values[order[i]].imag();
-  }
-  const double* __restrict a = real_lu.real_.data();
-  const double* __restrict b_re = complex_lu.real_.data();
-  const double* __restrict b_im = complex_lu.imag_.data();
-  const int* real_pivot = real_lu.pivot_.data();
-  const int* complex_pivot = complex_lu.pivot_.data();
+  real_lu.load(real_values);
+  complex_lu.load(complex_values);
   with_width(real_lu.lower_width_, [&](auto width_constant) {
     constexpr int W = decltype(width_constant)::value;
-    if constexpr (W > 0) {
-      for (int j = 0; j + 1 < n; ++j) {
-        if (real_pivot[j] != j) std::swap(r[j], r[real_pivot[j]]);
-        if (complex_pivot[j] != j) {
-          std::swap(c_re[j], c_re[complex_pivot[j]]);
-          std::swap(c_im[j], c_im[complex_pivot[j]]);
-        }
-        const int first = real_lu.slot(j + 1, j);
-        update_real<W>(r + j + 1, a + first, r[j]);
-        update_complex<W>(c_re + j + 1, c_im + j + 1, b_re + first, b_im + first, c_re[j],
-                          c_im[j]);
-      }
+    for (int j = 0; j + 1 < n; ++j) {
+      real_lu.forward_column<W>(j);
+      complex_lu.forward_column<W>(j);
     }
   });
   with_width(real_lu.solve_upper_width_, [&](auto width_constant) {
     constexpr int W = decltype(width_constant)::value;
-    if constexpr (W > 0) {
-      const double* real_inverse = real_lu.inverse_real_.data();
-      const double* complex_inverse_re = complex_lu.inverse_real_.data();
-      const double* complex_inverse_im = complex_lu.inverse_imag_.data();
-      for (int j = n - 1; j >= 0; --j) {
-        const int first = real_lu.slot(j - W, j);
-        const double v = r[j] * real_inverse[j];
-        r[j] = v;
-        const double p = c_re[j], q = c_im[j];
-        const double v_re = p * complex_inverse_re[j] - q * complex_inverse_im[j];
-        const double v_im = p * complex_inverse_im[j] + q * complex_inverse_re[j];
-        c_re[j] = v_re;
-        c_im[j] = v_im;
-        update_real<W>(r + j - W, a + first, v);
-        update_complex<W>(c_re + j - W, c_im + j - W, b_re + first, b_im + first, v_re, v_im);
-      }
+    for (int j = n - 1; j >= 0; --j) {
+      real_lu.backward_column<W>(j);
+      complex_lu.backward_column<W>(j);
     }
   });
-  for (int i = 0; i < n; ++i) {
-    real_values[order[i]] = r[i];
-    complex_values[order[i]] = std::complex<double>(c_re[i], c_im[i]);
-  }
-  for (auto* lu_work : {&real_lu.work_real_, &complex_lu.work_real_, &complex_lu.work_imag_}) {
-    std::fill(lu_work->begin(), lu_work->begin() + offset, 0.0);
-    std::fill(lu_work->begin() + offset + n, lu_work->end(), 0.0);
-  }
+  real_lu.store(real_values);
+  complex_lu.store(complex_values);
 }
 
 template class BandFactorization<double>;

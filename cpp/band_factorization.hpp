@@ -66,6 +66,8 @@ class BandFactorization {
   /// Prepares the band storage for matrices with the (compressed) pattern `pattern`, reordered
   /// by `profile`.
   BandFactorization(const Eigen::SparseMatrix<double>& pattern, const BandProfile& profile);
+  BandFactorization(const BandFactorization&) = delete;  // holds pointers into its own storage
+  BandFactorization& operator=(const BandFactorization&) = delete;
 
   /// Factorises `matrix` (the pattern given at construction, compressed); false if a pivot is
   /// exactly zero (singular matrix).
@@ -87,6 +89,16 @@ class BandFactorization {
   static constexpr bool kComplex = !std::is_same<Scalar, double>::value;
   // Storage index of entry (row, col) of the band.
   int slot(int row, int col) const { return diagonal_ + row - col + col * leading_; }
+  // The steps of solve() (and of solve_pair, which interleaves two of them): the right-hand
+  // side into the padded work vector in the profile's order, one column of the forward and of
+  // the backward substitution (W: the kernels' compile-time width, 0 for a run-time one), and
+  // the solution back in the caller's order.
+  void load(const Scalar* values);
+  template <int W>
+  void forward_column(int j);
+  template <int W>
+  void backward_column(int j);
+  void store(Scalar* values);
 
   BandProfile profile_;
   int n_ = 0, kl_ = 0, ku_ = 0;
@@ -100,6 +112,9 @@ class BandFactorization {
   // Complex values are stored split (real and imaginary arrays) so that the inner loops are
   // plain real arithmetic the compiler vectorises (std::complex products are not).
   std::vector<double> real_, imag_, inverse_real_, inverse_imag_, work_real_, work_imag_;
+  // x_i of the solves: work_*[pivoted_upper_width_ + i] (the padding around stays zero).
+  double* x_real_ = nullptr;
+  double* x_imag_ = nullptr;
 };
 
 }  // namespace phrod::internal

@@ -14,8 +14,7 @@
 #include <sunmatrix/sunmatrix_band.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 
-#include "band_factorization.hpp"
-#include "klu_factorization.hpp"
+#include "newton_lu.hpp"
 #include "phrod/radau_iia.hpp"
 #include "phrod/sundials_context.hpp"
 #include "phrod/validation.hpp"
@@ -110,10 +109,8 @@ struct Integrator::Impl {
   // simulated rig) reuses the factorisation and the predictor instead of redoing them per call.
   bool midpoint_ready = false;
   Eigen::SparseMatrix<double> midpoint_matrix;
-  // The Newton matrix's LU: banded or KLU, by the rule of LinearSolverKind (integrator.hpp).
-  bool midpoint_use_band = false;
-  std::unique_ptr<internal::BandFactorization<double>> midpoint_band;
-  internal::KluFactorization<double> midpoint_klu;
+  // The Newton matrix's LU (banded or KLU, options.linear_solver), built on the first call.
+  std::unique_ptr<internal::NewtonLu<double>> midpoint_lu;
   bool midpoint_factored = false;
   double midpoint_factored_step = 0.0;
   Eigen::VectorXd midpoint_scaling, midpoint_increment, midpoint_end_state;
@@ -493,32 +490,14 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
   if (!impl.midpoint_ready) {
     impl.midpoint_matrix = jac;
     impl.midpoint_matrix.makeCompressed();
-    if (options_.linear_solver != LinearSolverKind::kKlu) {
-      internal::BandProfile profile = internal::best_band_profile(impl.midpoint_matrix);
-      impl.midpoint_use_band = options_.linear_solver == LinearSolverKind::kBand ||
-                               internal::band_is_preferable(profile, jac.nonZeros());
-      if (impl.midpoint_use_band) {
-        impl.midpoint_band = std::make_unique<internal::BandFactorization<double>>(
-            impl.midpoint_matrix, profile);
-      }
-    }
+    impl.midpoint_lu =
+        std::make_unique<internal::NewtonLu<double>>(impl.midpoint_matrix, options_.linear_solver);
     impl.midpoint_scaling = Eigen::VectorXd::Ones(size);
     impl.midpoint_increment = Eigen::VectorXd::Zero(size);
     impl.midpoint_ready = true;
   }
   Eigen::SparseMatrix<double>& newton_matrix = impl.midpoint_matrix;
-  // Factorises newton_matrix (false if singular) and solves with it in place.
-  auto lu_factor = [&impl]() {
-    return impl.midpoint_use_band ? impl.midpoint_band->factor(impl.midpoint_matrix)
-                                  : impl.midpoint_klu.factor(impl.midpoint_matrix);
-  };
-  auto lu_solve = [&impl](Eigen::VectorXd& values) {
-    if (impl.midpoint_use_band) {
-      impl.midpoint_band->solve(values.data());
-    } else {
-      impl.midpoint_klu.solve(values.data());
-    }
-  };
+  internal::NewtonLu<double>& lu = *impl.midpoint_lu;
   bool& factored = impl.midpoint_factored;
   double& factored_step = impl.midpoint_factored_step;
   Eigen::VectorXd next(size), mid(size), residual(size), delta(size), weights(size);
@@ -549,7 +528,7 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
         target[p] = (r == c ? 1.0 : 0.0) - 0.5 * dt * values[p] * scaling[r] / scaling[c];
       }
     }
-    const bool factorised = lu_factor();
+    const bool factorised = lu.factor(newton_matrix);
     ++stats_.linear_setups;
     if (!factorised) {
       std::ostringstream message;
@@ -596,7 +575,7 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
           residual = next - state - dt * residual;
           residual.array() *= scaling.array();
           delta = residual;
-          lu_solve(delta);
+          lu.solve(delta.data());
           delta.array() /= scaling.array();
           next -= delta;
           const double norm = std::sqrt((delta.array() * weights.array()).square().mean());

@@ -1,7 +1,6 @@
 #include "phrod/radau_iia.hpp"
 
-#include "band_factorization.hpp"
-#include "klu_factorization.hpp"
+#include "newton_lu.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -109,12 +108,10 @@ struct RadauIIA::Impl {
   int n = 0, quad_size = 0;
   Eigen::SparseMatrix<double> jac, e1;
   ComplexSparse e2;
-  // The Newton matrices' LUs: banded (use_band) or KLU.
-  bool use_band = false;
-  internal::KluFactorization<double> lu1;
-  internal::KluFactorization<Complex> lu2;
-  std::unique_ptr<internal::BandFactorization<double>> band1;
-  std::unique_ptr<internal::BandFactorization<Complex>> band2;
+  // The Newton matrices' LUs (banded or KLU, options.linear_solver), built once the pattern is
+  // known.
+  std::unique_ptr<internal::NewtonLu<double>> lu1;
+  std::unique_ptr<internal::NewtonLu<Complex>> lu2;
   Eigen::VectorXd equilibration;  // D of D E D^-1, fixed between factorisations
   Eigen::VectorXd atol;           // mapped absolute tolerance
   double rtol = 0.0;              // mapped relative tolerance
@@ -150,15 +147,8 @@ struct RadauIIA::Impl {
     e1 = jac;
     e2 = jac.cast<Complex>();
     e2.makeCompressed();
-    if (options.linear_solver != LinearSolverKind::kKlu) {
-      internal::BandProfile profile = internal::best_band_profile(jac);
-      use_band = options.linear_solver == LinearSolverKind::kBand ||
-                 internal::band_is_preferable(profile, jac.nonZeros());
-      if (use_band) {
-        band1 = std::make_unique<internal::BandFactorization<double>>(jac, profile);
-        band2 = std::make_unique<internal::BandFactorization<Complex>>(jac, profile);
-      }
-    }
+    lu1 = std::make_unique<internal::NewtonLu<double>>(jac, options.linear_solver);
+    lu2 = std::make_unique<internal::NewtonLu<Complex>>(jac, options.linear_solver);
     Z.setZero(n, 3);
     W.setZero(n, 3);
     F.setZero(n, 3);
@@ -229,8 +219,8 @@ struct RadauIIA::Impl {
         }
       }
     }
-    const bool real_ok = use_band ? band1->factor(e1) : lu1.factor(e1);
-    const bool complex_ok = use_band ? band2->factor(e2) : lu2.factor(e2);
+    const bool real_ok = lu1->factor(e1);
+    const bool complex_ok = lu2->factor(e2);
     ++stats.linear_setups;
     factored = real_ok && complex_ok;
     factored_step = h;
@@ -240,11 +230,7 @@ struct RadauIIA::Impl {
   // x = (gamma/h I - J)^-1 b
   void solve_real(const Eigen::Ref<const Eigen::VectorXd>& b, Eigen::Ref<Eigen::VectorXd> x) {
     work = b.cwiseProduct(equilibration);
-    if (use_band) {
-      band1->solve(work.data());
-    } else {
-      lu1.solve(work.data());
-    }
+    lu1->solve(work.data());
     x = work.cwiseQuotient(equilibration);
   }
 
@@ -389,15 +375,10 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       s.G.col(2) -= (tab.beta * s.W.col(1) + tab.alpha * s.W.col(2)) / h;
       s.complex_rhs.real() = s.G.col(1).cwiseProduct(s.equilibration);
       s.complex_rhs.imag() = s.G.col(2).cwiseProduct(s.equilibration);
-      if (s.use_band) {
-        // Both Newton systems at once (two independent substitution chains).
-        s.work = s.G.col(0).cwiseProduct(s.equilibration);
-        internal::solve_pair(*s.band1, s.work.data(), *s.band2, s.complex_rhs.data());
-        s.dW.col(0) = s.work.cwiseQuotient(s.equilibration);
-      } else {
-        s.solve_real(s.G.col(0), s.dW.col(0));
-        s.lu2.solve(s.complex_rhs.data());
-      }
+      // Both Newton systems at once (two independent substitution chains on the band).
+      s.work = s.G.col(0).cwiseProduct(s.equilibration);
+      internal::solve_pair(*s.lu1, s.work.data(), *s.lu2, s.complex_rhs.data());
+      s.dW.col(0) = s.work.cwiseQuotient(s.equilibration);
       s.dW.col(1) = s.complex_rhs.real().cwiseQuotient(s.equilibration);
       s.dW.col(2) = s.complex_rhs.imag().cwiseQuotient(s.equilibration);
       const double norm = s.weighted_rms(s.dW);

@@ -40,7 +40,7 @@ import numpy as np
 
 from . import _core
 from .io import save_figure
-from .scan import CONTROLLERS, ScanRun, _run
+from .scan import CONTROLLERS, ScanRun, _run, label_path_axes
 from .feedforward import first_mode_eigenvalue, shaped_reference_2d, tip_transfer_matrix
 from .stability import make_loop
 
@@ -218,12 +218,7 @@ def plot_resonant(scan: ResonantScan, path, *, title: str = "") -> None:
                    linewidth=0.6, label="desired spiral")
     path_axes.plot(run.tip[:, 0] * um, run.tip[:, 1] * um, "-", color="C0", linewidth=0.6,
                    label="tip")
-    path_axes.set_xlabel("x (µm)")
-    path_axes.set_ylabel("y (µm)")
-    path_axes.set_aspect("equal", adjustable="datalim")
-    path_axes.grid(True, alpha=0.3)
-    path_axes.legend(loc="upper right", fontsize=8)
-    path_axes.set_title("x-y path")
+    label_path_axes(path_axes, legend_location="upper right")
     radius_axes = figure.add_subplot(grid[0, 1])
     radius_axes.plot(run.time, envelope * um, "--", color="0.3", label="r(t) desired")
     radius_axes.plot(run.time, np.linalg.norm(run.tip, axis=1) * um, color="C0",

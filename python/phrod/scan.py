@@ -380,6 +380,16 @@ def write_csv(run: ScanRun, path) -> None:
     atomic_write_text(path, buffer.getvalue())
 
 
+def label_path_axes(axes, *, legend_location: str) -> None:
+    """Labels, equal aspect, grid, legend and title of an x-y path plot in µm."""
+    axes.set_xlabel("x (µm)")
+    axes.set_ylabel("y (µm)")
+    axes.set_aspect("equal", adjustable="datalim")
+    axes.grid(True, alpha=0.3)
+    axes.legend(loc=legend_location, fontsize=8)
+    axes.set_title("x-y path")
+
+
 def plot_scan(run: ScanRun, path, *, title: str = "") -> None:
     """Thesis Figs. 27-29: x and y against desired, the error, the actuator velocity, and (for
     a spiral) the x-y path over the desired points."""
@@ -424,12 +434,7 @@ def plot_scan(run: ScanRun, path, *, title: str = "") -> None:
                        color="0.3", linewidth=0.8, label="desired path")
         path_axes.plot(run.tip[:, 0] * um, run.tip[:, 1] * um, "-", color="C0", linewidth=1.0,
                        label="tip")
-        path_axes.set_xlabel("x (µm)")
-        path_axes.set_ylabel("y (µm)")
-        path_axes.set_aspect("equal", adjustable="datalim")
-        path_axes.grid(True, alpha=0.3)
-        path_axes.legend(loc="lower right", fontsize=8)
-        path_axes.set_title("x-y path")
+        label_path_axes(path_axes, legend_location="lower right")
     kt, bt = run.gains
     figure.suptitle(title or f"closed-loop {run.kind}: eq. (61), {run.feedback} feedback, "
                     f"Kt = {kt:g} N/m, bt = {bt:g} N s/m, n = {run.elements}")
