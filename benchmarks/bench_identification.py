@@ -63,8 +63,8 @@ def main(argv=None) -> int:
     noise_level = 20e-9 / np.ptp(record.displacement)
     print(f"  NRMSE {result.nrmse[record.source]:.4e} (noise level {noise_level:.4e})")
     if args.coverage > 0:
-        inside = {name: 0 for name in names}
-        flagged = {name: 0 for name in names}
+        inside = dict.fromkeys(names, 0)
+        flagged = dict.fromkeys(names, 0)
         estimates = {name: [] for name in names}
         reported = {name: [] for name in names}
         for seed in range(100, 100 + args.coverage):

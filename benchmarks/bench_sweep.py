@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from phrod import scenarios, sweep
+from phrod import sweep
+from phrod.sweep import scenarios
 
 
 def main() -> None:

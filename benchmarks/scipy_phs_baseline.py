@@ -115,7 +115,7 @@ def run(elements: int, duration: float, method: str, rtol: float, repeats: int =
     rtol and the same energy-scaled atol, and prints the wall times, the speed ratios, and each
     run's tip error against a tight phrod Radau IIA reference (rtol 1e-10)."""
     from phrod import _core
-    from phrod.phs_rod import simulate_release
+    from phrod.model.phs_rod import simulate_release
 
     rod = _core.RodParams.fiber()
     tip_force = np.array([-1.6396e-6, 0.0, 0.0])

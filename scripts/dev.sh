@@ -53,7 +53,7 @@ if [ ! -f "$deps_stamp" ]; then
   $python -m pip install -q --upgrade pip
   $python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" cmake ninja \
     "numpy>=1.22" "scipy>=1.9" "matplotlib>=3.5" "tqdm>=4.60" "pytest>=7" \
-    "dask[distributed]>=2023.1"
+    "dask[distributed]>=2023.1" "ruff>=0.5"
   rm -f .venv/.phrod-deps-*
   touch "$deps_stamp"
 fi
@@ -70,6 +70,8 @@ $python -m pip install -q --no-build-isolation --no-deps -e . \
 case "$job" in
   test)
     status=0
+    say "Python lint (ruff: pyflakes, import order, bugbear, line length)"
+    .venv/bin/ruff check python tests/python benchmarks || status=1
     say "C++ tests (ctest)"
     .venv/bin/ctest --test-dir build/dev --output-on-failure -j2 || status=1
     say "Python tests (pytest)"

@@ -8,19 +8,19 @@ from ._core import (
     BasePose,
     ClosedLoop,
     ClosedLoopOptions,
+    ControllerParams,
     Feedback,
     IdaPbcController,
-    PiezoTube,
-    Trajectory,
-    ControllerParams,
     PiezoParams,
+    PiezoTube,
     RodParams,
     StaticsLoads,
     StaticsOptions,
     StaticsSolution,
     StaticsSolver,
+    Trajectory,
 )
-from .statics import solve_statics
+from .model.statics import solve_statics
 
 __version__ = "0.1.0"
 
@@ -28,16 +28,16 @@ __all__ = [
     "BasePose",
     "ClosedLoop",
     "ClosedLoopOptions",
+    "ControllerParams",
     "Feedback",
     "IdaPbcController",
-    "PiezoTube",
-    "Trajectory",
-    "ControllerParams",
     "PiezoParams",
+    "PiezoTube",
     "RodParams",
     "StaticsLoads",
     "StaticsOptions",
     "StaticsSolution",
     "StaticsSolver",
+    "Trajectory",
     "solve_statics",
 ]

@@ -20,7 +20,7 @@ import numpy as np
 
 from .io import atomic_write_text
 
-__all__ = ["Record", "read_record", "write_record", "trim_record", "MIN_SAMPLES"]
+__all__ = ["MIN_SAMPLES", "Record", "read_record", "trim_record", "write_record"]
 
 MIN_SAMPLES = 10
 _UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "nm": 1e-9}

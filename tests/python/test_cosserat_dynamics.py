@@ -6,9 +6,10 @@ import threading
 
 import numpy as np
 import pytest
+
 from phrod import _core, analysis
-from phrod.cosserat_dynamics import simulate_release
-from phrod.results import ReleaseResult
+from phrod.model.cosserat_dynamics import simulate_release
+from phrod.model.results import ReleaseResult
 
 
 def euler_bernoulli_first_frequency(rod):

@@ -6,7 +6,6 @@ import json
 import numpy as np
 import pytest
 
-import phrod
 from phrod import identification
 from phrod.cli import main
 from phrod.records import Record, read_record, write_record

@@ -5,7 +5,8 @@ BDF-alpha), with and without gravity."""
 import numpy as np
 import pytest
 
-from phrod import _core, analysis, cosserat_dynamics, phs_rod
+from phrod import _core, analysis
+from phrod.model import cosserat_dynamics, phs_rod
 
 STEEL = _core.RodParams.steel()
 

@@ -8,14 +8,16 @@ import json
 import numpy as np
 import pytest
 
-from phrod import _core, rig, scan, stability
+from phrod import _core, controllers
+from phrod.analysis import stability
+from phrod.analysis.stability import _replica_step
 from phrod.cli import main
-from phrod.stability import _replica_step
+from phrod.scenarios import feedforward, rig, scan
 
 
 @pytest.mark.parametrize("controller", ["ida-pbc", "collocated", "observer"])
 def test_the_replica_of_the_embedded_step_matches_the_cpp_step(controller):
-    config = rig.embedded_config(controller, elements=6)
+    config = controllers.embedded_config(controller, elements=6)
     config.voltage_min, config.voltage_max = -1e6, 1e6
     config = _core.EmbeddedControllerConfig(**{name: getattr(config, name) for name in (
         "Kt", "bt", "law", "model", "latency_periods", "modal_gain", "voltage_min",
@@ -47,15 +49,15 @@ def test_sampled_data_loop_agrees_with_the_continuous_verdicts():
         assert radius < 1.0, controller
     radius = stability.sampled_data_eigenvalues("ida-pbc", (50.0, 1.0), elements=6)[1]
     growth = np.log(radius) * 1e4
-    continuous = stability.make_loop(50.0, 1.0, elements=6).stability().max_real_part
+    continuous = controllers.make_loop(50.0, 1.0, elements=6).stability().max_real_part
     assert growth > 0 and continuous > 0
     assert abs(growth - continuous) < 0.3 * continuous
 
 
 def test_observer_damps_the_first_mode_of_the_continuous_loop():
-    damped = np.asarray(stability.make_loop(50.0, 1.0, elements=8, feedback="observer")
+    damped = np.asarray(controllers.make_loop(50.0, 1.0, elements=8, feedback="observer")
                         .stability().eigenvalues)
-    passive = np.asarray(stability.make_loop(50.0, 1.0, elements=8, feedback="actuator")
+    passive = np.asarray(controllers.make_loop(50.0, 1.0, elements=8, feedback="actuator")
                          .stability().eigenvalues)
 
     def ratio(values):
@@ -68,7 +70,8 @@ def test_observer_damps_the_first_mode_of_the_continuous_loop():
 
 
 def test_one_second_spiral_with_a_smooth_end_tracks_within_two_percent():
-    feedback, gains = scan.CONTROLLERS["observer"]
+    controller = controllers.CONTROLLERS["observer"]
+    feedback, gains = controller.feedback, controller.gains
     smooth = scan.tracking_metrics(scan.run_spiral(duration=1.0, settle=0.3, gains=gains,
                                                    feedback=feedback, elements=10,
                                                    feedforward=True, ease=0.1))
@@ -117,10 +120,9 @@ def test_observer_commands(capsys):
 
 @pytest.mark.parametrize("kind", ["zv", "zvd"])
 def test_input_shaper_leaves_a_damped_mode_at_rest(kind):
-    from phrod.feedforward import input_shaper
 
     frequency, zeta = 30.0, 0.05
-    times, amplitudes = input_shaper(frequency, zeta, kind)
+    times, amplitudes = feedforward.input_shaper(frequency, zeta, kind)
     assert abs(amplitudes.sum() - 1.0) < 1e-15
     # Independent check: the free vibration each impulse leaves in x'' + 2 zeta w x' + w^2 x = u,
     # summed at the last impulse (phasors of the damped oscillation): zero residual.
@@ -131,4 +133,29 @@ def test_input_shaper_leaves_a_damped_mode_at_rest(kind):
                       np.exp(1j * wd * (end - times)))
     assert abs(residual) < 1e-12
     with pytest.raises(ValueError, match="damping_ratio"):
-        input_shaper(frequency, 1.5)
+        feedforward.input_shaper(frequency, 1.5)
+
+
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_run_spiral_uses_the_modal_gain_with_the_thesis_timing(feedforward):
+    # Regression: with ease = 0 run_spiral dropped modal_gain, so the robustness sweep checked
+    # stability at the swept observer gain and simulated the tracking at g = 50.
+    kwargs = dict(duration=0.5, settle=0.1, gains=controllers.OBSERVER_GAINS,
+                  feedback="observer", elements=6, feedforward=feedforward)
+    weak = scan.run_spiral(modal_gain=5.0, **kwargs)
+    nominal = scan.run_spiral(**kwargs)
+    assert weak.modal_gain == 5.0
+    # g sets the active damping of the first mode: a tenth of it leaves another tip path.
+    assert np.max(np.abs(weak.tip - nominal.tip)) > 1e-3 * np.max(np.abs(nominal.tip))
+    if not feedforward:
+        # The same loop built by hand at g = 5 on the thesis's spiral gives the same run.
+        options = scan.spiral_options((0.0, 10e-6), points=100, turns=3.0, duration=0.5)
+        model = controllers.nominal_observer_model(6)
+        loop = controllers.make_loop(*controllers.OBSERVER_GAINS, elements=6,
+                                     feedback="observer", modal_gain=5.0,
+                                     controller_piezo=_core.PiezoParams.pt230_94(),
+                                     observer_model=model)
+        direct = _core.simulate_closed_loop(loop, _core.Trajectory.spiral(options), 0.6,
+                                            output_dt=1e-3, integrator="radau", rtol=1e-6,
+                                            max_step=5e-3)
+        np.testing.assert_allclose(weak.tip, np.asarray(direct.tip), rtol=0, atol=1e-15)

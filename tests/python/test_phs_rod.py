@@ -3,8 +3,9 @@ cantilever, the energy balance of a damped fibre release, the linearisation, and
 
 import numpy as np
 import pytest
+
 from phrod import _core
-from phrod.phs_rod import bending_frequencies, oscillation_frequency, simulate_release
+from phrod.model.phs_rod import bending_frequencies, oscillation_frequency, simulate_release
 
 
 def euler_bernoulli_first_frequency(rod):

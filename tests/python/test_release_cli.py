@@ -5,8 +5,9 @@ import json
 
 import numpy as np
 import pytest
-from phrod import phs_rod
+
 from phrod.cli import main
+from phrod.model import phs_rod
 
 SHORT = ["release", "--rod", "steel", "--tip-force", "0.5", "0", "0", "--duration", "0.3",
          "--points", "20"]
@@ -90,7 +91,7 @@ def test_bad_duration_and_flags(capsys):
 
 
 @pytest.mark.skipif(not hasattr(phs_rod, "simulate_release"),
-                    reason="phrod.phs_rod.simulate_release is not available in this build")
+                    reason="phrod.model.phs_rod.simulate_release is not available in this build")
 def test_phs_model_through_the_same_command(capsys):
     summary = run_json(capsys, ["release", "--rod", "steel", "--model", "phs", "--tip-force", "0.5",
                                 "0", "0", "--duration", "0.25", "--elements", "10",

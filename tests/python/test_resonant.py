@@ -12,8 +12,10 @@ import json
 import numpy as np
 import pytest
 
-from phrod import _core, feedforward, resonant, scan, stability
+from phrod import _core, controllers
+from phrod.analysis import linearization
 from phrod.cli import main
+from phrod.scenarios import feedforward, resonant
 
 ELEMENTS = 10
 
@@ -34,10 +36,11 @@ def test_resonant_frequency_is_the_first_bending_mode(scans):
     # The collocated loop holds the base almost clamped (tube 1 g, fibre 5 µg): the open structure.
     assert scans["collocated"].frequency_hz == pytest.approx(beam, rel=0.02)
     for name in ("ida-pbc", "collocated"):
-        feedback, gains = scan.CONTROLLERS[name]
-        loop = stability.make_loop(*gains, elements=ELEMENTS, feedback=feedback)
+        controller = controllers.CONTROLLERS[name]
+        feedback, gains = controller.feedback, controller.gains
+        loop = controllers.make_loop(*gains, elements=ELEMENTS, feedback=feedback)
         frequencies = np.arange(25.0, 35.0, 0.002)
-        gain = np.abs(feedforward.tip_transfer(loop, frequencies))
+        gain = np.abs(linearization.tip_transfer(loop, frequencies))
         # The scan runs where the loop's own transfer peaks (resolution of the grid + the
         # peak's shift zeta^2 f, 0.01 Hz).
         assert scans[name].frequency_hz == pytest.approx(frequencies[np.argmax(gain)], abs=0.03)
@@ -70,8 +73,9 @@ def test_one_axis_inversion_misses_the_other_planes_damping():
     # The fibre's identified damping differs between its bending planes (Table 6): inverting
     # the x transfer on both axes (feedforward.shaped_reference) leaves a large radius error at
     # resonance; the 2 x 2 inversion removes it. Linear check in the nonlinear simulation.
-    feedback, gains = scan.CONTROLLERS["collocated"]
-    loop = stability.make_loop(*gains, elements=ELEMENTS, feedback=feedback)
+    controller = controllers.CONTROLLERS["collocated"]
+    feedback, gains = controller.feedback, controller.gains
+    loop = controllers.make_loop(*gains, elements=ELEMENTS, feedback=feedback)
     frequency, _ = resonant.first_lateral_mode(loop)
     times = np.arange(0.0, 0.9 + 5e-4, 1e-3)
     path, envelope, _ = resonant.resonant_path(times, frequency_hz=frequency, radius=1e-6,
@@ -79,7 +83,7 @@ def test_one_axis_inversion_misses_the_other_planes_damping():
                                                start=0.2)
     errors = []
     for reference in (feedforward.shaped_reference(loop, times, path, cutoff_hz=1.5 * frequency),
-                      resonant.shaped_reference_2d(loop, times, path, 1.5 * frequency)):
+                      feedforward.shaped_reference_2d(loop, times, path, 1.5 * frequency)):
         run = _core.simulate_closed_loop(loop, _core.Trajectory.from_samples(
             times, reference, _core.Interpolation.CUBIC), times[-1], output_dt=1e-3, rtol=1e-8)
         errors.append(np.max(np.abs(np.linalg.norm(np.asarray(run.tip)[:, :2], axis=1) -
@@ -99,8 +103,9 @@ def test_braking_leaves_the_tip_at_rest(scans):
     run = result.run
     end = result.start + result.scan_time
     reference = np.where((run.time > end)[:, None], 0.0, run.reference)
-    feedback, gains = scan.CONTROLLERS["collocated"]
-    loop = stability.make_loop(*gains, elements=ELEMENTS, feedback=feedback)
+    controller = controllers.CONTROLLERS["collocated"]
+    feedback, gains = controller.feedback, controller.gains
+    loop = controllers.make_loop(*gains, elements=ELEMENTS, feedback=feedback)
     free = _core.simulate_closed_loop(loop, _core.Trajectory.from_samples(
         run.time, reference, _core.Interpolation.CUBIC), run.time[-1], output_dt=1e-3)
     window = np.asarray(free.time) > end + result.brake_time + 1 / result.frequency_hz
@@ -130,7 +135,7 @@ def test_resonant_command_writes_figure_csv_and_json(tmp_path, capsys):
                  "--plot", str(figure), "--csv", str(series), "--summary", str(summary)]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert json.loads(summary.read_text()) == printed
-    loop = stability.make_loop(*scan.COLLOCATED_GAINS, elements=8, feedback="actuator")
+    loop = controllers.make_loop(*controllers.COLLOCATED_GAINS, elements=8, feedback="actuator")
     assert printed["frequency_hz"] == pytest.approx(resonant.first_lateral_mode(loop)[0])
     assert printed["controller"] == "collocated" and printed["within_voltage_limit"]
     with open(series) as stream:

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from phrod import _core
+from phrod import _core, controllers
+from phrod.scenarios import rig
 
 
 def test_rigid_fiber_rig_run_returns_its_log(tmp_path):
@@ -43,7 +44,6 @@ def test_embedded_controller_step_from_python():
 
 
 def test_fiber_rig_step_settles_within_the_sensor_noise():
-    from phrod import rig
 
     run = rig.run_rig("step", duration=1.5, elements=8)
     metrics = rig.rig_metrics(run)
@@ -54,7 +54,6 @@ def test_fiber_rig_step_settles_within_the_sensor_noise():
 
 
 def test_fiber_rig_push_is_recovered():
-    from phrod import rig
 
     run = rig.run_rig("push", duration=3.0, push_start=1.0, elements=8)
     metrics = rig.rig_metrics(run)
@@ -63,9 +62,8 @@ def test_fiber_rig_push_is_recovered():
 
 
 def test_fiber_rig_with_the_thesis_rig_gains_trips_the_safety():
-    from phrod import rig
 
-    run = rig.run_rig("step", duration=0.5, gains=rig.THESIS_RIG_GAINS, elements=8)
+    run = rig.run_rig("step", duration=0.5, gains=controllers.THESIS_RIG_GAINS, elements=8)
     metrics = rig.rig_metrics(run)
     assert metrics["faults"] != 0  # sensor out of range: output held at 0 V
     assert np.all(run.log["voltage_V"][-100:] == 0.0)

@@ -8,8 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from phrod import scan, stability
+from phrod import _core, controllers
+from phrod.analysis import linearization
 from phrod.cli import main
+from phrod.scenarios import scan
 
 
 def test_setpoint_reaches_the_target_with_zero_steady_state_error():
@@ -23,18 +25,19 @@ def test_setpoint_reaches_the_target_with_zero_steady_state_error():
 
 
 def test_linear_step_response_matches_the_nonlinear_simulation():
-    loop = stability.make_loop(*scan.DEFAULT_GAINS, elements=10)
+    loop = controllers.make_loop(*controllers.DEFAULT_GAINS, elements=10)
     run = scan.run_setpoint([1e-6, 0.0], duration=1.5, elements=10, rtol=1e-8)
-    linear = stability.linear_step_response(loop, run.time)[:, 0] * 1e-6
+    linear = linearization.linear_step_response(loop, run.time)[:, 0] * 1e-6
     assert np.max(np.abs(run.tip[:, 0] - linear)) < 1e-3 * 1e-6
 
 
 def test_thesis_gains_are_unstable_and_a_scan_with_them_stops_cleanly():
-    report = stability.make_loop(*scan.THESIS_GAINS, elements=10).stability()
+    report = controllers.make_loop(*controllers.THESIS_GAINS, elements=10).stability()
     assert not report.stable
     assert 20 < report.dominant_frequency_hz < 40  # the first bending mode, 30 Hz
     with pytest.raises(RuntimeError, match="diverged"):
-        scan.run_setpoint([20e-6, -20e-6], duration=2.0, gains=scan.THESIS_GAINS, elements=10)
+        scan.run_setpoint([20e-6, -20e-6], duration=2.0, gains=controllers.THESIS_GAINS,
+                          elements=10)
 
 
 def test_spiral_tracking_metrics():
@@ -104,15 +107,13 @@ def test_reference_shaping_makes_a_fast_spiral_track():
 
 
 def test_tip_transfer_is_one_at_zero_frequency_and_matches_a_simulated_sine():
-    from phrod import feedforward
 
-    loop = stability.make_loop(*scan.DEFAULT_GAINS, elements=8)
-    transfer = feedforward.tip_transfer(loop, np.array([0.0, 1.0]))
+    loop = controllers.make_loop(*controllers.DEFAULT_GAINS, elements=8)
+    transfer = linearization.tip_transfer(loop, np.array([0.0, 1.0]))
     assert transfer[0] == pytest.approx(1.0, abs=1e-6)
     # Independent check: the nonlinear loop driven by a small 1 Hz sine, steady state.
     times = np.linspace(0.0, 12.0, 12001)
     sine = np.column_stack([1e-7 * np.sin(2 * np.pi * times), np.zeros_like(times)])
-    from phrod import _core
 
     run = _core.simulate_closed_loop(loop, _core.Trajectory.from_samples(
         times, sine, _core.Interpolation.CUBIC), 12.0, output_dt=1e-3, rtol=1e-8)
@@ -152,7 +153,7 @@ def test_default_integrator_resolves_the_small_tracking_error_of_an_eased_fast_s
     # At errors of 1e-4 of the radius the integrator matters: uncapped Radau stepped over the
     # lightly excited first mode (0.099 µm against 0.0031 µm). The default (Radau, step capped at
     # scan.RADAU_MAX_STEP) must agree with a much tighter solve of the same scan.
-    kwargs = dict(duration=3.0, settle=0.3, gains=scan.COLLOCATED_GAINS, feedback="actuator",
+    kwargs = dict(duration=3.0, settle=0.3, gains=controllers.COLLOCATED_GAINS, feedback="actuator",
                   elements=6, feedforward=True, ease=0.1)
     default = scan.tracking_metrics(scan.run_spiral(**kwargs))["max_error_um"]
     tight = scan.tracking_metrics(scan.run_spiral(rtol=1e-9, **kwargs))["max_error_um"]

@@ -30,7 +30,7 @@ def planar_reissner_tip(rod, force_x, force_z=0.0):
     L = rod.length
 
     def rates(s, y, fx, fz):
-        x, z, theta, kappa = y
+        _, _, theta, kappa = y
         sin, cos = np.sin(theta), np.cos(theta)
         n_d1 = fx * cos - fz * sin
         n_d3 = fx * sin + fz * cos
@@ -47,7 +47,7 @@ def planar_reissner_tip(rod, force_x, force_z=0.0):
     guess = np.vstack([np.zeros_like(s), s, np.zeros_like(s), np.zeros_like(s)])
     for fraction in np.linspace(0.1, 1.0, 10):
         fx, fz = fraction * force_x, fraction * force_z
-        result = solve_bvp(lambda s_, y: rates(s_, y, fx, fz), boundary, s, guess,
+        result = solve_bvp(lambda s_, y, fx=fx, fz=fz: rates(s_, y, fx, fz), boundary, s, guess,
                            tol=1e-10, max_nodes=200000)
         assert result.success, result.message
         s, guess = result.x, result.y

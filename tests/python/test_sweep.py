@@ -4,8 +4,9 @@ after an interruption, and failures recorded rather than fatal."""
 import numpy as np
 import pytest
 
-from phrod import scenarios, sweep
+from phrod import sweep
 from phrod.cli import main
+from phrod.sweep import scenarios
 
 TABLE_7 = {"stiffness0": 27.5713, "damping0": 0.2821, "force_factor0": 0.7557e6}
 
@@ -103,7 +104,7 @@ def test_sweep_stability_command_gives_the_gain_map_table(tmp_path, capsys):
 
 def test_robustness_scenario_nominal_plant_matches_the_plain_scan_and_a_soft_tube_is_flagged():
     nominal = scenarios.robustness({"elements": 6, "duration": 2.0, "feedforward": 1})
-    from phrod import scan
+    from phrod.scenarios import scan
 
     direct = scan.tracking_metrics(scan.run_spiral(duration=2.0, settle=0.3, elements=6,
                                                    feedforward=True))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .. import scan
+from ..scenarios import comparison
 
 
 def register(subparsers) -> None:
@@ -25,10 +25,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if any(not duration > 0 for duration in args.durations):
         raise ValueError(f"--durations = {args.durations} is invalid: every duration must be > 0")
-    rows = scan.compare_controllers(args.durations, elements=args.elements,
+    rows = comparison.compare_controllers(args.durations, elements=args.elements,
                                     progress=not args.json)
     if args.plot:
-        scan.plot_comparison(rows, args.plot)
+        comparison.plot_comparison(rows, args.plot)
     if args.json:
         print(json.dumps(rows))
     else:
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
               f"{'rms_error_um':>13s} {'stable':>7s}")
         for row in rows:
             print(f"{row['controller']:24s} {row['duration_s']:10.3g} {row['max_error_um']:13.4f} "
-                  f"{row['rms_error_um']:13.4f} {str(row['stable']):>7s}")
+                  f"{row['rms_error_um']:13.4f} {row['stable']!s:>7s}")
         if args.plot:
             print(f"figure -> {args.plot}")
     return 0

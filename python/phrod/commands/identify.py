@@ -7,6 +7,7 @@ import json
 import math
 
 from .. import identification
+from ..identification.plots import plot_fit
 from ..records import read_record, trim_record
 
 
@@ -81,8 +82,6 @@ def _report(args, result, record, held_out, target: str, title: str) -> int:
     summary["condition_number"] = (summary["condition_number"]
                                    if math.isfinite(summary["condition_number"]) else None)
     if args.plot:
-        from ..identification_plots import plot_fit
-
         plot_fit(result, [record, *held_out], args.plot, title=title)
         summary["plot"] = args.plot
     if args.json:

@@ -16,7 +16,8 @@ import tempfile
 import numpy as np
 
 from .. import _core
-from ..analysis import damping_ratio, first_frequency
+from ..analysis.signals import damping_ratio, first_frequency
+from ..model import cosserat_dynamics, phs_rod
 
 MODELS = ("cosserat", "phs")
 INTEGRATORS = ("radau", "cvode", "ida", "midpoint")
@@ -83,12 +84,10 @@ def _simulate(args: argparse.Namespace, rod):
                 "velocity damping of the port-Hamiltonian rod, not Kelvin-Voigt strain-rate "
                 "damping; use --damping none or --model phs"
             )
-        from ..cosserat_dynamics import simulate_release
-
         segments = 0 if args.shooting_segments is None else args.shooting_segments
         steps = args.duration / args.dt if args.dt > 0 else 0
         progress = sys.stderr.isatty() and not args.json and steps > 5000
-        return simulate_release(
+        return cosserat_dynamics.simulate_release(
             rod, args.tip_force, args.duration, gravity=args.gravity, points=args.points,
             dt=args.dt, alpha=args.alpha, frame_count=frames, scheme=args.scheme,
             shooting_segments=segments, progress=progress,
@@ -98,11 +97,9 @@ def _simulate(args: argparse.Namespace, rod):
             f"--shooting-segments = {args.shooting_segments} is only for --model cosserat (the "
             "port-Hamiltonian rod is integrated in time, not shot along s)"
         )
-    from .. import phs_rod
-
     if not hasattr(phs_rod, "simulate_release"):
         raise RuntimeError(
-            "--model phs needs phrod.phs_rod.simulate_release, which this build lacks"
+            "--model phs needs phrod.model.phs_rod.simulate_release, which this build lacks"
         )
     return phs_rod.simulate_release(
         rod, args.tip_force, args.duration, gravity=args.gravity, elements=args.elements,

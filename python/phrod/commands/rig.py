@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from .. import rig
-from ..scan import DEFAULT_GAINS
+from ..controllers import CONTROLLERS, DEFAULT_GAINS, THESIS_RIG_GAINS
+from ..scenarios import rig
 
 
 def register(subparsers) -> None:
@@ -22,20 +22,21 @@ def register(subparsers) -> None:
                        ("spiral", ("the x component of the thesis spiral (default 1 s), "
                                    "smooth end and reference shaping"))):
         sub = kinds.add_parser(name, help=text)
-        sub.add_argument("--controller", choices=sorted(rig.LAWS), default="ida-pbc",
+        sub.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
                          help="the embedded step's law (default gains: ida-pbc "
                          f"{DEFAULT_GAINS[0]:g} {DEFAULT_GAINS[1]:g}; collocated, observer 50 1)")
         group = sub.add_mutually_exclusive_group()
         group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"),
                            default=None, help="Kt (N/m), bt (N s/m)")
         group.add_argument("--thesis-gains", action="store_const", dest="gains",
-                           const=list(rig.THESIS_RIG_GAINS), help="§6.3: Kt = 500, bt = 1")
+                           const=list(THESIS_RIG_GAINS), help="§6.3: Kt = 500, bt = 1")
         sub.add_argument("--duration", type=float, default=None, help="s")
         sub.add_argument("--elements", type=int, default=20)
         sub.add_argument("--noise-um", type=float, default=0.02, help="sensor noise std, µm")
         sub.add_argument("--target-um", type=float, default=None, help="setpoint, µm")
         if name == "push":
-            sub.add_argument("--push-force-un", type=float, default=-0.6, help="push, µN (default -0.6: the tip to about -21 µm)")
+            sub.add_argument("--push-force-un", type=float, default=-0.6,
+                             help="push, µN (default -0.6: the tip to about -21 µm)")
         if name == "track":
             sub.add_argument("--amplitude-um", type=float, default=4.0)
             sub.add_argument("--frequency-hz", type=float, default=0.1)
@@ -77,5 +78,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"phrod rig {args.kind}: {result.controller}, Kt = {result.gains[0]:g} N/m, "
               f"bt = {result.gains[1]:g} N s/m")
         for key, value in metrics.items():
-            print(f"  {key:18s} {value:.4g}" if isinstance(value, float) else f"  {key:18s} {value}")
+            text = f"{value:.4g}" if isinstance(value, float) else f"{value}"
+            print(f"  {key:18s} {text}")
     return 0

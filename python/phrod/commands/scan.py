@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from .. import scan
+from ..controllers import CONTROLLERS
 from ..io import atomic_write_text
+from ..scenarios import resonant, scan
 from .stability import add_gain_arguments, resolve_controller
 
 
@@ -54,8 +55,8 @@ def _register_resonant(kinds) -> None:
         "resonant", help="resonant spiral at the loop's first bending mode (scanning endoscope)",
         description="Drive the tip along an outward spiral at the closed loop's first lateral "
         "mode (frequency from its eigenvalues), the reference shaped by inverting the 2 x 2 "
-        "linearised tip transfer, then brake it to rest (phrod.resonant).")
-    resonant.add_argument("--controller", choices=sorted(scan.CONTROLLERS), default="collocated",
+        "linearised tip transfer, then brake it to rest (phrod.scenarios.resonant).")
+    resonant.add_argument("--controller", choices=sorted(CONTROLLERS), default="collocated",
                           help="closed-loop law (default collocated; observer damps the mode)")
     resonant.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None,
                           help="Kt (N/m) and bt (N s/m); default: the controller's")
@@ -98,7 +99,7 @@ def _finish(args, run, metrics: dict, plot=None) -> int:
     summary = {"kind": run.kind, "gains": {"Kt": run.gains[0], "bt": run.gains[1]},
                "feedback": run.feedback, "elements": run.elements, "steps": run.steps,
                "wall_time_s": run.wall_time_s, **metrics}
-    summary = {key: (None if isinstance(value, float) and value != value or value == float("inf")
+    summary = {key: (None if (isinstance(value, float) and value != value) or value == float("inf")
                      else value) for key, value in summary.items()}
     if args.csv:
         scan.write_csv(run, args.csv)
@@ -115,7 +116,8 @@ def _finish(args, run, metrics: dict, plot=None) -> int:
         print(f"phrod scan {run.kind}: Kt = {run.gains[0]:g} N/m, bt = {run.gains[1]:g} N s/m, "
               f"{run.feedback} feedback, n = {run.elements}")
         for key, value in metrics.items():
-            print(f"  {key:22s} {value:.4g}" if isinstance(value, float) else f"  {key:22s} {value}")
+            text = f"{value:.4g}" if isinstance(value, float) else f"{value}"
+            print(f"  {key:22s} {text}")
         print(f"  {run.steps} steps in {run.wall_time_s:.3f} s")
         for key in ("csv", "plot"):
             if key in summary:
@@ -143,8 +145,6 @@ def run_spiral(args: argparse.Namespace) -> int:
 
 
 def run_resonant(args: argparse.Namespace) -> int:
-    from .. import resonant
-
     result = resonant.run_resonant(args.controller, radius=args.radius_um * 1e-6,
                                    scan_time=args.scan_time, brake_periods=args.brake_periods,
                                    lead_in=args.lead_in, settle=args.settle,

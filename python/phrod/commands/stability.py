@@ -7,8 +7,9 @@ import json
 
 import numpy as np
 
-from .. import stability
-from ..scan import CONTROLLERS, DEFAULT_GAINS, THESIS_GAINS
+from ..analysis import stability
+from ..controllers import CONTROLLERS, DEFAULT_GAINS, THESIS_GAINS, make_loop
+from ..sweep.engine import parse_range
 
 
 def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,9 +32,9 @@ def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
 
 def resolve_controller(args: argparse.Namespace) -> None:
     """Fill args.feedback and args.gains from --controller where not given explicitly."""
-    feedback, gains = CONTROLLERS[args.controller]
-    args.feedback = args.feedback or feedback
-    args.gains = list(args.gains) if args.gains is not None else list(gains)
+    controller = CONTROLLERS[args.controller]
+    args.feedback = args.feedback or controller.feedback
+    args.gains = list(args.gains) if args.gains is not None else list(controller.gains)
 
 
 def register(subparsers) -> None:
@@ -56,12 +57,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     resolve_controller(args)
     kt, bt = args.gains
-    loop = stability.make_loop(kt, bt, elements=args.elements, feedback=args.feedback)
+    loop = make_loop(kt, bt, elements=args.elements, feedback=args.feedback)
     report = loop.stability()
     eigenvalues = np.asarray(report.eigenvalues)
-    times = np.concatenate([[0.0], np.geomspace(1e-4, 60.0, 4000)])
-    settling = (stability.settling_time(times, stability.linear_step_response(loop, times)[:, 0],
-                                        1.0) if report.stable else float("inf"))
+    settling = stability.step_settling_time(loop) if report.stable else float("inf")
     slowest_bending = eigenvalues[(np.abs(eigenvalues.imag) > 2 * np.pi * 1.0) &
                                   (np.abs(eigenvalues.imag) < 2 * np.pi * 1e3)]
     summary = {
@@ -95,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  largest real part {report.max_real_part:+.4e} 1/s at "
               f"{report.dominant_frequency_hz:.4g} Hz")
         for mode in summary["bending_modes"]:
-            print(f"  bending mode {mode['frequency_hz']:.3f} Hz, real part {mode['real']:+.4e} 1/s")
+            print(f"  bending mode {mode['frequency_hz']:.3f} Hz, "
+                  f"real part {mode['real']:+.4e} 1/s")
         if np.isfinite(settling):
             print(f"  2 % settling time of a step (linear) {settling:.3f} s")
         if args.map:
@@ -108,6 +108,4 @@ def run(args: argparse.Namespace) -> int:
 
 
 def stability_range(text: str) -> np.ndarray:
-    from ..sweep import parse_range
-
     return parse_range(text, log=True)

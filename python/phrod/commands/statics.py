@@ -8,7 +8,7 @@ import json
 import numpy as np
 
 from .. import _core
-from ..statics import plot_centreline, solve_statics
+from ..model.statics import plot_centreline, solve_statics
 
 
 def register(subparsers) -> None:
@@ -64,8 +64,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"phrod statics: {args.rod} rod (L = {rod.length:g} m), {args.points} points")
         print(f"  tip position      [{tip[0]:+.6e}, {tip[1]:+.6e}, {tip[2]:+.6e}] m")
-        print(f"  base force n(0)   {np.array2string(np.asarray(solution.base_force), precision=6)} N")
-        print(f"  base moment m(0)  {np.array2string(np.asarray(solution.base_moment), precision=6)} N m")
+        force = np.array2string(np.asarray(solution.base_force), precision=6)
+        moment = np.array2string(np.asarray(solution.base_moment), precision=6)
+        print(f"  base force n(0)   {force} N")
+        print(f"  base moment m(0)  {moment} N m")
         print(f"  Newton iterations {solution.iterations} (load steps {solution.load_steps}), "
               f"scaled residual {solution.residual:.2e}")
         if args.plot:

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from .. import scenarios, sweep
-from ..scan import CONTROLLERS
+import numpy as np
+
+from .. import sweep
+from ..analysis import stability as stability_module
+from ..controllers import CONTROLLERS
+from ..sweep import scenarios
 
 
 def register(subparsers) -> None:
@@ -89,10 +93,6 @@ def run_identify(args: argparse.Namespace) -> int:
 
 
 def run_stability(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from .. import stability as stability_module
-
     kt = sweep.parse_range(args.kt, log=args.log)
     bt = sweep.parse_range(args.bt, log=args.log)
     cases = sweep.grid_plan(kt=kt, bt=bt)
@@ -118,19 +118,17 @@ def run_stability(args: argparse.Namespace) -> int:
 
 
 def run_robustness(args: argparse.Namespace) -> int:
-    import numpy as np
-
     if args.samples < 1:
         raise ValueError(f"--samples = {args.samples} is invalid: must be >= 1")
     if not 0 < args.spread < 1:
         raise ValueError(f"--spread = {args.spread} is invalid: must lie in (0, 1)")
-    bounds = {name: (1 - args.spread, 1 + args.spread)
-              for name in ("e_factor", "damping_factor", "length_factor", "k_factor", "b_factor")}
+    factors = ("e_factor", "damping_factor", "length_factor", "k_factor", "b_factor")
+    bounds = dict.fromkeys(factors, (1 - args.spread, 1 + args.spread))
     cases = sweep.latin_hypercube_plan(bounds, args.samples, seed=args.seed)
     if not 0.0 <= args.ease < 0.5:
         raise ValueError(f"--ease = {args.ease} is invalid: must lie in [0, 0.5)")
-    feedback, default_gains = CONTROLLERS[args.controller]
-    gains = args.gains or list(default_gains)
+    feedback = CONTROLLERS[args.controller].feedback
+    gains = args.gains or list(CONTROLLERS[args.controller].gains)
     for case in cases:
         case.update(feedback=feedback, kt=gains[0], bt=gains[1], elements=args.elements,
                     duration=args.duration, feedforward=0 if args.no_feedforward else 1,

@@ -7,7 +7,13 @@ from __future__ import annotations
 
 from typing import Any, Dict
 
-from . import _core, identification
+import numpy as np
+
+from .. import _core
+from ..analysis.stability import step_settling_time
+from ..controllers import DEFAULT_GAINS, MODAL_GAIN, make_loop, nominal_observer_model
+from ..identification import fit_piezo, synthesize_piezo_step
+from ..scenarios.scan import run_spiral, tracking_metrics
 
 __all__ = ["SCENARIOS", "identify_piezo", "robustness", "stability_point"]
 
@@ -15,11 +21,11 @@ __all__ = ["SCENARIOS", "identify_piezo", "robustness", "stability_point"]
 def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
     """Multi-start identification of the tube: a synthetic 200 V step (seed ``seed``, noise
     ``noise_um``) fitted from the start ``stiffness0``, ``damping0``, ``force_factor0``."""
-    record = identification.synthesize_piezo_step(
+    record = synthesize_piezo_step(
         seed=int(case.get("seed", 0)), noise_std=float(case.get("noise_um", 0.02)) * 1e-6)
     start = _core.PiezoParams(stiffness=case["stiffness0"], damping=case["damping0"],
                               force_factor=case["force_factor0"])
-    result = identification.fit_piezo(record, initial=start)
+    result = fit_piezo(record, initial=start)
     metrics = {f"fit_{name}": value for name, value in result.parameters.items()}
     metrics.update({f"se_{name}": value for name, value in result.standard_errors.items()})
     metrics["nrmse"] = result.nrmse[record.source]
@@ -30,19 +36,11 @@ def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
 def stability_point(case: Dict[str, Any]) -> Dict[str, float]:
     """One point of the (Kt, bt) gain map: the closed loop's largest real part, its frequency,
     the verdict, and the linear step response's 2 % settling time (inf when unstable)."""
-    import numpy as np
-
-    from . import stability
-
-    loop = stability.make_loop(float(case["kt"]), float(case["bt"]),
+    loop = make_loop(float(case["kt"]), float(case["bt"]),
                                elements=int(case.get("elements", 10)),
                                feedback=str(case.get("feedback", "tip")))
     report = loop.stability()
-    settling = float("inf")
-    if report.stable:
-        times = np.concatenate([[0.0], np.geomspace(1e-4, 60.0, 4000)])
-        settling = stability.settling_time(times, stability.linear_step_response(loop, times)[:, 0],
-                                           1.0)
+    settling = step_settling_time(loop) if report.stable else float("inf")
     return {"max_real_part": report.max_real_part,
             "dominant_frequency_hz": report.dominant_frequency_hz,
             "stable": int(report.stable), "settling_time_s": settling}
@@ -56,10 +54,6 @@ def robustness(case: Dict[str, Any]) -> Dict[str, float]:
     and the feedforward when ``feedforward`` is 1, keep the nominal model; ``ease`` is the
     spiral's smooth start/end fraction (0: the thesis's timing). Returns the tracking metrics
     and whether the perturbed loop is stable."""
-    import numpy as np
-
-    from . import scan, stability
-
     rod = _core.RodParams.fiber()
     rod.youngs_modulus = rod.youngs_modulus * float(case.get("e_factor", 1.0))
     rod.length = rod.length * float(case.get("length_factor", 1.0))
@@ -68,23 +62,23 @@ def robustness(case: Dict[str, Any]) -> Dict[str, float]:
     rod.Bbt = np.asarray(rod.Bbt) * damping
     piezo = _core.PiezoParams(stiffness=27.5713 * float(case.get("k_factor", 1.0)),
                               damping=0.2821 * float(case.get("b_factor", 1.0)))
-    gains = (float(case.get("kt", scan.DEFAULT_GAINS[0])), float(case.get("bt", scan.DEFAULT_GAINS[1])))
+    gains = (float(case.get("kt", DEFAULT_GAINS[0])), float(case.get("bt", DEFAULT_GAINS[1])))
     feedback = str(case.get("feedback", "tip"))
     elements = int(case.get("elements", 10))
-    model = stability.nominal_observer_model(elements) if feedback == "observer" else None
-    modal_gain = float(case.get("modal_gain", stability.MODAL_GAIN))
-    report = stability.make_loop(*gains, elements=elements, feedback=feedback, rod=rod,
+    model = nominal_observer_model(elements) if feedback == "observer" else None
+    modal_gain = float(case.get("modal_gain", MODAL_GAIN))
+    report = make_loop(*gains, elements=elements, feedback=feedback, rod=rod,
                                  piezo=piezo, controller_piezo=_core.PiezoParams.pt230_94(),
                                  observer_model=model, modal_gain=modal_gain).stability()
     result = {"stable": int(report.stable), "max_real_part": report.max_real_part}
     if not report.stable:
         return {**result, "max_error_fraction": float("inf"), "rms_error_fraction": float("inf")}
-    run = scan.run_spiral(duration=float(case.get("duration", 3.0)), settle=0.3, gains=gains,
+    run = run_spiral(duration=float(case.get("duration", 3.0)), settle=0.3, gains=gains,
                           feedback=feedback, elements=elements,
                           feedforward=bool(int(case.get("feedforward", 1))), plant_rod=rod,
                           plant_piezo=piezo, ease=float(case.get("ease", 0.0)),
                           modal_gain=modal_gain if feedback == "observer" else None)
-    metrics = scan.tracking_metrics(run)
+    metrics = tracking_metrics(run)
     return {**result, "max_error_fraction": metrics["max_error_fraction"],
             "rms_error_fraction": metrics["rms_error_fraction"]}
 

@@ -2,7 +2,7 @@
 
 The model and its integrators are C++ (``phrod._core.PhsRod``, ``simulate_phs_release``); this
 module validates user input, maps it onto the core, and packs the result into a
-:class:`phrod.results.ReleaseResult`. SI units throughout.
+:class:`phrod.model.results.ReleaseResult`. SI units throughout.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import _core
+from .. import _core
 from .results import ReleaseResult
 
 __all__ = [
@@ -101,7 +101,7 @@ def simulate_release(
         RuntimeError: the integrator failed (with its flag, the time reached, the step size).
     """
     if not isinstance(rod, _core.RodParams):
-        raise ValueError(f"rod must be a phrod.RodParams; got {type(rod).__name__}")  # noqa: TRY004
+        raise ValueError(f"rod must be a phrod.RodParams; got {type(rod).__name__}")
     tip = _vector3("tip_force", tip_force, "N")
     g = _vector3("gravity", gravity, "m/s^2")
     duration = _positive("duration", duration, "s")

@@ -13,103 +13,29 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import _core
-from .io import save_figure
+from .. import _core
+from ..controllers import controller_named, embedded_config, make_loop
+from ..io import save_figure
+from .linearization import linear_step_response, output_and_input_maps
+from .signals import settling_time
 
-__all__ = ["GainMap", "gain_map", "linear_step_response", "make_loop", "nominal_observer_model",
-           "plot_gain_map", "sampled_data_eigenvalues", "settling_time", "stability_margins"]
+__all__ = ["GainMap", "gain_map", "plot_gain_map", "sampled_data_eigenvalues",
+           "stability_margins", "step_settling_time"]
 
-FEEDBACKS = {"tip": _core.Feedback.TIP, "actuator": _core.Feedback.ACTUATOR,
-             "observer": _core.Feedback.OBSERVER}
-
-#: g (1/s) of the observer law. With Kt = 50, bt = 1 (n = 10): g = 50 puts the first mode at
-#: -46 +- 182i 1/s (damping ratio 0.25, open loop 0.018); g = 100 at -79 and -98 +- 148i 1/s
-#: (0.55) but only 11 of 16 plants with +-20 % parameter errors stay stable (14 at g = 50);
-#: g = 400 destabilises the second mode through the observer (spillover; docs/model.md).
-MODAL_GAIN = 50.0
+#: The linear step response's time grid for settling times, s: 0, then 4000 points log-spaced
+#: from 0.1 ms to 60 s.
+SETTLING_HORIZON = 60.0
 
 
-def make_loop(kt: float, bt: float, *, elements: int = 20, feedback: str = "tip",
-              rod: Optional[_core.RodParams] = None,
-              piezo: Optional[_core.PiezoParams] = None,
-              controller_piezo: Optional[_core.PiezoParams] = None,
-              modal_gain: float = MODAL_GAIN,
-              observer_model: Optional[_core.ReducedModel] = None,
-              observer_noise: Optional[_core.ObserverNoise] = None) -> _core.ClosedLoop:
-    """The fibre (default) with the tube and eq. (61), gains Kt (N/m) and bt (N s/m) on both
-    axes, feedback ``"tip"`` (thesis), ``"actuator"`` (collocated) or ``"observer"`` (collocated
-    + active damping of the first mode with gain ``modal_gain``, 1/s, from an observer on
-    ``observer_model``, default: reduced from the plant the controller believes in).
-    ``controller_piezo``: the tube the controller believes in (default: the plant's)."""
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback = {feedback!r} is invalid: use one of {sorted(FEEDBACKS)}")
-    gains = _core.ControllerParams(Kt=[kt, kt], bt=[bt, bt])
-    observer = _core.ObserverOptions(modal_gain=modal_gain, model_x=observer_model,
-                                     model_y=observer_model,
-                                     noise=observer_noise or _core.ObserverNoise())
-    options = _core.ClosedLoopOptions(elements=elements, piezo=piezo or _core.PiezoParams(),
-                                      gains=gains, feedback=FEEDBACKS[feedback],
-                                      controller_piezo=controller_piezo, observer=observer)
-    return _core.ClosedLoop(rod or _core.RodParams.fiber(), options)
+def settling_times_grid(horizon: float = SETTLING_HORIZON) -> np.ndarray:
+    return np.concatenate([[0.0], np.geomspace(1e-4, horizon, 4000)])
 
 
-def nominal_observer_model(elements: int = 20) -> _core.ReducedModel:
-    """The reduced model (x axis; y is the same by symmetry) of the nominal plant: the fibre of
-    Table 5/6 on the Table 7 tube."""
-    return _core.reduce_plant(make_loop(1.0, 1.0, elements=elements, feedback="actuator")).model
-
-
-def _output_and_input_maps(loop: _core.ClosedLoop):
-    """C = d tip_xy / d X and B = d Xdot / d p* at the equilibrium, by central differences
-    (both maps are smooth; steps 1e-10 in the states, 1e-9 m in the target)."""
-    target = np.zeros(2)
-    state = np.asarray(loop.equilibrium(target))
-    size = loop.state_size
-    scaling = np.asarray(loop.energy_scaling())
-    C = np.zeros((2, size))
-    step = 1e-10  # strains, momenta and tube states alike: the tip is linear at this scale
-    for column in range(size):
-        plus, minus = state.copy(), state.copy()
-        plus[column] += step
-        minus[column] -= step
-        C[:, column] = (np.asarray(loop.tip_position(plus))[:2] -
-                        np.asarray(loop.tip_position(minus))[:2]) / (2 * step)
-    B = np.zeros((size, 2))
-    for axis in range(2):
-        plus, minus = target.copy(), target.copy()
-        plus[axis] += 1e-9
-        minus[axis] -= 1e-9
-        B[:, axis] = (np.asarray(loop.rhs(state, plus)) - np.asarray(loop.rhs(state, minus))) / 2e-9
-    return C, B
-
-
-def linear_step_response(loop: _core.ClosedLoop, times: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Tip response (both axes, m per m of step, shape (T, 2)) of the linearised loop to a unit
-    step of p* along ``axis``, from the equilibrium at rest: x(t) = x_ss + V exp(L t) V^-1
-    (x0 - x_ss), evaluated in energy coordinates for conditioning."""
-    scaling = np.asarray(loop.energy_scaling())
-    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
-    C, B = _output_and_input_maps(loop)
-    C = C / scaling[None, :]
-    b = scaling * B[:, axis]
-    steady = -np.linalg.solve(A, b)
-    values, vectors = np.linalg.eig(A)
-    coefficients = np.linalg.solve(vectors, -steady)  # x(0) = 0
-    modal_output = C @ vectors  # (2, S)
-    exponentials = np.exp(np.outer(times, values))  # (T, S)
-    response = (exponentials * coefficients[None, :]) @ modal_output.T
-    return np.real(response) + C @ steady
-
-
-def settling_time(times: np.ndarray, response: np.ndarray, final: float,
-                  band: float = 0.02) -> float:
-    """Last time the response is outside ``band`` of its final value (inf if never inside)."""
-    outside = np.flatnonzero(np.abs(response - final) > band * abs(final))
-    if outside.size == 0:
-        return float(times[0])
-    if outside[-1] == len(times) - 1:
-        return float("inf")
-    return float(times[outside[-1] + 1])
+def step_settling_time(loop: _core.ClosedLoop, horizon: float = SETTLING_HORIZON) -> float:
+    """2 % settling time (s) of the linearised loop's tip x after a unit step of p* along x
+    (inf when it does not settle within ``horizon``)."""
+    times = settling_times_grid(horizon)
+    return settling_time(times, linear_step_response(loop, times)[:, 0], 1.0)
 
 
 @dataclass
@@ -138,7 +64,7 @@ def gain_map(kt: Sequence[float], bt: Sequence[float], *, elements: int = 10,
     frequency = np.zeros(shape)
     stable = np.zeros(shape, dtype=bool)
     settling = np.full(shape, np.inf)
-    times = np.concatenate([[0.0], np.geomspace(1e-4, horizon, 4000)])
+    times = settling_times_grid(horizon)
     cells = [(i, j) for i in range(kt.size) for j in range(bt.size)]
     for i, j in tqdm(cells, disable=not progress, desc="gain map", unit="point"):
         loop = make_loop(kt[i], bt[j], elements=elements, feedback=feedback)
@@ -253,11 +179,7 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
     Returns (eigenvalues, spectral radius). ``gain_scale`` multiplies Kt and bt."""
     from scipy.linalg import expm
 
-    from .rig import embedded_config
-    from .scan import CONTROLLERS
-
-    default = CONTROLLERS[controller][1]
-    kt, bt = gains if gains is not None else default
+    kt, bt = gains if gains is not None else controller_named(controller).gains
     config = embedded_config(controller, (kt * gain_scale, bt * gain_scale),
                              sample_rate_hz=sample_rate_hz, latency_periods=latency_periods,
                              elements=elements, modal_gain=modal_gain)
@@ -268,7 +190,7 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
     B = np.zeros((n, 2))
     B[loop.rod_state_size + 2, 0] = B[loop.rod_state_size + 3, 1] = 1.0
     B = scaling[:, None] * B
-    C_tip, _ = _output_and_input_maps(loop)
+    C_tip, _ = output_and_input_maps(loop)
     C = np.zeros((4, n))  # p_x, p_y, tip_x, tip_y
     C[0, loop.rod_state_size] = C[1, loop.rod_state_size + 1] = 1.0
     C[2:] = C_tip[:, :n]
@@ -320,10 +242,9 @@ def stability_margins(controller: str = "observer", gains=None, *, elements: int
     lateral control does not reach), the gain margin, and the delay margin (largest sensor
     latency, in periods up to 15, that stays stable; the observer compensates the nominal
     latency only)."""
-    from .scan import CONTROLLERS
-
-    feedback, default = CONTROLLERS[controller]
-    kt, bt = gains if gains is not None else default
+    law = controller_named(controller)
+    feedback = law.feedback
+    kt, bt = gains if gains is not None else law.gains
 
     def continuous_stable(scale):
         return make_loop(kt * scale, bt * scale, elements=elements, feedback=feedback,

@@ -32,7 +32,7 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 
 import numpy as np
 
-from .io import atomic_write_text
+from ..io import atomic_write_text
 
 __all__ = [
     "case_id",
@@ -130,10 +130,10 @@ def _run_case(scenario: Scenario, case: Case) -> Dict[str, Any]:
     row: Dict[str, Any] = {"case_id": case_id(case), **case}
     try:
         metrics = scenario(dict(case))
-        row.update({key: value for key, value in metrics.items()})
+        row.update(metrics)
         row["status"] = "ok"
         row["error"] = ""
-    except Exception as error:  # noqa: BLE001 - a failing case is data, not a crash
+    except Exception as error:
         row["status"] = "error"
         row["error"] = f"{type(error).__name__}: {error}"
         row["traceback"] = traceback.format_exc(limit=3)

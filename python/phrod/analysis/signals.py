@@ -26,7 +26,9 @@ __all__ = [
     "fft_peak_frequency",
     "first_frequency",
     "fit_damped_sinusoid",
+    "last_time_outside",
     "logarithmic_decrement_damping",
+    "settling_time",
     "zero_crossing_frequency",
 ]
 
@@ -230,3 +232,20 @@ def damping_ratio(time, signal, *, method: str = "decrement") -> float:
     if method == "fit":
         return fit_damped_sinusoid(time, signal).damping_ratio
     raise ValueError(f"method must be 'decrement' or 'fit'; got {method!r}")
+
+
+def last_time_outside(times: np.ndarray, deviation: np.ndarray, tolerance: float) -> float:
+    """The first time from which ``deviation`` stays within ``tolerance`` for good: the time
+    after the last sample outside it (``times[0]`` if none is, inf if the last one is)."""
+    outside = np.flatnonzero(deviation > tolerance)
+    if outside.size == 0:
+        return float(times[0])
+    if outside[-1] == len(times) - 1:
+        return float("inf")
+    return float(times[outside[-1] + 1])
+
+
+def settling_time(times: np.ndarray, response: np.ndarray, final: float,
+                  band: float = 0.02) -> float:
+    """Last time the response is outside ``band`` of its final value (inf if never inside)."""
+    return last_time_outside(times, np.abs(response - final), band * abs(final))

@@ -17,26 +17,10 @@ from typing import Optional
 
 import numpy as np
 
-from . import _core
-from .stability import _output_and_input_maps
+from .. import _core
+from ..analysis.linearization import tip_transfer, tip_transfer_matrix
 
-__all__ = ["apply_shaper", "first_mode", "input_shaper", "shaped_reference", "shaped_reference_2d",
-           "tip_transfer", "tip_transfer_matrix"]
-
-
-def tip_transfer(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
-    """T(i w): tip x per unit reference x of the linearised loop, shape (F,), complex."""
-    scaling = np.asarray(loop.energy_scaling())
-    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
-    C, B = _output_and_input_maps(loop)
-    c = C[0] / scaling
-    b = scaling * B[:, 0]
-    values, vectors = np.linalg.eig(A)
-    left = c @ vectors
-    right = np.linalg.solve(vectors, b)
-    s = 2j * np.pi * np.asarray(frequencies_hz, dtype=float)
-    # Modal sum: T(s) = sum_k (c v_k)(w_k b) / (s - lambda_k).
-    return np.sum((left * right)[None, :] / (s[:, None] - values[None, :]), axis=1)
+__all__ = ["apply_shaper", "input_shaper", "shaped_reference", "shaped_reference_2d"]
 
 
 def _mirrored_spectrum(times: np.ndarray, path: np.ndarray):
@@ -85,26 +69,6 @@ def shaped_reference(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray
     return np.fft.irfft(spectrum * factor[:, None], n=count, axis=0)[: len(times)]
 
 
-def tip_transfer_matrix(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
-    """T(i w), shape (F, 2, 2), complex: tip (x, y) per unit reference (x, y) of the linearised
-    loop, T(s) = C V diag(1 / (s - lambda_k)) V^-1 B in energy coordinates. Both axes and their
-    coupling: the fibre's identified damping (Table 6) differs between the two bending planes
-    (first mode damping ratio 0.0177 in one, 0.0240 in the other, collocated loop), which
-    tip_transfer (x axis only) cannot see; below the resonance this hardly matters, at the
-    resonance it is a 17 % radius error (measured, tests/python/test_resonant.py)."""
-    scaling = np.asarray(loop.energy_scaling())
-    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
-    C, B = _output_and_input_maps(loop)
-    C = C / scaling[None, :]
-    B = scaling[:, None] * B
-    values, vectors = np.linalg.eig(A)
-    left = C @ vectors                    # (2, S)
-    right = np.linalg.solve(vectors, B)   # (S, 2)
-    s = 2j * np.pi * np.asarray(frequencies_hz, dtype=float)
-    poles = 1.0 / (s[:, None] - values[None, :])  # (F, S)
-    return np.einsum("is,fs,sj->fij", left, poles, right)
-
-
 def shaped_reference_2d(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndarray,
                         cutoff_hz: float) -> np.ndarray:
     """As shaped_reference, with the full 2 x 2 transfer: R(w) = T(i w)^-1 D(w) below
@@ -117,25 +81,6 @@ def shaped_reference_2d(loop: _core.ClosedLoop, times: np.ndarray, path: np.ndar
     inverted[active] = np.linalg.solve(transfer, spectrum[active][:, :, None])[:, :, 0]
     shaped = weight[:, None] * inverted + (1.0 - weight[:, None]) * spectrum
     return np.fft.irfft(shaped, n=count, axis=0)[: len(times)]
-
-
-def first_mode_eigenvalue(loop: _core.ClosedLoop) -> complex:
-    """The least damped complex eigenvalue (1/s, Im > 0) of the linearised loop with
-    |lambda| / (2 pi) between 10 and 100 Hz: the first bending mode (axial, shear and torsional
-    waves are above 1 kHz)."""
-    values = np.asarray(loop.stability().eigenvalues)
-    band = values[(np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
-                  (values.imag > 0)]
-    if band.size == 0:
-        raise RuntimeError("first_mode: no complex mode between 10 and 100 Hz")
-    return complex(band[np.argmin(-band.real / np.abs(band))])
-
-
-def first_mode(loop: _core.ClosedLoop):
-    """(natural frequency |lambda| / (2 pi) in Hz, damping ratio) of the first bending mode
-    (first_mode_eigenvalue)."""
-    mode = first_mode_eigenvalue(loop)
-    return float(abs(mode) / (2 * np.pi)), float(-mode.real / abs(mode))
 
 
 def input_shaper(frequency_hz: float, damping_ratio: float, kind: str = "zvd"):

@@ -1,7 +1,7 @@
 """Classic Cosserat rod dynamics (thesis eq. 17, §2.5), solved as in Till, Aloi, Rucker (IJRR
 2019): BDF-alpha in time, shooting in arclength. The solver is C++
 (``phrod._core.CosseratDynamics``, ``simulate_cosserat_release``); this module validates input
-and packs results into :class:`phrod.results.ReleaseResult`. SI units throughout.
+and packs results into :class:`phrod.model.results.ReleaseResult`. SI units throughout.
 
 Damping here is Kelvin-Voigt (strain-rate) damping, n = R (Kse (v - v*) + Bse v_t) and
 m = R (Kbt (u - u*) + Bbt u_t), with Bse in N s and Bbt in N m^2 s. It is a different model
@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import _core
+from .. import _core
 from .results import ReleaseResult
 
 __all__ = ["SCHEMES", "kelvin_voigt_matrix", "simulate_release"]
@@ -52,7 +52,7 @@ def _rod(rod) -> _core.RodParams:
         return _core.RodParams.preset(rod)
     if not isinstance(rod, _core.RodParams):
         # Bad user input is a ValueError throughout phrod (house style), a wrong type included.
-        raise ValueError(  # noqa: TRY004
+        raise ValueError(
             f"rod must be a phrod.RodParams or a preset name; got {type(rod).__name__}"
         )
     return rod
@@ -114,7 +114,7 @@ def simulate_release(
     g = _vector3("gravity", gravity, "m/s^2")
     if isinstance(points, bool) or not isinstance(points, numbers.Integral):
         # House style: bad input is a ValueError, a wrong type included.
-        raise ValueError(f"points must be an integer >= 2; got {points!r}")  # noqa: TRY004
+        raise ValueError(f"points must be an integer >= 2; got {points!r}")
     if isinstance(frame_count, bool) or not isinstance(frame_count, numbers.Integral) or (
         frame_count < 0
     ):
@@ -122,7 +122,7 @@ def simulate_release(
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {SCHEMES}; got {scheme!r}")
     if isinstance(shooting_segments, bool) or not isinstance(shooting_segments, numbers.Integral):
-        raise ValueError(  # noqa: TRY004
+        raise ValueError(
             f"shooting_segments must be an integer in [0, points - 1]; got {shooting_segments!r}"
         )
     if not 0 <= shooting_segments <= points - 1:

@@ -22,7 +22,7 @@ own (time constant 1 / (zeta omega) = 0.3 s collocated, 0.6 s with tip feedback)
 
 The reference given to the loop is d(t) filtered by 1 / T(i w), the inverse of the linearised
 tip transfer taken as the full 2 x 2 matrix (shaped_reference_2d: the method of
-phrod.feedforward.shaped_reference with both axes, whose damping differs), inverted up to
+phrod.scenarios.feedforward.shaped_reference with both axes, whose damping differs), inverted up to
 ``cutoff_factor`` f_r, then a raised-cosine roll-off to twice that, far below the second
 bending mode near 190 Hz. Near the resonance |T| is large (2.2 with tip feedback, 11.5
 collocated), so the reference is small (1 / |T| of the path); the observer law damps the first
@@ -38,15 +38,23 @@ from typing import Optional
 
 import numpy as np
 
-from . import _core
-from .io import save_figure
-from .scan import CONTROLLERS, ScanRun, _run, label_path_axes
-from .feedforward import first_mode_eigenvalue, shaped_reference_2d, tip_transfer_matrix
-from .stability import make_loop
+from .. import _core
+from ..analysis.linearization import first_mode_eigenvalue, tip_transfer_matrix
+from ..controllers import controller_named, make_loop
+from ..io import save_figure
+from .closed_loop import ScanRun, run_closed_loop
+from .feedforward import shaped_reference_2d
+from .scan import label_path_axes, output_times
 
-__all__ = ["ResonantScan", "VOLTAGE_LIMIT", "first_lateral_mode", "plot_resonant",
-           "resonant_metrics", "resonant_path", "run_resonant", "shaped_reference_2d",
-           "tip_transfer_matrix"]
+__all__ = [
+    "VOLTAGE_LIMIT",
+    "ResonantScan",
+    "first_lateral_mode",
+    "plot_resonant",
+    "resonant_metrics",
+    "resonant_path",
+    "run_resonant",
+]
 
 #: The amplifier's output range, V (A400DI, +-200 V).
 VOLTAGE_LIMIT = 200.0
@@ -96,15 +104,13 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
                  plant_piezo: Optional[_core.PiezoParams] = None) -> ResonantScan:
     """Run a resonant spiral (radius ``radius`` m over ``scan_time`` s, braking over
     ``brake_periods`` periods, ``settle`` s at rest after, ``lead_in`` s before) on the
-    simulated closed loop with ``controller`` (a key of scan.CONTROLLERS; ``gains`` (Kt, bt)
-    override its defaults). f_r comes from the nominal loop's eigenvalues unless
+    simulated closed loop with ``controller`` (a key of phrod.controllers.CONTROLLERS;
+    ``gains`` (Kt, bt) override its defaults). f_r comes from the nominal loop's eigenvalues unless
     ``frequency_hz`` is given (for detuning studies). The feedforward linearises the nominal
     loop at the same ``elements`` as the plant: the resonance is sharp (half-power band
     2 zeta f_r = 0.5 Hz without the observer), so a coarser model's 0.1 % frequency offset
     would matter. Throws ValueError on bad input."""
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is invalid: use one of "
-                         f"{sorted(CONTROLLERS)}")
+    law = controller_named(controller)
     for name, value in (("radius", radius), ("scan_time", scan_time),
                         ("brake_periods", brake_periods), ("output_dt", output_dt),
                         ("cutoff_factor", cutoff_factor)):
@@ -116,8 +122,8 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
     if cutoff_factor >= 4.0:
         raise ValueError(f"cutoff_factor = {cutoff_factor} is invalid: must lie in (0, 4) "
                          "(the second bending mode sits near 6.3 f_r)")
-    feedback, default_gains = CONTROLLERS[controller]
-    gains = tuple(default_gains if gains is None else gains)
+    feedback = law.feedback
+    gains = tuple(law.gains if gains is None else gains)
     linear = make_loop(gains[0], gains[1], elements=elements, feedback=feedback)
     mode_hz, damping = first_lateral_mode(linear)
     if frequency_hz is None:
@@ -126,16 +132,17 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
         raise ValueError(f"frequency_hz = {frequency_hz} is invalid: must be > 0")
     brake_time = brake_periods / frequency_hz
     total = lead_in + scan_time + brake_time + settle
-    times = np.arange(0.0, total + 0.5 * output_dt, output_dt)
+    times = output_times(total, output_dt)
     path, _, _ = resonant_path(times, frequency_hz=frequency_hz, radius=radius,
                                scan_time=scan_time, brake_time=brake_time, start=lead_in)
     reference = shaped_reference_2d(linear, times, path, cutoff_hz=cutoff_factor * frequency_hz)
     shaped = _core.Trajectory.from_samples(times, reference, _core.Interpolation.CUBIC)
     desired = _core.Trajectory.from_samples(times, path, _core.Interpolation.CUBIC)
-    run = _run("resonant", shaped, float(times[-1]), gains=gains, feedback=feedback,
-               elements=elements, integrator=integrator, rtol=rtol, output_dt=output_dt,
-               trajectory_end=lead_in + scan_time, desired=desired, trajectory_start=lead_in,
-               plant_rod=plant_rod, plant_piezo=plant_piezo)
+    run = run_closed_loop("resonant", shaped, float(times[-1]), gains=gains, feedback=feedback,
+                          elements=elements, integrator=integrator, rtol=rtol,
+                          output_dt=output_dt, trajectory_end=lead_in + scan_time,
+                          desired=desired, trajectory_start=lead_in, plant_rod=plant_rod,
+                          plant_piezo=plant_piezo)
     transfer = complex(tip_transfer_matrix(linear, np.array([frequency_hz]))[0, 0, 0])
     return ResonantScan(run=run, controller=controller, frequency_hz=float(frequency_hz),
                         damping_ratio=damping, transfer_at_resonance=transfer, radius=radius,

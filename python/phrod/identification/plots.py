@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import numpy as np
-
-from .io import save_figure
-from .records import Record
+from ..io import save_figure
+from ..records import Record
+from .fits import PARAMETER_UNITS
 
 
 def plot_fit(result, records: Sequence[Record], path, *, title: str) -> None:
@@ -36,7 +35,6 @@ def plot_fit(result, records: Sequence[Record], path, *, title: str) -> None:
     residuals.set_xlabel("time (s)")
     residuals.set_ylabel("residual (µm)")
     residuals.grid(True, alpha=0.3)
-    from .identification import PARAMETER_UNITS
 
     text = "\n".join(
         f"{name} = {value:.5g} ± {result.standard_errors[name]:.2g} "

@@ -10,10 +10,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import _core
-from .io import save_figure
+from .. import _core
+from ..io import save_figure
 
-__all__ = ["solve_statics", "plot_centreline"]
+__all__ = ["plot_centreline", "solve_statics"]
 
 
 def solve_statics(

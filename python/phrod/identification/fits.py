@@ -22,15 +22,16 @@ from typing import Callable, Dict, List, Optional, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from . import _core
-from .phs_rod import simulate_release
-from .records import Record, nrmse, trim_record
+from .. import _core
+from ..model.phs_rod import simulate_release
+from ..records import Record, nrmse, trim_record
 
 __all__ = [
     "FIBER_PARAMETERS",
-    "FitResult",
     "IDENTIFIABLE_RELATIVE_ERROR",
+    "PARAMETER_UNITS",
     "PIEZO_PARAMETERS",
+    "FitResult",
     "fiber_damping",
     "fit_fiber",
     "fit_piezo",
@@ -290,7 +291,7 @@ def synthesize_piezo_step(params: Optional[_core.PiezoParams] = None, *, voltage
     if not (0 <= step_time < duration):
         raise ValueError(f"step_time = {step_time} s is invalid: must lie in [0, duration)")
     params = params or _core.PiezoParams.pt230_94()
-    samples = int(round(duration * sample_rate_hz)) + 1
+    samples = round(duration * sample_rate_hz) + 1
     times = np.linspace(0.0, duration, samples)
     volts = np.where(times >= step_time, voltage, 0.0)
     clean = Record(time=times, displacement=np.zeros(samples), voltage=volts, axis=axis,
@@ -626,7 +627,7 @@ def synthesize_fiber_release(rod: Optional[_core.RodParams] = None, *,
             raise ValueError(f"tip_force = {tip_force} N is invalid: must be finite and nonzero")
         force = float(tip_force)
         label = f"{tip_force * 1e6:g} uN"
-    samples = int(round(duration * sample_rate_hz)) + 1
+    samples = round(duration * sample_rate_hz) + 1
     if samples < 10:
         raise ValueError(f"duration * sample_rate_hz = {duration * sample_rate_hz:g} gives "
                          f"{samples} samples: need at least 10")

@@ -15,41 +15,15 @@ from typing import Optional
 
 import numpy as np
 
-from . import _core
-from .io import save_figure
-from .scan import CONTROLLERS, DEFAULT_GAINS
+from .. import _core
+from ..controllers import controller_named, embedded_config
+from ..io import save_figure
+from .scan import run_spiral_reference
 
-__all__ = ["RigRun", "embedded_config", "plot_rig", "rig_metrics", "run_rig"]
+__all__ = ["RIG_SCENARIOS", "RigRun", "plot_rig", "rig_metrics", "run_rig"]
 
-#: --controller name to the embedded step's law.
-LAWS = {"ida-pbc": _core.EmbeddedLaw.IDA_PBC, "collocated": _core.EmbeddedLaw.COLLOCATED,
-        "observer": _core.EmbeddedLaw.OBSERVER}
-
-
-def embedded_config(controller: str = "ida-pbc", gains=None, *, sample_rate_hz: float = 10_000.0,
-                    latency_periods: int = 1, elements: int = 20,
-                    modal_gain: Optional[float] = None) -> _core.EmbeddedControllerConfig:
-    """The embedded step's configuration for a controller (its default gains unless given); the
-    observer law gets the reduced model of the nominal plant (n = ``elements``) and compensates
-    ``latency_periods`` of sensor latency."""
-    from .stability import MODAL_GAIN, nominal_observer_model
-
-    if controller not in LAWS:
-        raise ValueError(f"controller = {controller!r} is invalid: use one of {sorted(LAWS)}")
-    kt, bt = gains if gains is not None else CONTROLLERS[controller][1]
-    config = _core.EmbeddedControllerConfig(Kt=float(kt), bt=float(bt),
-                                            sample_period=1.0 / sample_rate_hz)
-    config.law = LAWS[controller]
-    if controller == "observer":
-        config.model = nominal_observer_model(elements)
-        config.latency_periods = int(latency_periods)
-        config.modal_gain = float(MODAL_GAIN if modal_gain is None else modal_gain)
-        config = _core.EmbeddedControllerConfig(**{name: getattr(config, name) for name in (
-            "Kt", "bt", "sample_period", "law", "model", "latency_periods", "modal_gain")})
-    return config
-
-#: The thesis's rig gains (§6.3): unstable on this plant (docs/validation.md).
-THESIS_RIG_GAINS = (500.0, 1.0)
+#: The rig's scenarios (``phrod rig KIND``).
+RIG_SCENARIOS = ("step", "push", "track", "spiral")
 
 
 @dataclass
@@ -79,15 +53,16 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
             voltage_limit: float = 200.0) -> RigRun:
     """Runs one rig scenario (``step``, ``push``, ``track`` or ``spiral``: the x component of
     the thesis spiral over ``duration`` s, default 1, with ``ease`` and reference shaping as in
-    phrod.scan.run_spiral) and returns its log as arrays. ``gains`` None: the controller's.
-    ``voltage_limit``: the tube's and the amplifier's +- limit, V (200: the A400DI; the thesis
+    phrod.scenarios.scan.run_spiral) and returns its log as arrays. ``gains`` None: the
+    controller's. ``voltage_limit``: the tube's and the amplifier's +- limit, V (200: the A400DI; the thesis
     spiral's 10 µm needs 208 V static, so it saturates there)."""
     import time
 
-    if kind not in ("step", "push", "track", "spiral"):
+    if kind not in RIG_SCENARIOS:
         raise ValueError(f"rig scenario {kind!r} is unknown: use step, push, track or spiral")
+    law = controller_named(controller)
     if gains is None:
-        gains = CONTROLLERS[controller][1] if controller in CONTROLLERS else DEFAULT_GAINS
+        gains = law.gains
     kt, bt = gains
     name = controller
     controller = embedded_config(name, gains, sample_rate_hz=sample_rate_hz,
@@ -112,11 +87,9 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
                                         force=push_force_un * 1e-6)
         settle_from = 0.8 * duration
     elif kind == "spiral":
-        from .scan import run_spiral_reference
-
         scan_duration = duration or 1.0
         reference, desired_trajectory, window = run_spiral_reference(
-            scan_duration, feedback=CONTROLLERS[name][0], gains=gains, ease=ease,
+            scan_duration, feedback=law.feedback, gains=gains, ease=ease,
             feedforward=feedforward)
         target = reference
         duration = window[1] + 0.3
@@ -209,7 +182,7 @@ def plot_rig(run: RigRun, path, *, title: str = "") -> None:
     bottom.set_xlabel("time (s)")
     bottom.grid(True, alpha=0.3)
     kt, bt = run.gains
-    figure.suptitle(title or f"simulated rig, {run.kind}, {run.controller}: Kt = {kt:g} N/m, bt = {bt:g} N s/m, "
-                    f"10 kHz, sensor noise and latency")
+    figure.suptitle(title or f"simulated rig, {run.kind}, {run.controller}: Kt = {kt:g} N/m, "
+                    f"bt = {bt:g} N s/m, 10 kHz, sensor noise and latency")
     save_figure(figure, path)
     plt.close(figure)

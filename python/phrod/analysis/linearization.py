@@ -1,0 +1,108 @@
+"""The closed loop linearised about its equilibrium: its output and input maps, its tip
+transfer (x axis, or the full 2 x 2 matrix), its first bending mode and its step response. All
+in energy coordinates (the states scaled by loop.energy_scaling()) for conditioning.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _core
+
+__all__ = ["first_mode", "first_mode_eigenvalue", "linear_step_response",
+           "output_and_input_maps", "tip_transfer", "tip_transfer_matrix"]
+
+
+def output_and_input_maps(loop: _core.ClosedLoop):
+    """C = d tip_xy / d X and B = d Xdot / d p* at the equilibrium, by central differences
+    (both maps are smooth; steps 1e-10 in the states, 1e-9 m in the target)."""
+    target = np.zeros(2)
+    state = np.asarray(loop.equilibrium(target))
+    size = loop.state_size
+    C = np.zeros((2, size))
+    step = 1e-10  # strains, momenta and tube states alike: the tip is linear at this scale
+    for column in range(size):
+        plus, minus = state.copy(), state.copy()
+        plus[column] += step
+        minus[column] -= step
+        C[:, column] = (np.asarray(loop.tip_position(plus))[:2] -
+                        np.asarray(loop.tip_position(minus))[:2]) / (2 * step)
+    B = np.zeros((size, 2))
+    for axis in range(2):
+        plus, minus = target.copy(), target.copy()
+        plus[axis] += 1e-9
+        minus[axis] -= 1e-9
+        B[:, axis] = (np.asarray(loop.rhs(state, plus)) - np.asarray(loop.rhs(state, minus))) / 2e-9
+    return C, B
+
+
+def linear_step_response(loop: _core.ClosedLoop, times: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Tip response (both axes, m per m of step, shape (T, 2)) of the linearised loop to a unit
+    step of p* along ``axis``, from the equilibrium at rest: x(t) = x_ss + V exp(L t) V^-1
+    (x0 - x_ss), evaluated in energy coordinates for conditioning."""
+    scaling = np.asarray(loop.energy_scaling())
+    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
+    C, B = output_and_input_maps(loop)
+    C = C / scaling[None, :]
+    b = scaling * B[:, axis]
+    steady = -np.linalg.solve(A, b)
+    values, vectors = np.linalg.eig(A)
+    coefficients = np.linalg.solve(vectors, -steady)  # x(0) = 0
+    modal_output = C @ vectors  # (2, S)
+    exponentials = np.exp(np.outer(times, values))  # (T, S)
+    response = (exponentials * coefficients[None, :]) @ modal_output.T
+    return np.real(response) + C @ steady
+
+
+def tip_transfer(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
+    """T(i w): tip x per unit reference x of the linearised loop, shape (F,), complex."""
+    scaling = np.asarray(loop.energy_scaling())
+    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
+    C, B = output_and_input_maps(loop)
+    c = C[0] / scaling
+    b = scaling * B[:, 0]
+    values, vectors = np.linalg.eig(A)
+    left = c @ vectors
+    right = np.linalg.solve(vectors, b)
+    s = 2j * np.pi * np.asarray(frequencies_hz, dtype=float)
+    # Modal sum: T(s) = sum_k (c v_k)(w_k b) / (s - lambda_k).
+    return np.sum((left * right)[None, :] / (s[:, None] - values[None, :]), axis=1)
+
+
+def tip_transfer_matrix(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> np.ndarray:
+    """T(i w), shape (F, 2, 2), complex: tip (x, y) per unit reference (x, y) of the linearised
+    loop, T(s) = C V diag(1 / (s - lambda_k)) V^-1 B in energy coordinates. Both axes and their
+    coupling: the fibre's identified damping (Table 6) differs between the two bending planes
+    (first mode damping ratio 0.0177 in one, 0.0240 in the other, collocated loop), which
+    tip_transfer (x axis only) cannot see; below the resonance this hardly matters, at the
+    resonance it is a 17 % radius error (measured, tests/python/test_resonant.py)."""
+    scaling = np.asarray(loop.energy_scaling())
+    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
+    C, B = output_and_input_maps(loop)
+    C = C / scaling[None, :]
+    B = scaling[:, None] * B
+    values, vectors = np.linalg.eig(A)
+    left = C @ vectors                    # (2, S)
+    right = np.linalg.solve(vectors, B)   # (S, 2)
+    s = 2j * np.pi * np.asarray(frequencies_hz, dtype=float)
+    poles = 1.0 / (s[:, None] - values[None, :])  # (F, S)
+    return np.einsum("is,fs,sj->fij", left, poles, right)
+
+
+def first_mode_eigenvalue(loop: _core.ClosedLoop) -> complex:
+    """The least damped complex eigenvalue (1/s, Im > 0) of the linearised loop with
+    |lambda| / (2 pi) between 10 and 100 Hz: the first bending mode (axial, shear and torsional
+    waves are above 1 kHz)."""
+    values = np.asarray(loop.stability().eigenvalues)
+    band = values[(np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
+                  (values.imag > 0)]
+    if band.size == 0:
+        raise RuntimeError("first_mode: no complex mode between 10 and 100 Hz")
+    return complex(band[np.argmin(-band.real / np.abs(band))])
+
+
+def first_mode(loop: _core.ClosedLoop):
+    """(natural frequency |lambda| / (2 pi) in Hz, damping ratio) of the first bending mode
+    (first_mode_eigenvalue)."""
+    mode = first_mode_eigenvalue(loop)
+    return float(abs(mode) / (2 * np.pi)), float(-mode.real / abs(mode))
