@@ -9,6 +9,7 @@ Scenarios: a 4 µm setpoint (Fig. 32), a 6 µm setpoint with a push that takes t
 from __future__ import annotations
 
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -54,9 +55,8 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
     """Runs one rig scenario (``step``, ``push``, ``track`` or ``spiral``: the x component of
     the thesis spiral over ``duration`` s, default 1, with ``ease`` and reference shaping as in
     phrod.scenarios.scan.run_spiral) and returns its log as arrays. ``gains`` None: the
-    controller's. ``voltage_limit``: the tube's and the amplifier's +- limit, V (200: the A400DI; the thesis
-    spiral's 10 µm needs 208 V static, so it saturates there)."""
-    import time
+    controller's. ``voltage_limit``: the tube's and the amplifier's +- limit, V (200: the
+    A400DI; the thesis spiral's 10 µm needs 208 V static, so it saturates there)."""
 
     if kind not in RIG_SCENARIOS:
         raise ValueError(f"rig scenario {kind!r} is unknown: use step, push, track or spiral")
