@@ -21,6 +21,7 @@ from ._core import (
     Trajectory,
 )
 from .model.statics import solve_statics
+from .robot import Robot, RobotFileError
 
 __version__ = "0.1.0"
 
@@ -33,6 +34,8 @@ __all__ = [
     "IdaPbcController",
     "PiezoParams",
     "PiezoTube",
+    "Robot",
+    "RobotFileError",
     "RodParams",
     "StaticsLoads",
     "StaticsOptions",

@@ -1,0 +1,812 @@
+"""A robot file: one TOML file that describes a whole robot, read, checked and written back.
+
+A robot is the rod (the fibre), the actuator (the piezo tube and its amplifier), the sensors,
+the controller and optionally a scan. The file holds SI values with the unit in every key's
+name (``length_m``, ``youngs_modulus_pa``); the schema is the section classes below: each
+field's metadata holds its meaning, unit and valid range, and both the validation and the
+commented file that :meth:`Robot.to_toml` writes are read from it, so they cannot drift apart.
+
+Every problem with a file raises :class:`RobotFileError` with one line ``FILE: KEY: reason``
+(the value and the valid range in the reason); the C++ core's own checks (the ``validate()`` of
+RodParams, PiezoParams, SensorModel, AmplifierModel) run last and are re-raised the same way.
+This module imports nothing of phrod but the compiled core and the controllers' registry.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import inspect
+import math
+import numbers
+import textwrap
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from .controllers import CONTROLLERS, MODAL_GAIN
+from .io import atomic_write_text
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
+
+__all__ = [
+    "PRESETS",
+    "PRESET_FOLDER",
+    "SCHEMA_VERSION",
+    "ActuatorSection",
+    "AmplifierSection",
+    "ControllerSection",
+    "Robot",
+    "RobotFileError",
+    "RodSection",
+    "ScanSection",
+    "SensorSection",
+    "bending_eigenvalues",
+    "static_tip_compliance",
+]
+
+#: The value of the top-level ``phrod_robot`` key this module reads and writes.
+SCHEMA_VERSION = 1
+#: The robot files shipped with phrod (python/phrod/robots/NAME.toml), by preset name.
+PRESETS = {"fiber": "fiber.toml", "fibre": "fiber.toml", "steel": "steel.toml"}
+PRESET_FOLDER = Path(__file__).resolve().parent / "robots"
+#: Sections kept for the actuator's nonlinear parts (a later issue); refused until then.
+RESERVED_SECTIONS = ("actuator.hysteresis", "actuator.creep")
+#: Comments in a written file wrap at this column.
+COMMENT_WIDTH = 96
+
+
+class RobotFileError(ValueError):
+    """A robot file that cannot be used: one line, ``FILE: KEY: reason``."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The schema: valid ranges and the fields' metadata.
+
+
+@dataclass(frozen=True)
+class Interval:
+    """The numbers a key admits: finite, between ``lower`` and ``upper`` (None: unbounded);
+    :meth:`describe` says it as a message does ("> 0", "in (-1, 0.5]", "" when unbounded)."""
+
+    lower: Optional[float] = None
+    upper: Optional[float] = None
+    lower_open: bool = False
+    upper_open: bool = False
+
+    def admits(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        if self.lower is not None and (value <= self.lower if self.lower_open
+                                       else value < self.lower):
+            return False
+        return self.upper is None or (value < self.upper if self.upper_open
+                                      else value <= self.upper)
+
+    def describe(self) -> str:
+        lower, upper = _bound(self.lower), _bound(self.upper)
+        if self.lower is not None and self.upper is not None:
+            return (f"in {'(' if self.lower_open else '['}{lower}, "
+                    f"{upper}{')' if self.upper_open else ']'}")
+        if self.lower is not None:
+            return f"{'>' if self.lower_open else '>='} {lower}"
+        if self.upper is not None:
+            return f"{'<' if self.upper_open else '<='} {upper}"
+        return ""
+
+
+def _bound(value: Optional[float]) -> str:
+    # Whole bounds (counts, seeds) in full, others short: "4294967294", "0.001", "0.5".
+    if value is None:
+        return ""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e16 else f"{value:g}"
+
+
+POSITIVE = Interval(lower=0.0, lower_open=True)
+NON_NEGATIVE = Interval(lower=0.0)
+FINITE = Interval()
+
+# The kinds of value a key holds; each is written and read in one way.
+NUMBER, INTEGER, TEXT, BOOLEAN, VECTOR, DAMPING = (
+    "number", "integer", "string", "boolean", "vector", "damping")
+
+REQUIRED = dataclasses.MISSING
+
+
+def key(meaning: str, kind: str = NUMBER, *, unit: str = "", default=REQUIRED,
+        interval: Interval = FINITE, size: int = 0, default_text: str = "",
+        choices: Tuple[str, ...] = ()):
+    """A field of a section: ``meaning`` (the comment written above it), its ``kind``, its
+    ``unit`` (SI, as in the key's name), its default (REQUIRED: none), the ``interval`` every
+    number in it must lie in, the length of a vector, and the text that describes a default
+    computed from other keys (for keys whose default is None)."""
+    metadata = dict(meaning=meaning, kind=kind, unit=unit, interval=interval, size=size,
+                    default_text=default_text, choices=choices)
+    return field(default=default, metadata=metadata)
+
+
+ZERO_DAMPING = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class RodSection:
+    """[rod]: the Cosserat rod (the fibre), clamped at the tube along +z, solid circular
+    section. Geometry and material are required; the rest defaults to the C++ RodParams."""
+
+    length_m: float = key("L: length from the clamp at the tube to the free tip",
+                          unit="m", interval=POSITIVE)
+    radius_m: float = key("r: radius of the solid circular section (< length_m)",
+                          unit="m", interval=POSITIVE)
+    youngs_modulus_pa: float = key("E: Young's modulus", unit="Pa", interval=POSITIVE)
+    poisson_ratio: float = key("nu: Poisson's ratio (gives G = E / (2 (1 + nu)))",
+                               interval=Interval(-1.0, 0.5, lower_open=True))
+    density_kg_per_m3: float = key("rho: density", unit="kg/m^3", interval=POSITIVE)
+    shear_modulus_pa: Optional[float] = key(
+        "G: shear modulus, overrides the one from poisson_ratio", unit="Pa", default=None,
+        interval=POSITIVE, default_text="E / (2 (1 + nu))")
+    shear_correction: Optional[float] = key(
+        "kappa: shear correction factor of the section", default=None,
+        interval=Interval(1e-3, 10.0), default_text="Cowper's 6 (1 + nu) / (7 + 6 nu)")
+    rest_strain: Tuple[float, float, float] = key(
+        "v*: rest shear/extension strain, local frame (the third entry, the rest stretch, > 0)",
+        VECTOR, size=3, default=(0.0, 0.0, 1.0))
+    rest_curvature_per_m: Tuple[float, float, float] = key(
+        "u*: rest curvature (precurvature and twist), local frame", VECTOR, unit="1/m",
+        size=3, default=(0.0, 0.0, 0.0))
+    damping_shear_extension_n_s_per_m2: Tuple[Tuple[float, ...], ...] = key(
+        "Bse: velocity damping per unit length on the linear velocity q (thesis Table 6); "
+        "3 diagonal entries or a 3x3 symmetric positive semi-definite matrix", DAMPING,
+        unit="N s/m^2", default=ZERO_DAMPING)
+    damping_bending_torsion_n_s: Tuple[Tuple[float, ...], ...] = key(
+        "Bbt: velocity damping per unit length on the angular velocity w (thesis Table 6); "
+        "3 diagonal entries or a 3x3 symmetric positive semi-definite matrix", DAMPING,
+        unit="N s", default=ZERO_DAMPING)
+    elements: int = key("n: elements of the port-Hamiltonian grid (12 n states)", INTEGER,
+                        default=20, interval=Interval(1, 10000))
+
+
+@dataclass(frozen=True)
+class AmplifierSection:
+    """[actuator.amplifier]: the voltage amplifier (A400DI): V_out = gain * command, clipped."""
+
+    gain: float = key("voltage gain", unit="V/V", default=20.0, interval=POSITIVE)
+    output_min_v: float = key("lowest output voltage", unit="V", default=-200.0)
+    output_max_v: float = key("highest output voltage (> output_min_v)", unit="V", default=200.0)
+
+
+@dataclass(frozen=True)
+class ActuatorSection:
+    """[actuator]: the piezo tube (PT230.94), one lateral axis as a mass-spring-damper (thesis
+    eq. 36-41); defaults: Table 7 in SI (the force factor 0.7557 V/µN is 7.557e5 V/N)."""
+
+    mass_kg: float = key("M: moving mass of the tube", unit="kg", default=1.0e-3,
+                         interval=POSITIVE)
+    stiffness_n_per_m: float = key("K: stiffness", unit="N/m", default=27.5713,
+                                   interval=POSITIVE)
+    damping_n_s_per_m: float = key("b: viscous damping", unit="N s/m", default=0.2821,
+                                   interval=NON_NEGATIVE)
+    force_factor_v_per_n: float = key("voltage per newton of actuator force", unit="V/N",
+                                      default=755700.0, interval=POSITIVE)
+    voltage_limit_v: float = key("+- limit of the tube's voltage (the controller clips to it)",
+                                 unit="V", default=200.0, interval=POSITIVE)
+    amplifier: AmplifierSection = field(default_factory=AmplifierSection)
+
+
+@dataclass(frozen=True)
+class SensorSection:
+    """[sensors]: the laser displacement sensors of the tip and of the tube (Keyence LC-2420
+    class), sampled at the control rate; defaults: the C++ SensorModel and the rig's rate."""
+
+    sample_rate_hz: float = key("conversions per second (the control rate)", unit="Hz",
+                                default=10000.0, interval=POSITIVE)
+    noise_std_m: float = key("standard deviation of the white noise", unit="m", default=2e-08,
+                             interval=NON_NEGATIVE)
+    quantum_m: float = key("resolution (0: none)", unit="m", default=1e-08,
+                           interval=NON_NEGATIVE)
+    latency_periods: int = key("delay in whole sample periods", INTEGER, default=1,
+                               interval=Interval(0, 15))
+    range_min_m: float = key("lowest valid reading", unit="m", default=-0.0002)
+    range_max_m: float = key("highest valid reading (> range_min_m)", unit="m", default=0.0002)
+    seed: int = key("noise seed of the tip sensor (the tube's sensor uses seed + 1)", INTEGER,
+                    default=1, interval=Interval(0, 2**32 - 2))
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """[controller]: the control law (a name of phrod.controllers.CONTROLLERS) and its gains,
+    per lateral axis; gains left out are the law's defaults."""
+
+    law: str = key("the control law", TEXT, default="ida-pbc",
+                   choices=tuple(sorted(CONTROLLERS)))
+    kt_n_per_m: Optional[float] = key("Kt: tip stiffness gain of eq. (61)", unit="N/m",
+                                      default=None, interval=POSITIVE,
+                                      default_text="the law's (phrod.controllers)")
+    bt_n_s_per_m: Optional[float] = key("bt: damping gain of eq. (61)", unit="N s/m",
+                                        default=None, interval=NON_NEGATIVE,
+                                        default_text="the law's (phrod.controllers)")
+    modal_gain_per_s: float = key("g: the observer law's modal damping gain", unit="1/s",
+                                  default=MODAL_GAIN, interval=NON_NEGATIVE)
+
+    def __post_init__(self):
+        # The law's own gains fill in the ones left out (the law is checked before this).
+        law = CONTROLLERS.get(self.law)
+        if law is not None:
+            if self.kt_n_per_m is None:
+                object.__setattr__(self, "kt_n_per_m", float(law.gains[0]))
+            if self.bt_n_s_per_m is None:
+                object.__setattr__(self, "bt_n_s_per_m", float(law.gains[1]))
+
+
+@dataclass(frozen=True)
+class ScanSection:
+    """[scan] (optional): the Archimedean spiral of thesis §6.2 from the origin to
+    final_point_m; defaults: the thesis's (to [0, 10] µm, 100 points, 3 turns, 30 s)."""
+
+    final_point_m: Tuple[float, float] = key("the spiral's last point (x, y), not the origin",
+                                             VECTOR, unit="m", size=2, default=(0.0, 1e-05))
+    points: int = key("points of the spiral", INTEGER, default=100,
+                      interval=Interval(2, 100000000))
+    turns: float = key("turns of the spiral", default=3.0, interval=POSITIVE)
+    duration_s: float = key("time to run through the spiral", unit="s", default=30.0,
+                            interval=POSITIVE)
+    ease: float = key("fraction of the duration over which the speed ramps up and down "
+                      "(0: the thesis's abrupt timing)", default=0.0,
+                      interval=Interval(0.0, 0.5, upper_open=True))
+    feedforward: bool = key("shape the reference by inverting the linearised loop", BOOLEAN,
+                            default=False)
+
+
+TOP_LEVEL_KEYS = ("phrod_robot", "name", "description", "rod", "actuator", "sensors",
+                  "controller", "scan")
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading: one value, one section, one file.
+
+
+def _fail(source: str, where: str, reason: str) -> RobotFileError:
+    return RobotFileError(f"{source}: {where}: {reason}" if where else f"{source}: {reason}")
+
+
+def _kind_name(value) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a float"
+    return f"a {type(value).__name__}"  # TOML's dates and times
+
+
+def _expected(what: str, interval: Interval, unit: str = "") -> str:
+    """'a finite number > 0 m', 'an integer in [0, 15]', 'a finite number'."""
+    return " ".join(part for part in (what, interval.describe(), unit) if part)
+
+
+def _number(value, where: str, source: str, interval: Interval, unit: str) -> float:
+    # TOML's booleans would pass as numbers in Python: a boolean is refused, an integer taken.
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _fail(source, where, f"{value!r} is {_kind_name(value)}, not a number "
+                                   f"(expected {_expected('a finite number', interval, unit)})")
+    number = float(value)
+    if not interval.admits(number):
+        raise _fail(source, where, f"{number!r}{' ' + unit if unit else ''} is invalid: it "
+                                   f"must be {_expected('a finite number', interval)}")
+    return number
+
+
+def _integer(value, where: str, source: str, interval: Interval) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _fail(source, where, f"{value!r} is {_kind_name(value)}, not an integer "
+                                   f"(expected {_expected('an integer', interval)})")
+    if not interval.admits(value):
+        raise _fail(source, where, f"{value!r} is invalid: it must be "
+                                   f"{_expected('an integer', interval)}")
+    return int(value)
+
+
+def _vector(value, where: str, source: str, size: int, interval: Interval, unit: str):
+    if not isinstance(value, list) or len(value) != size:
+        raise _fail(source, where, f"{value!r} is invalid: it must be an array of {size} "
+                                   f"numbers{' in ' + unit if unit else ''}")
+    return tuple(_number(entry, f"{where}[{index}]", source, interval, unit)
+                 for index, entry in enumerate(value))
+
+
+def _damping(value, where: str, source: str, unit: str):
+    """3 diagonal entries or 3 rows of 3: the 3x3 matrix as a tuple of rows."""
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(r, list) for r in value):
+        return tuple(_vector(row, f"{where}[{index}]", source, 3, FINITE, unit)
+                     for index, row in enumerate(value))
+    if isinstance(value, list) and len(value) == 3:
+        diagonal = _vector(value, where, source, 3, NON_NEGATIVE, unit)
+        return tuple(tuple(diagonal[i] if i == j else 0.0 for j in range(3)) for i in range(3))
+    raise _fail(source, where, f"{value!r} is invalid: it must be 3 diagonal entries or a 3x3 "
+                               f"matrix (3 arrays of 3 numbers) in {unit}")
+
+
+def _value(raw, spec: dict, where: str, source: str):
+    kind, interval, unit = spec["kind"], spec["interval"], spec["unit"]
+    if kind == NUMBER:
+        return _number(raw, where, source, interval, unit)
+    if kind == INTEGER:
+        return _integer(raw, where, source, interval)
+    if kind == VECTOR:
+        return _vector(raw, where, source, spec["size"], interval, unit)
+    if kind == DAMPING:
+        return _damping(raw, where, source, unit)
+    if kind == BOOLEAN:
+        if not isinstance(raw, bool):
+            raise _fail(source, where, f"{raw!r} is {_kind_name(raw)}, not a boolean "
+                                       "(expected true or false)")
+        return raw
+    if not isinstance(raw, str):
+        raise _fail(source, where, f"{raw!r} is {_kind_name(raw)}, not a string")
+    if spec["choices"] and raw not in spec["choices"]:
+        raise _fail(source, where, f"{raw!r} is invalid: use one of {list(spec['choices'])}"
+                                   f"{_suggestion(raw, spec['choices'])}")
+    return raw
+
+
+def _suggestion(name: str, valid) -> str:
+    close = difflib.get_close_matches(name, list(valid), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _refuse_unknown(table: dict, valid, prefix: str, source: str) -> None:
+    for name in table:
+        dotted = f"{prefix}.{name}" if prefix else name
+        if dotted in RESERVED_SECTIONS:
+            raise _fail(source, dotted, "is reserved for the actuator's nonlinear parts and "
+                                        "not supported yet")
+        if name not in valid:
+            raise _fail(source, dotted, "unknown key" + (_suggestion(name, valid) or
+                                                         f"; valid keys: {', '.join(valid)}"))
+
+
+def _table(data: dict, name: str, source: str, prefix: str = "") -> dict:
+    dotted = f"{prefix}.{name}" if prefix else name
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise _fail(source, dotted, f"{table!r} is {_kind_name(table)}: it must be a table "
+                                    f"([{dotted}])")
+    return table
+
+
+def _section(cls, table: dict, prefix: str, source: str, subtables=()):
+    """The section ``cls`` read from its ``table`` (keys checked, defaults filled in)."""
+    fields = [f for f in dataclasses.fields(cls) if f.name not in subtables]
+    _refuse_unknown(table, [f.name for f in fields] + list(subtables), prefix, source)
+    values = {}
+    for spec_field in fields:
+        where = f"{prefix}.{spec_field.name}"
+        if spec_field.name in table:
+            values[spec_field.name] = _value(table[spec_field.name], spec_field.metadata,
+                                             where, source)
+        elif spec_field.default is REQUIRED:
+            raise _fail(source, where, f"missing: this key is required ({_comment(spec_field)})")
+    return values
+
+
+#: The C++ core's field names (in its validate() messages) to the file's keys.
+CORE_FIELD_KEYS = {
+    "RodParams.length": "rod.length_m", "RodParams.radius": "rod.radius_m",
+    "RodParams.youngs_modulus": "rod.youngs_modulus_pa",
+    "RodParams.poisson_ratio": "rod.poisson_ratio",
+    "RodParams.shear_modulus": "rod.shear_modulus_pa", "RodParams.density": "rod.density_kg_per_m3",
+    "RodParams.shear_correction": "rod.shear_correction", "RodParams.v_star": "rod.rest_strain",
+    "RodParams.u_star": "rod.rest_curvature_per_m",
+    "RodParams.Bse": "rod.damping_shear_extension_n_s_per_m2",
+    "RodParams.Bbt": "rod.damping_bending_torsion_n_s",
+    "PiezoParams.mass": "actuator.mass_kg", "PiezoParams.stiffness": "actuator.stiffness_n_per_m",
+    "PiezoParams.damping": "actuator.damping_n_s_per_m",
+    "PiezoParams.force_factor": "actuator.force_factor_v_per_n",
+    "SensorModel.noise_std": "sensors.noise_std_m", "SensorModel.quantum": "sensors.quantum_m",
+    "SensorModel.latency_periods": "sensors.latency_periods",
+    "SensorModel.range_min": "sensors.range_min_m", "SensorModel.range_max": "sensors.range_max_m",
+    "AmplifierModel.gain": "actuator.amplifier.gain",
+    "AmplifierModel.output_min": "actuator.amplifier.output_min_v",
+    "AmplifierModel.output_max": "actuator.amplifier.output_max_v",
+}
+
+
+def _check_relations(robot: Robot, source: str) -> None:
+    """The checks that involve two keys, then the C++ core's own."""
+    rod, actuator, sensors = robot.rod, robot.actuator, robot.sensors
+    if not rod.radius_m < rod.length_m:
+        raise _fail(source, "rod.radius_m", f"{rod.radius_m!r} m is invalid: it must be smaller "
+                                            f"than rod.length_m = {rod.length_m!r} m")
+    if not rod.rest_strain[2] > 0:
+        raise _fail(source, "rod.rest_strain", f"{list(rod.rest_strain)!r} is invalid: the "
+                                               "third entry (the rest stretch) must be > 0")
+    amplifier = actuator.amplifier
+    if not amplifier.output_max_v > amplifier.output_min_v:
+        raise _fail(source, "actuator.amplifier.output_max_v",
+                    f"{amplifier.output_max_v!r} V is invalid: it must be > output_min_v = "
+                    f"{amplifier.output_min_v!r} V")
+    if not sensors.range_max_m > sensors.range_min_m:
+        raise _fail(source, "sensors.range_max_m", f"{sensors.range_max_m!r} m is invalid: it "
+                                                   f"must be > range_min_m = "
+                                                   f"{sensors.range_min_m!r} m")
+    if robot.scan is not None and not any(robot.scan.final_point_m):
+        raise _fail(source, "scan.final_point_m", "[0.0, 0.0] is invalid: the spiral must end "
+                                                  "away from the origin")
+    for section, build in (("rod", robot.rod_params), ("actuator", robot.piezo_params),
+                           ("sensors", robot.sensor_model),
+                           ("actuator.amplifier", robot.amplifier_model)):
+        try:
+            build()
+        except ValueError as error:
+            # The core names its own field ("RodParams.Bbt is invalid: ..."): the file's key
+            # is put in front of it.
+            message = str(error)
+            core_name = message.split(" ", 1)[0].split("[", 1)[0]
+            raise _fail(source, CORE_FIELD_KEYS.get(core_name, section), message) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing: TOML values and the commented file.
+
+
+def _toml_string(text: str) -> str:
+    escapes = {'"': '\\"', "\\": "\\\\", "\n": "\\n", "\t": "\\t", "\r": "\\r"}
+    return '"' + "".join(escapes.get(c, c) if c in escapes or (c >= " " and c != "\x7f")
+                         else f"\\u{ord(c):04x}" for c in text) + '"'
+
+
+def _toml_value(value, kind: str) -> str:
+    if kind == DAMPING:
+        matrix = np.asarray(value)
+        if np.array_equal(matrix, np.diag(np.diag(matrix))):
+            return _toml_value(tuple(float(x) for x in np.diag(matrix)), VECTOR)
+        return "[" + ", ".join(_toml_value(row, VECTOR) for row in value) + "]"
+    if kind == VECTOR:
+        return "[" + ", ".join(repr(float(x)) for x in value) + "]"
+    if kind == BOOLEAN:
+        return "true" if value else "false"
+    if kind == INTEGER:
+        return str(int(value))
+    if kind == TEXT:
+        return _toml_string(value)
+    return repr(float(value))  # repr round-trips a double exactly
+
+
+def _comment(spec_field) -> str:
+    meta = spec_field.metadata
+    text = meta["meaning"]
+    text += f", {meta['unit']}" if meta["unit"] else ""
+    if meta["choices"]:
+        text += f"; one of {', '.join(meta['choices'])}"
+    if spec_field.default is REQUIRED:
+        return text + "; required"
+    if meta["default_text"]:
+        return text + f"; default: {meta['default_text']}"
+    default = spec_field.default
+    if dataclasses.is_dataclass(default) or default is None:
+        return text
+    return text + f"; default {_toml_value(default, meta['kind'])}"
+
+
+def _comment_lines(text: str) -> list:
+    return ["# " + line for line in textwrap.wrap(text, width=COMMENT_WIDTH)]
+
+
+def _section_lines(header: str, section, commented: bool = False) -> list:
+    """``[header]`` and, per field, its comment and ``key = value`` (a field whose value is
+    None, or all of an absent section, commented out)."""
+    lines = ["", *_comment_lines(inspect.cleandoc(type(section).__doc__)),
+             ("# " if commented else "") + f"[{header}]"]
+    for spec_field in dataclasses.fields(section):
+        value = getattr(section, spec_field.name)
+        if dataclasses.is_dataclass(value):
+            continue
+        lines += _comment_lines(_comment(spec_field))
+        if value is None:
+            lines.append(f"# {spec_field.name} =")
+        else:
+            lines.append(("# " if commented else "") + f"{spec_field.name} = "
+                         f"{_toml_value(value, spec_field.metadata['kind'])}")
+    return lines
+
+
+# ---------------------------------------------------------------------------------------------
+# The robot.
+
+
+PathLike = Union[str, Path]
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A robot: its rod, actuator, sensors, controller and (optional) scan, all SI.
+
+    Load one with :meth:`load` (a file or a preset name) or :meth:`preset`, write it with
+    :meth:`save`; the C++ parameter objects come from :meth:`rod_params`,
+    :meth:`piezo_params`, :meth:`sensor_model` and :meth:`amplifier_model`.
+    """
+
+    rod: RodSection
+    actuator: ActuatorSection = field(default_factory=ActuatorSection)
+    sensors: SensorSection = field(default_factory=SensorSection)
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    scan: Optional[ScanSection] = None
+    name: str = ""
+    description: str = ""
+    #: Where the robot was read from (a path or "preset NAME"); not part of its identity.
+    source: str = field(default="", compare=False)
+
+    # -- reading ------------------------------------------------------------------------------
+
+    @classmethod
+    def load(cls, path_or_preset: PathLike) -> Robot:
+        """The robot in a file, or a preset by name ("fiber", "steel": a preset name always
+        means the preset; write ./fiber for a file of that name). Raises RobotFileError."""
+        if isinstance(path_or_preset, str) and path_or_preset in PRESETS:
+            return cls.preset(path_or_preset)
+        path = Path(path_or_preset)
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except (OSError, UnicodeDecodeError) as error:
+            reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+            raise _fail(str(path), "", f"cannot be read: {reason}") from None
+        return cls.from_toml(text, source=str(path))
+
+    @classmethod
+    def preset(cls, name: str) -> Robot:
+        """A robot shipped with phrod: "fiber" (thesis Tables 5-7) or "steel" (Tables 3/4)."""
+        if name not in PRESETS:
+            raise RobotFileError(f"robot preset {name!r} is unknown: use one of "
+                                 f"{sorted(set(PRESETS) - {'fibre'})}{_suggestion(name, PRESETS)}")
+        robot = cls.load(PRESET_FOLDER / PRESETS[name])
+        return dataclasses.replace(robot, source=f"preset {name}")
+
+    @classmethod
+    def from_toml(cls, text: str, *, source: str = "<string>") -> Robot:
+        """The robot described by TOML ``text``; ``source`` names it in error messages."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            message = str(error)
+            line = getattr(error, "lineno", None)
+            if line is None and "line " in message:
+                line = message.rsplit("line ", 1)[1].split(",")[0].rstrip(")")
+            raise _fail(source, f"line {line}" if line else "", f"invalid TOML: {message}"
+                        ) from None
+        return cls.from_dict(data, source=source)
+
+    @classmethod
+    def from_dict(cls, data: dict, *, source: str = "<dict>") -> Robot:
+        """The robot described by ``data`` (a parsed file: nested dicts of plain values)."""
+        _refuse_unknown(data, TOP_LEVEL_KEYS, "", source)
+        version = data.get("phrod_robot", SCHEMA_VERSION)
+        if isinstance(version, bool) or version != SCHEMA_VERSION:
+            raise _fail(source, "phrod_robot", f"{version!r} is invalid: this phrod reads robot "
+                                               f"files of version {SCHEMA_VERSION}")
+        texts = {}
+        for name in ("name", "description"):
+            value = data.get(name, "")
+            if not isinstance(value, str):
+                raise _fail(source, name, f"{value!r} is {_kind_name(value)}, not a string")
+            texts[name] = value
+        if "rod" not in data:
+            raise _fail(source, "rod", "missing: the [rod] table is required")
+        actuator_table = _table(data, "actuator", source)
+        amplifier = AmplifierSection(**_section(
+            AmplifierSection, _table(actuator_table, "amplifier", source, "actuator"),
+            "actuator.amplifier", source))
+        actuator = ActuatorSection(amplifier=amplifier, **_section(
+            ActuatorSection, actuator_table, "actuator", source, subtables=("amplifier",)))
+        robot = cls(
+            rod=RodSection(**_section(RodSection, _table(data, "rod", source), "rod", source)),
+            actuator=actuator,
+            sensors=SensorSection(**_section(SensorSection, _table(data, "sensors", source),
+                                             "sensors", source)),
+            controller=ControllerSection(**_section(
+                ControllerSection, _table(data, "controller", source), "controller", source)),
+            scan=(ScanSection(**_section(ScanSection, _table(data, "scan", source), "scan",
+                                         source)) if "scan" in data else None),
+            source=source, **texts)
+        _check_relations(robot, source)
+        return robot
+
+    def updated(self, changes: dict) -> Robot:
+        """A copy with ``changes`` (nested like the file, e.g. {"rod": {"length_m": 0.03}})
+        applied and checked as a file would be (for fitted parameters)."""
+        merged = self.as_dict()
+        for name, value in changes.items():
+            if isinstance(value, dict) and isinstance(merged.get(name), dict):
+                for inner, inner_value in value.items():
+                    if isinstance(inner_value, dict) and isinstance(merged[name].get(inner),
+                                                                    dict):
+                        merged[name][inner].update(inner_value)
+                    else:
+                        merged[name][inner] = inner_value
+            else:
+                merged[name] = value
+        return Robot.from_dict(merged, source=self.source or "<updated>")
+
+    # -- writing ------------------------------------------------------------------------------
+
+    def as_dict(self) -> dict:
+        """The robot as the nested dict a file parses to (None keys left out; JSON-ready)."""
+
+        def plain(section) -> dict:
+            out = {}
+            for spec_field in dataclasses.fields(section):
+                value = getattr(section, spec_field.name)
+                if value is None:
+                    continue
+                if dataclasses.is_dataclass(value):
+                    out[spec_field.name] = plain(value)
+                elif isinstance(value, tuple):
+                    out[spec_field.name] = [list(row) if isinstance(row, tuple) else row
+                                            for row in value]
+                else:
+                    out[spec_field.name] = value
+            return out
+
+        data = {"phrod_robot": SCHEMA_VERSION, "name": self.name,
+                "description": self.description, "rod": plain(self.rod),
+                "actuator": plain(self.actuator), "sensors": plain(self.sensors),
+                "controller": plain(self.controller)}
+        if self.scan is not None:
+            data["scan"] = plain(self.scan)
+        return data
+
+    def to_toml(self) -> str:
+        """The robot as a complete robot file: every key written, each with its meaning, unit
+        and default in a comment (an absent [scan] and the keys left to their computed default
+        are written commented out)."""
+        lines = _comment_lines(
+            "A phrod robot file: the rod, the actuator, the sensors, the controller and "
+            "optionally a scan. SI units throughout; each key's name ends in its unit. Read it "
+            "with phrod.Robot.load(path) or --robot PATH. Keys left out take the defaults "
+            "stated in the comments. Reserved for the actuator's nonlinear parts (not supported "
+            "yet): [actuator.hysteresis], [actuator.creep].")
+        lines += ["", "# The schema's version.", f"phrod_robot = {SCHEMA_VERSION}",
+                  "# A short name for reports.", f"name = {_toml_string(self.name)}",
+                  "# Free text.", f"description = {_toml_string(self.description)}"]
+        lines += _section_lines("rod", self.rod)
+        lines += _section_lines("actuator", self.actuator)
+        lines += _section_lines("actuator.amplifier", self.actuator.amplifier)
+        lines += _section_lines("sensors", self.sensors)
+        lines += _section_lines("controller", self.controller)
+        lines += _section_lines("scan", self.scan or ScanSection(), commented=self.scan is None)
+        return "\n".join(lines) + "\n"
+
+    def save(self, path: PathLike) -> Path:
+        """Write :meth:`to_toml` to ``path`` atomically (complete or not at all)."""
+        return atomic_write_text(path, self.to_toml())
+
+    # -- the C++ core's objects ---------------------------------------------------------------
+
+    def rod_params(self) -> _core.RodParams:
+        rod = self.rod
+        return _core.RodParams(
+            length=rod.length_m, radius=rod.radius_m, youngs_modulus=rod.youngs_modulus_pa,
+            poisson_ratio=rod.poisson_ratio, shear_modulus=rod.shear_modulus_pa,
+            density=rod.density_kg_per_m3, shear_correction=rod.shear_correction,
+            v_star=np.array(rod.rest_strain), u_star=np.array(rod.rest_curvature_per_m),
+            Bse=np.array(rod.damping_shear_extension_n_s_per_m2),
+            Bbt=np.array(rod.damping_bending_torsion_n_s))
+
+    def piezo_params(self) -> _core.PiezoParams:
+        tube = self.actuator
+        return _core.PiezoParams(mass=tube.mass_kg, stiffness=tube.stiffness_n_per_m,
+                                 damping=tube.damping_n_s_per_m,
+                                 force_factor=tube.force_factor_v_per_n)
+
+    def controller_gains(self) -> Tuple[float, float]:
+        """(Kt N/m, bt N s/m), the same on both axes."""
+        return (self.controller.kt_n_per_m, self.controller.bt_n_s_per_m)
+
+    def sensor_model(self, which: str = "tip") -> _core.SensorModel:
+        """The laser sensor of the ``"tip"`` or of the ``"actuator"`` (its noise seed + 1, as
+        the rig does, so that the two noises are independent)."""
+        if which not in ("tip", "actuator"):
+            raise ValueError(f"which = {which!r} is invalid: use 'tip' or 'actuator'")
+        sensors = self.sensors
+        return _core.SensorModel(noise_std=sensors.noise_std_m, quantum=sensors.quantum_m,
+                                 latency_periods=sensors.latency_periods,
+                                 range_min=sensors.range_min_m, range_max=sensors.range_max_m,
+                                 seed=sensors.seed + (which == "actuator"))
+
+    def amplifier_model(self) -> _core.AmplifierModel:
+        amplifier = self.actuator.amplifier
+        return _core.AmplifierModel(gain=amplifier.gain, output_min=amplifier.output_min_v,
+                                    output_max=amplifier.output_max_v)
+
+    # -- derived quantities -------------------------------------------------------------------
+
+    def derived(self) -> dict:
+        """What follows from the robot's parameters, SI with the unit in each name:
+
+        ``first_frequency_hz``, ``second_frequency_hz``: the two lowest distinct bending
+        frequencies of the rod alone, clamped at the tube, tip free, undamped (the
+        port-Hamiltonian grid of ``rod.elements`` elements, linearised at rest);
+        ``first_damping_ratio``: of the first mode with the rod's damping (of its lighter-damped
+        plane); ``static_tip_compliance_m_per_n``: lateral tip deflection
+        per newton of lateral tip force (the statics solver at a small force);
+        ``tube_static_gain_um_per_v`` = 1 / (force factor K) and ``stroke_um_at_voltage_limit``
+        (the tube's static stroke at the voltage limit), µm; ``tube_frequency_hz`` =
+        sqrt(K / M) / 2 pi; ``rod_mass_kg``; ``bending_stiffness_n_m2`` = E I.
+        """
+        rod = self.rod_params()
+        undamped = self.rod_params()
+        undamped.Bse = np.zeros((3, 3))
+        undamped.Bbt = np.zeros((3, 3))
+        # The two planes of a round section share each frequency: distinct ones are kept.
+        frequencies = []
+        for value in bending_eigenvalues(undamped, self.rod.elements):
+            frequency = float(abs(value)) / (2 * math.pi)
+            if not frequencies or frequency > frequencies[-1] * (1 + 1e-6):
+                frequencies.append(frequency)
+        if len(frequencies) < 2:
+            raise ValueError(f"rod.elements = {self.rod.elements} resolves fewer than two "
+                             "bending modes: use more elements")
+        # The damping may differ between the planes: the lighter-damped one is reported. The
+        # rod is passive, so a negative ratio is rounding (about -1e-13 when undamped).
+        damped = bending_eigenvalues(rod, self.rod.elements)[:2]
+        damping_ratio = max(0.0, float(np.min(-damped.real / np.abs(damped))))
+        tube = self.actuator
+        static_gain = 1.0 / (tube.force_factor_v_per_n * tube.stiffness_n_per_m)  # m/V
+        return {
+            "first_frequency_hz": frequencies[0],
+            "second_frequency_hz": frequencies[1],
+            "first_damping_ratio": damping_ratio,
+            "static_tip_compliance_m_per_n": static_tip_compliance(rod),
+            "tube_static_gain_um_per_v": static_gain * 1e6,
+            "stroke_um_at_voltage_limit": tube.voltage_limit_v * static_gain * 1e6,
+            "tube_frequency_hz": math.sqrt(tube.stiffness_n_per_m / tube.mass_kg) / (2 * math.pi),
+            "rod_mass_kg": rod.mass_per_length * rod.length,
+            "bending_stiffness_n_m2": float(rod.Kbt[0, 0]),
+        }
+
+
+def bending_eigenvalues(rod: _core.RodParams, elements: int) -> np.ndarray:
+    """The eigenvalues lambda (Im > 0, by increasing |lambda|) of the bending modes of the rod
+    clamped at its base, tip free, linearised at rest (the port-Hamiltonian grid of
+    ``elements`` elements): the modes whose energy lies mostly in the lateral components (x, y:
+    shear, lateral momentum, bending curvature, bending angular momentum) rather than the axial
+    ones (extension, torsion). |lambda| / 2 pi is the frequency, Hz; -Re lambda / |lambda| the
+    damping ratio.
+
+    The Jacobian is scaled by the square root of the energy's Hessian (a similarity) first: its
+    entries span many decades, and in the scaled states an eigenvector's squared entries are its
+    energy's distribution."""
+    phs = _core.PhsRod(rod, elements=elements)
+    jacobian = phs.jacobian(np.zeros(phs.state_size), np.zeros(12)).toarray()
+    scale = np.sqrt(phs.efforts(np.ones(phs.state_size)))
+    eigenvalues, eigenvectors = np.linalg.eig(scale[:, None] * jacobian / scale[None, :])
+    energy = np.abs(eigenvectors) ** 2
+    lateral = np.arange(phs.state_size) % 3 != 2  # component c of x[12 (k - 1) + 3 b + c]
+    share = energy[lateral].sum(axis=0) / energy.sum(axis=0)
+    bending = eigenvalues[(eigenvalues.imag > 0) & (share > 0.5)]
+    return bending[np.argsort(np.abs(bending))]
+
+
+def static_tip_compliance(rod: _core.RodParams) -> float:
+    """Lateral (x) tip deflection per newton of lateral tip force, m/N: the statics solver's
+    tip under a force that bends the rod by 1e-4 of its length (Euler-Bernoulli estimate), so
+    the geometric nonlinearity, of relative order (deflection / L)^2, stays near 1e-8. The tip
+    under no load is subtracted (a precurved rod's tip is not on the axis)."""
+    stiffness = rod.Kbt[0, 0]
+    force = 1e-4 * 3.0 * stiffness / rod.length**2
+    solver = _core.StaticsSolver(rod, _core.StaticsOptions(points=201))
+    rest = np.asarray(solver.solve(_core.StaticsLoads(), _core.BasePose()).tip_position)
+    loads = _core.StaticsLoads(tip_force=np.array([force, 0.0, 0.0]))
+    solver.reset_warm_start()
+    bent = np.asarray(solver.solve(loads, _core.BasePose()).tip_position)
+    return float((bent[0] - rest[0]) / force)
