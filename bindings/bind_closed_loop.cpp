@@ -17,38 +17,47 @@ void bind_closed_loop(py::module_& module) {
       .value("OBSERVER", Feedback::kObserver,
              "collocated + active damping of the first mode from an observer");
 
-  py::class_<ObserverOptions>(module, "ObserverOptions")
-      .def(py::init([](double modal_gain, const ObserverNoise& noise,
-                       std::optional<ReducedModel> model_x, std::optional<ReducedModel> model_y) {
-             ObserverOptions options{modal_gain, noise, model_x, model_y};
-             options.validate();
-             return options;
-           }),
-           py::kw_only(), py::arg("modal_gain") = 50.0, py::arg("noise") = ObserverNoise{},
-           py::arg("model_x") = py::none(), py::arg("model_y") = py::none())
-      .def_readwrite("modal_gain", &ObserverOptions::modal_gain)
-      .def_readwrite("noise", &ObserverOptions::noise)
-      .def_readwrite("model_x", &ObserverOptions::model_x)
-      .def_readwrite("model_y", &ObserverOptions::model_y);
+  py::class_<ObserverOptions> observer(module, "ObserverOptions");
+  const ObserverOptions observer_defaults;
+  observer.def(py::init([](double modal_gain, const ObserverNoise& noise,
+                           std::optional<ReducedModel> model_x,
+                           std::optional<ReducedModel> model_y) {
+                 ObserverOptions options{modal_gain, noise, model_x, model_y};
+                 options.validate();
+                 return options;
+               }),
+               py::kw_only(), py::arg("modal_gain") = observer_defaults.modal_gain,
+               py::arg("noise") = observer_defaults.noise,
+               py::arg("model_x") = observer_defaults.model_x,
+               py::arg("model_y") = observer_defaults.model_y);
+  ValidatedFields<ObserverOptions>(observer)
+      .field("modal_gain", &ObserverOptions::modal_gain, "g, 1/s.")
+      .field("noise", &ObserverOptions::noise)
+      .field("model_x", &ObserverOptions::model_x)
+      .field("model_y", &ObserverOptions::model_y);
 
-  py::class_<ClosedLoopOptions>(module, "ClosedLoopOptions")
-      .def(py::init([](int elements, const PiezoParams& piezo, const ControllerParams& gains,
-                       Feedback feedback, std::optional<PiezoParams> controller_piezo,
-                       const ObserverOptions& observer) {
-             ClosedLoopOptions options{elements, piezo, gains, feedback, controller_piezo,
-                                       observer};
-             options.validate();
-             return options;
-           }),
-           py::kw_only(), py::arg("elements") = 20, py::arg("piezo") = PiezoParams{},
-           py::arg("gains") = ControllerParams{}, py::arg("feedback") = Feedback::kTip,
-           py::arg("controller_piezo") = py::none(), py::arg("observer") = ObserverOptions{})
-      .def_readwrite("elements", &ClosedLoopOptions::elements)
-      .def_readwrite("piezo", &ClosedLoopOptions::piezo)
-      .def_readwrite("gains", &ClosedLoopOptions::gains)
-      .def_readwrite("feedback", &ClosedLoopOptions::feedback)
-      .def_readwrite("controller_piezo", &ClosedLoopOptions::controller_piezo)
-      .def_readwrite("observer", &ClosedLoopOptions::observer);
+  py::class_<ClosedLoopOptions> loop_options(module, "ClosedLoopOptions");
+  const ClosedLoopOptions loop_defaults;
+  loop_options.def(
+      py::init([](int elements, const PiezoParams& piezo, const ControllerParams& gains,
+                  Feedback feedback, std::optional<PiezoParams> controller_piezo,
+                  const ObserverOptions& observer) {
+        ClosedLoopOptions options{elements, piezo, gains, feedback, controller_piezo, observer};
+        options.validate();
+        return options;
+      }),
+      py::kw_only(), py::arg("elements") = loop_defaults.elements,
+      py::arg("piezo") = loop_defaults.piezo, py::arg("gains") = loop_defaults.gains,
+      py::arg("feedback") = loop_defaults.feedback,
+      py::arg("controller_piezo") = loop_defaults.controller_piezo,
+      py::arg("observer") = loop_defaults.observer);
+  ValidatedFields<ClosedLoopOptions>(loop_options)
+      .field("elements", &ClosedLoopOptions::elements)
+      .field("piezo", &ClosedLoopOptions::piezo)
+      .field("gains", &ClosedLoopOptions::gains)
+      .field("feedback", &ClosedLoopOptions::feedback)
+      .field("controller_piezo", &ClosedLoopOptions::controller_piezo)
+      .field("observer", &ClosedLoopOptions::observer);
 
   py::class_<StabilityReport>(module, "StabilityReport")
       .def_readonly("eigenvalues", &StabilityReport::eigenvalues, "1/s, by decreasing real part")
@@ -70,22 +79,12 @@ void bind_closed_loop(py::module_& module) {
       .def_readonly("final_state", &ClosedLoopResult::final_state)
       .def_readonly("wall_time_s", &ClosedLoopResult::wall_time_s)
       .def_property_readonly("steps", [](const ClosedLoopResult& r) { return r.stats.steps; })
-      .def_property_readonly("stats", [](const ClosedLoopResult& r) {
-        py::dict stats;
-        stats["steps"] = r.stats.steps;
-        stats["rhs_evaluations"] = r.stats.rhs_evaluations;
-        stats["jacobian_evaluations"] = r.stats.jacobian_evaluations;
-        stats["linear_setups"] = r.stats.linear_setups;
-        stats["nonlinear_iterations"] = r.stats.nonlinear_iterations;
-        stats["error_test_failures"] = r.stats.error_test_failures;
-        stats["last_step"] = r.stats.last_step;
-        return stats;
-      });
+      .def_readonly("stats", &ClosedLoopResult::stats, "IntegratorStats.");
 
   py::class_<ClosedLoop>(module, "ClosedLoop",
                          "Rod + piezo tube + IDA-PBC (thesis eq. 46, 55, 61).")
       .def(py::init<const RodParams&, const ClosedLoopOptions&>(), py::arg("rod"),
-           py::arg("options") = ClosedLoopOptions{})
+           py::arg("options") = loop_defaults)
       .def_property_readonly("state_size", &ClosedLoop::state_size)
       .def_property_readonly("rod_state_size", &ClosedLoop::rod_state_size)
       .def_property_readonly("plant_state_size", &ClosedLoop::plant_state_size)
@@ -120,23 +119,39 @@ void bind_closed_loop(py::module_& module) {
   module.def(
       "simulate_closed_loop",
       [](const ClosedLoop& loop, const Trajectory& target, double duration, double output_dt,
-         const std::string& integrator, double rtol, double max_step, double midpoint_step,
-         int max_order, const Eigen::VectorXd& initial_state, double divergence_radius) {
-        IntegratorOptions options;
-        options.method = parse_integrator_method(integrator);
-        options.rtol = rtol;
-        options.max_step = max_step;
-        options.midpoint_step = midpoint_step;
-        options.max_order = max_order;
+         const std::optional<IntegratorOptions>& options,
+         const std::optional<std::string>& integrator, const std::optional<double>& rtol,
+         const std::optional<double>& max_step, const std::optional<double>& midpoint_step,
+         const std::optional<int>& max_order, const Eigen::VectorXd& initial_state,
+         double divergence_radius) {
+        // The keywords are the older spelling of options' fields: one or the other, so that
+        // no default can contradict another.
+        const bool keywords = integrator || rtol || max_step || midpoint_step || max_order;
+        if (options && keywords) {
+          throw std::invalid_argument(
+              "simulate_closed_loop: pass either options or the keywords integrator, rtol, "
+              "max_step, midpoint_step, max_order (fields of options), not both");
+        }
+        IntegratorOptions chosen = options.value_or(IntegratorOptions{});
+        if (integrator) chosen.method = parse_integrator_method(*integrator);
+        if (rtol) chosen.rtol = *rtol;
+        if (max_step) chosen.max_step = *max_step;
+        if (midpoint_step) chosen.midpoint_step = *midpoint_step;
+        if (max_order) chosen.max_order = *max_order;
         py::gil_scoped_release release;
-        return simulate_closed_loop(loop, target, duration, output_dt, options, initial_state,
+        return simulate_closed_loop(loop, target, duration, output_dt, chosen, initial_state,
                                     divergence_radius);
       },
       py::arg("loop"), py::arg("target"), py::arg("duration"), py::kw_only(),
-      py::arg("output_dt") = 1e-3, py::arg("integrator") = "cvode", py::arg("rtol") = 1e-6,
-      py::arg("max_step") = 0.0, py::arg("midpoint_step") = 1e-4, py::arg("max_order") = 2,
-      py::arg("initial_state") = Eigen::VectorXd(), py::arg("divergence_radius") = 1e-3,
-      "Integrates the closed loop; raises RuntimeError with the solver's diagnostics.");
+      py::arg("output_dt") = 1e-3, py::arg("options") = py::none(),
+      py::arg("integrator") = py::none(), py::arg("rtol") = py::none(),
+      py::arg("max_step") = py::none(), py::arg("midpoint_step") = py::none(),
+      py::arg("max_order") = py::none(), py::arg("initial_state") = Eigen::VectorXd(),
+      py::arg("divergence_radius") = kDefaultDivergenceRadius,
+      "Integrates the closed loop with `options` (an IntegratorOptions; None: its defaults). "
+      "The keywords integrator (a method name), rtol, max_step, midpoint_step and max_order "
+      "set those fields of the default options instead (ValueError together with options). "
+      "Raises RuntimeError with the solver's diagnostics.");
 }
 
 }  // namespace phrod::bindings

@@ -40,17 +40,6 @@ py::array_t<double> stack_frames(
   return out;
 }
 
-py::dict stats_dict(const CosseratDynamicsStats& stats) {
-  py::dict out;
-  out["steps"] = stats.steps;
-  out["newton_iterations"] = stats.newton_iterations;
-  out["shots"] = stats.shots;
-  out["jacobian_evaluations"] = stats.jacobian_evaluations;
-  out["retries"] = stats.retries;
-  out["linear_predictions"] = stats.linear_predictions;
-  return out;
-}
-
 }  // namespace
 
 void bind_cosserat_dynamics(py::module_& module) {
@@ -60,67 +49,86 @@ void bind_cosserat_dynamics(py::module_& module) {
       .value("midpoint", SpatialScheme::kMidpoint, "explicit midpoint, 2nd order")
       .value("euler", SpatialScheme::kEuler, "explicit Euler, 1st order (ref. [8] examples)");
 
-  py::class_<CosseratDynamicsOptions>(
+  bind_stats<CosseratDynamicsStats>(
+      module, "CosseratDynamicsStats",
+      "Counters of the classic Cosserat dynamics (read-only; a Mapping: dict(stats) works).",
+      std::pair{"steps", &CosseratDynamicsStats::steps},
+      std::pair{"newton_iterations", &CosseratDynamicsStats::newton_iterations},
+      std::pair{"shots", &CosseratDynamicsStats::shots},
+      std::pair{"jacobian_evaluations", &CosseratDynamicsStats::jacobian_evaluations},
+      std::pair{"retries", &CosseratDynamicsStats::retries},
+      std::pair{"linear_predictions", &CosseratDynamicsStats::linear_predictions});
+
+  py::class_<CosseratDynamicsOptions> options_class(
       module, "CosseratDynamicsOptions",
       "Options of the classic Cosserat dynamics (BDF-alpha in time, shooting in s). The "
       "Kelvin-Voigt matrices are strain-rate damping (N s, N m^2 s), distinct from "
       "RodParams.Bse/Bbt (velocity damping of the port-Hamiltonian rod), which this model "
-      "never reads.")
-      .def(py::init([](int points, double time_step, double alpha,
-                       const Eigen::Matrix3d& kelvin_voigt_shear,
-                       const Eigen::Matrix3d& kelvin_voigt_bending, const Eigen::Matrix3d& drag,
-                       const Eigen::Vector3d& gravity, int max_iterations, double tolerance,
-                       SpatialScheme spatial_scheme, double time_error_fraction,
-                       int shooting_segments) {
-             CosseratDynamicsOptions options;
-             options.points = points;
-             options.time_step = time_step;
-             options.alpha = alpha;
-             options.kelvin_voigt_shear = kelvin_voigt_shear;
-             options.kelvin_voigt_bending = kelvin_voigt_bending;
-             options.drag = drag;
-             options.gravity = gravity;
-             options.max_iterations = max_iterations;
-             options.tolerance = tolerance;
-             options.spatial_scheme = spatial_scheme;
-             options.time_error_fraction = time_error_fraction;
-             options.shooting_segments = shooting_segments;
-             options.validate();
-             return options;
-           }),
-           py::kw_only(), py::arg("points") = 40, py::arg("time_step") = 2e-3,
-           py::arg("alpha") = -0.48,
-           py::arg("kelvin_voigt_shear") = Eigen::Matrix3d::Zero().eval(),
-           py::arg("kelvin_voigt_bending") = Eigen::Matrix3d::Zero().eval(),
-           py::arg("drag") = Eigen::Matrix3d::Zero().eval(),
-           py::arg("gravity") = Eigen::Vector3d::Zero().eval(), py::arg("max_iterations") = 25,
-           py::arg("tolerance") = 1e-9, py::arg("spatial_scheme") = SpatialScheme::kRk4,
-           py::arg("time_error_fraction") = 1e-4, py::arg("shooting_segments") = 0)
-      .def_readwrite("points", &CosseratDynamicsOptions::points)
-      .def_readwrite("time_step", &CosseratDynamicsOptions::time_step, "dt, s.")
-      .def_readwrite("alpha", &CosseratDynamicsOptions::alpha, "BDF-alpha, in [-0.5, 0].")
-      .def_readwrite("kelvin_voigt_shear", &CosseratDynamicsOptions::kelvin_voigt_shear, "N s.")
-      .def_readwrite("kelvin_voigt_bending", &CosseratDynamicsOptions::kelvin_voigt_bending,
-                     "N m^2 s.")
-      .def_readwrite("drag", &CosseratDynamicsOptions::drag, "kg/m^2.")
-      .def_readwrite("gravity", &CosseratDynamicsOptions::gravity, "m/s^2.")
-      .def_readwrite("max_iterations", &CosseratDynamicsOptions::max_iterations)
-      .def_readwrite("tolerance", &CosseratDynamicsOptions::tolerance)
-      .def_readwrite("spatial_scheme", &CosseratDynamicsOptions::spatial_scheme)
-      .def_readwrite("time_error_fraction", &CosseratDynamicsOptions::time_error_fraction,
-                     "Newton also stops at this fraction of the step's local time error "
-                     "(0: tolerance only).")
-      .def_readwrite("shooting_segments", &CosseratDynamicsOptions::shooting_segments,
-                     "Shooting segments along s: 0 automatic (default), 1 single shooting, M > 1 "
-                     "multiple shooting (needed below dt ~0.5 ms on the steel rod); in "
-                     "[0, points - 1].")
-      .def("validate", &CosseratDynamicsOptions::validate);
+      "never reads. Every assignment is validated (ValueError, the options unchanged).");
+  const CosseratDynamicsOptions defaults;
+  options_class.def(
+      py::init([](int points, double time_step, double alpha,
+                  const Eigen::Matrix3d& kelvin_voigt_shear,
+                  const Eigen::Matrix3d& kelvin_voigt_bending, const Eigen::Matrix3d& drag,
+                  const Eigen::Vector3d& gravity, int max_iterations, double tolerance,
+                  SpatialScheme spatial_scheme, double time_error_fraction,
+                  int shooting_segments, bool linear_prediction) {
+        CosseratDynamicsOptions options;
+        options.points = points;
+        options.time_step = time_step;
+        options.alpha = alpha;
+        options.kelvin_voigt_shear = kelvin_voigt_shear;
+        options.kelvin_voigt_bending = kelvin_voigt_bending;
+        options.drag = drag;
+        options.gravity = gravity;
+        options.max_iterations = max_iterations;
+        options.tolerance = tolerance;
+        options.spatial_scheme = spatial_scheme;
+        options.time_error_fraction = time_error_fraction;
+        options.shooting_segments = shooting_segments;
+        options.linear_prediction = linear_prediction;
+        options.validate();
+        return options;
+      }),
+      py::kw_only(), py::arg("points") = defaults.points,
+      py::arg("time_step") = defaults.time_step, py::arg("alpha") = defaults.alpha,
+      py::arg("kelvin_voigt_shear") = defaults.kelvin_voigt_shear,
+      py::arg("kelvin_voigt_bending") = defaults.kelvin_voigt_bending,
+      py::arg("drag") = defaults.drag, py::arg("gravity") = defaults.gravity,
+      py::arg("max_iterations") = defaults.max_iterations,
+      py::arg("tolerance") = defaults.tolerance,
+      py::arg("spatial_scheme") = defaults.spatial_scheme,
+      py::arg("time_error_fraction") = defaults.time_error_fraction,
+      py::arg("shooting_segments") = defaults.shooting_segments,
+      py::arg("linear_prediction") = defaults.linear_prediction);
+  ValidatedFields<CosseratDynamicsOptions>(options_class)
+      .field("points", &CosseratDynamicsOptions::points, "Grid points along s, in [2, 100000].")
+      .field("time_step", &CosseratDynamicsOptions::time_step, "dt, s.")
+      .field("alpha", &CosseratDynamicsOptions::alpha, "BDF-alpha, in [-0.5, 0].")
+      .field("kelvin_voigt_shear", &CosseratDynamicsOptions::kelvin_voigt_shear, "N s.")
+      .field("kelvin_voigt_bending", &CosseratDynamicsOptions::kelvin_voigt_bending, "N m^2 s.")
+      .field("drag", &CosseratDynamicsOptions::drag, "kg/m^2.")
+      .field("gravity", &CosseratDynamicsOptions::gravity, "m/s^2.")
+      .field("max_iterations", &CosseratDynamicsOptions::max_iterations)
+      .field("tolerance", &CosseratDynamicsOptions::tolerance)
+      .field("spatial_scheme", &CosseratDynamicsOptions::spatial_scheme)
+      .field("time_error_fraction", &CosseratDynamicsOptions::time_error_fraction,
+             "Newton also stops at this fraction of the step's local time error "
+             "(0: tolerance only).")
+      .field("linear_prediction", &CosseratDynamicsOptions::linear_prediction,
+             "Warm start by linear prediction while it beats the quadratic extrapolation; "
+             "False: quadratic extrapolation only.")
+      .field("shooting_segments", &CosseratDynamicsOptions::shooting_segments,
+             "Shooting segments along s: 0 automatic (default), 1 single shooting, M > 1 "
+             "multiple shooting (needed below dt ~0.5 ms on the steel rod); in "
+             "[0, points - 1].");
+  options_class.def("validate", &CosseratDynamicsOptions::validate);
   module.attr("AUTOMATIC_SEGMENT_LAYERS") = kAutomaticSegmentLayers;
 
   py::class_<CosseratDynamics>(module, "CosseratDynamics",
                                "Classic Cosserat rod dynamics (thesis eq. 17, ref. [8]).")
       .def(py::init<const RodParams&, const CosseratDynamicsOptions&>(), py::arg("rod"),
-           py::arg("options") = CosseratDynamicsOptions{})
+           py::arg("options") = defaults)
       .def("initialize_static", &CosseratDynamics::initialize_static, py::arg("tip_force"),
            py::arg("tip_moment") = Eigen::Vector3d::Zero().eval(),
            py::arg("base") = BasePose{},
@@ -148,8 +156,9 @@ void bind_cosserat_dynamics(py::module_& module) {
                              "Shooting segments in use (the automatic choice resolved).")
       .def_property_readonly("boundary_layer_length", &CosseratDynamics::boundary_layer_length,
                              "l = (EI / (rho A c0^2))^(1/4), m.")
-      .def_property_readonly("stats",
-                             [](const CosseratDynamics& self) { return stats_dict(self.stats()); });
+      .def_property_readonly(
+          "stats", [](const CosseratDynamics& self) { return CosseratDynamicsStats(self.stats()); },
+          "CosseratDynamicsStats so far (a snapshot).");
 
   module.def(
       "simulate_cosserat_release",
@@ -170,7 +179,7 @@ void bind_cosserat_dynamics(py::module_& module) {
         out["frames"] = stack_frames(result.frames, options.points);
         out["steps"] = result.steps;
         out["wall_time_s"] = result.wall_time_s;
-        out["stats"] = stats_dict(result.stats);
+        out["stats"] = result.stats;
         out["shooting_segments"] = result.shooting_segments;
         return out;
       },

@@ -42,20 +42,28 @@ void bind_modal_observer(py::module_& module) {
       .def_readonly("static_correction", &ReducedModelReport::static_correction)
       .def_readonly("imaginary_residue", &ReducedModelReport::imaginary_residue);
 
-  py::class_<ObserverNoise>(module, "ObserverNoise", "Noise model of the observer (SI).")
-      .def(py::init([](double force_noise, double mode_noise, double sensor_noise,
-                       double sample_period) {
-             ObserverNoise noise{force_noise, mode_noise, sensor_noise, sample_period};
-             const char* problem = noise.check();
-             if (problem[0] != '\0') throw std::invalid_argument(problem);
-             return noise;
-           }),
-           py::kw_only(), py::arg("force_noise") = 1e-7, py::arg("mode_noise") = 1e-4,
-           py::arg("sensor_noise") = 20e-9, py::arg("sample_period") = 1e-4)
-      .def_readwrite("force_noise", &ObserverNoise::force_noise)
-      .def_readwrite("mode_noise", &ObserverNoise::mode_noise)
-      .def_readwrite("sensor_noise", &ObserverNoise::sensor_noise)
-      .def_readwrite("sample_period", &ObserverNoise::sample_period);
+  py::class_<ObserverNoise> noise_class(module, "ObserverNoise",
+                                        "Noise model of the observer (SI).");
+  const auto check_noise = [](const ObserverNoise& noise) {
+    const char* problem = noise.check();
+    if (problem[0] != '\0') throw std::invalid_argument(problem);
+  };
+  const ObserverNoise defaults;
+  noise_class.def(py::init([check_noise](double force_noise, double mode_noise,
+                                         double sensor_noise, double sample_period) {
+                    ObserverNoise noise{force_noise, mode_noise, sensor_noise, sample_period};
+                    check_noise(noise);
+                    return noise;
+                  }),
+                  py::kw_only(), py::arg("force_noise") = defaults.force_noise,
+                  py::arg("mode_noise") = defaults.mode_noise,
+                  py::arg("sensor_noise") = defaults.sensor_noise,
+                  py::arg("sample_period") = defaults.sample_period);
+  ValidatedFields<ObserverNoise>(noise_class, check_noise)
+      .field("force_noise", &ObserverNoise::force_noise, "N/sqrt(Hz), >= 0.")
+      .field("mode_noise", &ObserverNoise::mode_noise, "m/s^2/sqrt(Hz), >= 0.")
+      .field("sensor_noise", &ObserverNoise::sensor_noise, "Per-sample std, m, > 0.")
+      .field("sample_period", &ObserverNoise::sample_period, "s, > 0.");
 
   module.def("reduce_plant", &reduce_plant, py::arg("loop"), py::arg("axis") = 0,
              "The reduced model of a loop's plant (modal truncation + static correction).");

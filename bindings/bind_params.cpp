@@ -1,6 +1,7 @@
 // Python bindings of params.hpp: RodParams, PiezoParams, ControllerParams.
-// Keyword constructors validate; every attribute assignment re-validates and leaves the object
-// unchanged when the new value is invalid.
+// Keyword constructors (defaults: the default-constructed structs) validate; every attribute
+// assignment re-validates and leaves the object unchanged when the new value is invalid
+// (ValidatedFields, bindings.hpp).
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -11,32 +12,10 @@
 namespace py = pybind11;
 
 namespace phrod::bindings {
-namespace {
-
-/// Binds a field whose setter validates the whole struct and rolls back on failure.
-template <typename Struct, typename Field>
-void validated_field(py::class_<Struct>& cls, const char* name, Field Struct::*member,
-                     const char* doc) {
-  cls.def_property(
-      name, [member](const Struct& self) { return self.*member; },
-      [member](Struct& self, const Field& value) {
-        const Field previous = self.*member;
-        self.*member = value;
-        try {
-          self.validate();
-        } catch (...) {
-          self.*member = previous;
-          throw;
-        }
-      },
-      doc);
-}
-
-}  // namespace
-
 void bind_params(py::module_& module) {
   py::class_<RodParams> rod(module, "RodParams",
                             "Cosserat rod with a solid circular cross-section (SI units).");
+  const RodParams rod_defaults;
   rod.def(py::init([](double length, double radius, double youngs_modulus, double poisson_ratio,
                       std::optional<double> shear_modulus, double density,
                       std::optional<double> shear_correction, const Eigen::Vector3d& v_star,
@@ -57,29 +36,31 @@ void bind_params(py::module_& module) {
             params.validate();
             return params;
           }),
-          py::kw_only(), py::arg("length") = 0.4, py::arg("radius") = 1.2e-3,
-          py::arg("youngs_modulus") = 207e9, py::arg("poisson_ratio") = 0.3,
-          py::arg("shear_modulus") = py::none(), py::arg("density") = 8000.0,
-          py::arg("shear_correction") = py::none(),
-          py::arg("v_star") = Eigen::Vector3d(0.0, 0.0, 1.0),
-          py::arg("u_star") = Eigen::Vector3d::Zero().eval(),
-          py::arg("Bse") = Eigen::Matrix3d::Zero().eval(),
-          py::arg("Bbt") = Eigen::Matrix3d::Zero().eval(),
+          py::kw_only(), py::arg("length") = rod_defaults.length,
+          py::arg("radius") = rod_defaults.radius,
+          py::arg("youngs_modulus") = rod_defaults.youngs_modulus,
+          py::arg("poisson_ratio") = rod_defaults.poisson_ratio,
+          py::arg("shear_modulus") = rod_defaults.shear_modulus,
+          py::arg("density") = rod_defaults.density,
+          py::arg("shear_correction") = rod_defaults.shear_correction,
+          py::arg("v_star") = rod_defaults.v_star, py::arg("u_star") = rod_defaults.u_star,
+          py::arg("Bse") = rod_defaults.Bse, py::arg("Bbt") = rod_defaults.Bbt,
           "All keyword arguments; defaults are the steel rod of thesis Tables 3/4. Raises "
           "ValueError naming the first invalid parameter.");
-  validated_field(rod, "length", &RodParams::length, "L, m.");
-  validated_field(rod, "radius", &RodParams::radius, "r, m.");
-  validated_field(rod, "youngs_modulus", &RodParams::youngs_modulus, "E, Pa.");
-  validated_field(rod, "poisson_ratio", &RodParams::poisson_ratio, "nu, in (-1, 0.5].");
-  validated_field(rod, "shear_modulus", &RodParams::shear_modulus,
-                  "G, Pa; None derives it from poisson_ratio.");
-  validated_field(rod, "density", &RodParams::density, "rho, kg/m^3.");
-  validated_field(rod, "shear_correction", &RodParams::shear_correction,
-                  "kappa; None gives 6(1+nu)/(7+6nu).");
-  validated_field(rod, "v_star", &RodParams::v_star, "Rest strain v*, shape (3,).");
-  validated_field(rod, "u_star", &RodParams::u_star, "Rest curvature u*, 1/m, shape (3,).");
-  validated_field(rod, "Bse", &RodParams::Bse, "Shear/extension damping, shape (3, 3).");
-  validated_field(rod, "Bbt", &RodParams::Bbt, "Bending/torsion damping, shape (3, 3).");
+  ValidatedFields<RodParams>(rod)
+      .field("length", &RodParams::length, "L, m.")
+      .field("radius", &RodParams::radius, "r, m.")
+      .field("youngs_modulus", &RodParams::youngs_modulus, "E, Pa.")
+      .field("poisson_ratio", &RodParams::poisson_ratio, "nu, in (-1, 0.5].")
+      .field("shear_modulus", &RodParams::shear_modulus,
+             "G, Pa; None derives it from poisson_ratio.")
+      .field("density", &RodParams::density, "rho, kg/m^3.")
+      .field("shear_correction", &RodParams::shear_correction,
+             "kappa; None gives 6(1+nu)/(7+6nu).")
+      .field("v_star", &RodParams::v_star, "Rest strain v*, shape (3,).")
+      .field("u_star", &RodParams::u_star, "Rest curvature u*, 1/m, shape (3,).")
+      .field("Bse", &RodParams::Bse, "Shear/extension damping, shape (3, 3).")
+      .field("Bbt", &RodParams::Bbt, "Bending/torsion damping, shape (3, 3).");
   rod.def("validate", &RodParams::validate)
       .def_property_readonly("area", &RodParams::area, "A, m^2.")
       .def_property_readonly("second_moment_of_area", &RodParams::second_moment_of_area, "I, m^4.")
@@ -107,18 +88,22 @@ void bind_params(py::module_& module) {
 
   py::class_<PiezoParams> piezo(module, "PiezoParams",
                                 "PT230.94 piezo tube, one axis, mass-spring-damper (SI units).");
+  const PiezoParams piezo_defaults;
   piezo.def(py::init([](double mass, double stiffness, double damping, double force_factor) {
               PiezoParams params{mass, stiffness, damping, force_factor};
               params.validate();
               return params;
             }),
-            py::kw_only(), py::arg("mass") = 1.0e-3, py::arg("stiffness") = 27.5713,
-            py::arg("damping") = 0.2821, py::arg("force_factor") = 0.7557e6,
+            py::kw_only(), py::arg("mass") = piezo_defaults.mass,
+            py::arg("stiffness") = piezo_defaults.stiffness,
+            py::arg("damping") = piezo_defaults.damping,
+            py::arg("force_factor") = piezo_defaults.force_factor,
             "Defaults: thesis Table 7 (force factor 0.7557 V/uN = 7.557e5 V/N).");
-  validated_field(piezo, "mass", &PiezoParams::mass, "M, kg.");
-  validated_field(piezo, "stiffness", &PiezoParams::stiffness, "K, N/m.");
-  validated_field(piezo, "damping", &PiezoParams::damping, "b, N s/m.");
-  validated_field(piezo, "force_factor", &PiezoParams::force_factor, "V/N.");
+  ValidatedFields<PiezoParams>(piezo)
+      .field("mass", &PiezoParams::mass, "M, kg.")
+      .field("stiffness", &PiezoParams::stiffness, "K, N/m.")
+      .field("damping", &PiezoParams::damping, "b, N s/m.")
+      .field("force_factor", &PiezoParams::force_factor, "V/N.");
   piezo.def("validate", &PiezoParams::validate)
       .def_static("pt230_94", &PiezoParams::pt230_94, "Thesis Table 7.")
       .def("__repr__", [](const PiezoParams& self) {
@@ -130,16 +115,18 @@ void bind_params(py::module_& module) {
 
   py::class_<ControllerParams> controller(module, "ControllerParams",
                                           "IDA-PBC gains of thesis eq. (61), per axis (x, y).");
+  const ControllerParams controller_defaults;
   controller
       .def(py::init([](const Eigen::Vector2d& Kt, const Eigen::Vector2d& bt) {
              ControllerParams params{Kt, bt};
              params.validate();
              return params;
            }),
-           py::kw_only(), py::arg("Kt") = Eigen::Vector2d(50.0, 50.0),
-           py::arg("bt") = Eigen::Vector2d(1.0, 1.0));
-  validated_field(controller, "Kt", &ControllerParams::Kt, "N/m, shape (2,).");
-  validated_field(controller, "bt", &ControllerParams::bt, "N s/m, shape (2,).");
+           py::kw_only(), py::arg("Kt") = controller_defaults.Kt,
+           py::arg("bt") = controller_defaults.bt);
+  ValidatedFields<ControllerParams>(controller)
+      .field("Kt", &ControllerParams::Kt, "N/m, shape (2,).")
+      .field("bt", &ControllerParams::bt, "N s/m, shape (2,).");
   controller.def("validate", &ControllerParams::validate)
       .def_static("thesis_simulation", &ControllerParams::thesis_simulation, "Kt 50, bt 1.")
       .def_static("thesis_rig", &ControllerParams::thesis_rig, "Kt 500, bt 1.");

@@ -1,5 +1,4 @@
-// Python bindings of phs_rod.hpp and integrator.hpp (the integrator options and statistics
-// are only used through the rod for now, so they are bound here).
+// Python bindings of phs_rod.hpp (IntegratorOptions and IntegratorStats: bind_integrator.cpp).
 #include <pybind11/eigen.h>
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>
@@ -17,21 +16,6 @@ namespace py = pybind11;
 namespace phrod::bindings {
 namespace {
 
-py::dict stats_dict(const IntegratorStats& s) {
-  py::dict d;
-  d["steps"] = s.steps;
-  d["rhs_evaluations"] = s.rhs_evaluations;
-  d["jacobian_evaluations"] = s.jacobian_evaluations;
-  d["linear_setups"] = s.linear_setups;
-  d["nonlinear_iterations"] = s.nonlinear_iterations;
-  d["nonlinear_convergence_failures"] = s.nonlinear_convergence_failures;
-  d["error_test_failures"] = s.error_test_failures;
-  d["last_step"] = s.last_step;
-  d["last_order"] = s.last_order;
-  d["time_reached"] = s.time_reached;
-  return d;
-}
-
 PhsInput to_input(const Eigen::VectorXd& u) {
   if (u.size() != 12) {
     throw std::invalid_argument("the boundary input u must have 12 entries [q0, w0, N_tip, "
@@ -40,65 +24,10 @@ PhsInput to_input(const Eigen::VectorXd& u) {
   return PhsInput(u);
 }
 
-IntegratorOptions make_options(const std::string& method, double rtol,
-                               const std::optional<Eigen::VectorXd>& atol, double max_step,
-                               int max_order, double midpoint_step, long max_steps,
-                               const std::string& linear_solver, bool stability_limit_detection,
-                               double newton_tolerance) {
-  IntegratorOptions options;
-  options.method = parse_integrator_method(method);
-  options.rtol = rtol;
-  if (atol) {
-    if (atol->size() == 1) {
-      options.atol_scalar = (*atol)[0];
-    } else {
-      options.atol = *atol;
-    }
-  }
-  options.max_step = max_step;
-  options.max_order = max_order;
-  options.midpoint_step = midpoint_step;
-  options.max_steps = max_steps;
-  options.linear_solver = parse_linear_solver(linear_solver);
-  options.stability_limit_detection = stability_limit_detection;
-  options.newton_tolerance = newton_tolerance;
-  return options;
-}
-
 }  // namespace
 
 void bind_phs_rod(py::module_& module) {
-  py::class_<IntegratorOptions>(module, "IntegratorOptions",
-                                "Options of the CVODE, IDA and implicit midpoint integrators.")
-      .def(py::init([](const std::string& method, double rtol,
-                       const std::optional<Eigen::VectorXd>& atol, double max_step,
-                       int max_order, double midpoint_step, long max_steps,
-                       const std::string& linear_solver, bool stability_limit_detection,
-                       double newton_tolerance) {
-             IntegratorOptions options =
-                 make_options(method, rtol, atol, max_step, max_order, midpoint_step, max_steps,
-                              linear_solver, stability_limit_detection, newton_tolerance);
-             options.validate(options.atol.size() ? static_cast<int>(options.atol.size()) : 0);
-             return options;
-           }),
-           py::kw_only(), py::arg("method") = "cvode", py::arg("rtol") = 1e-6,
-           py::arg("atol") = py::none(), py::arg("max_step") = 0.0, py::arg("max_order") = 2,
-           py::arg("midpoint_step") = 1e-4, py::arg("max_steps") = 1000000L,
-           py::arg("linear_solver") = "auto", py::arg("stability_limit_detection") = false,
-           py::arg("newton_tolerance") = 1e-6,
-           "method: 'cvode', 'ida', 'midpoint' or 'radau'. linear_solver: 'auto' (Radau: "
-           "banded LU on narrow-band patterns such as the rod's, KLU otherwise; the others: "
-           "KLU), 'klu' or 'band'. atol: None (energy-scaled in "
-           "simulate_phs_release, 1e-10 otherwise), a scalar as a 1-vector, or one per state. "
-           "max_order caps the BDF order (default 2, see docs). Throws ValueError.")
-      .def_property_readonly("method",
-                             [](const IntegratorOptions& o) {
-                               return integrator_method_name(o.method);
-                             })
-      .def_readonly("rtol", &IntegratorOptions::rtol)
-      .def_readonly("max_order", &IntegratorOptions::max_order)
-      .def_readonly("midpoint_step", &IntegratorOptions::midpoint_step);
-
+  const PhsRodOptions rod_defaults;
   py::class_<PhsReleaseResult>(module, "PhsReleaseResult", "Outputs of simulate_phs_release (SI).")
       .def_readonly("time", &PhsReleaseResult::time, "s, (T,).")
       .def_readonly("tip_position", &PhsReleaseResult::tip_position, "m, (T, 3).")
@@ -110,8 +39,7 @@ void bind_phs_rod(py::module_& module) {
       .def_readonly("frame_times", &PhsReleaseResult::frame_times, "s, (F,).")
       .def_readonly("frames", &PhsReleaseResult::frames, "F arrays of shape (n + 2, 3), m.")
       .def_readonly("wall_time_s", &PhsReleaseResult::wall_time_s)
-      .def_property_readonly("stats",
-                             [](const PhsReleaseResult& r) { return stats_dict(r.stats); });
+      .def_readonly("stats", &PhsReleaseResult::stats, "IntegratorStats.");
 
   py::class_<PhsRod>(module, "PhsRod",
                      "Port-Hamiltonian Cosserat rod on staggered grids (thesis eqs. 18-33, "
@@ -123,8 +51,8 @@ void bind_phs_rod(py::module_& module) {
              options.gravity = gravity;
              return PhsRod(rod, options);
            }),
-           py::arg("rod"), py::kw_only(), py::arg("elements") = 20,
-           py::arg("gravity") = Eigen::Vector3d::Zero().eval())
+           py::arg("rod"), py::kw_only(), py::arg("elements") = rod_defaults.elements,
+           py::arg("gravity") = rod_defaults.gravity)
       .def_property_readonly("elements", &PhsRod::elements)
       .def_property_readonly("state_size", &PhsRod::state_size)
       .def_property_readonly("spacing", &PhsRod::spacing, "h = L / (n + 1/2), m.")
@@ -207,7 +135,7 @@ void bind_phs_rod(py::module_& module) {
               Integrator integrator(system, options);
               r = integrator.integrate_store(0.0, x0, times);
             }
-            return py::make_tuple(r.time, r.states, r.quadratures, stats_dict(r.stats));
+            return py::make_tuple(r.time, r.states, r.quadratures, r.stats);
           },
           py::arg("x0"), py::arg("times"), py::arg("u"), py::arg("options"),
           "Integrates from t = 0 with constant input u: (time, states (T, N), quadratures "
@@ -218,6 +146,7 @@ void bind_phs_rod(py::module_& module) {
       py::arg("energy"),
       "atol_i = rtol sqrt(2 energy / (L k_i)): equal energy per component error.");
 
+  const PhsReleaseOptions release_defaults;
   module.def(
       "simulate_phs_release",
       [](const RodParams& rod, const Eigen::Vector3d& tip_force, const Eigen::Vector3d& gravity,
@@ -234,9 +163,13 @@ void bind_phs_rod(py::module_& module) {
         return simulate_phs_release(rod, options);
       },
       py::arg("rod"), py::kw_only(), py::arg("tip_force"),
-      py::arg("gravity") = Eigen::Vector3d::Zero().eval(), py::arg("elements") = 20,
-      py::arg("duration") = 1.5, py::arg("output_dt") = 1e-3, py::arg("frame_count") = 0,
-      py::arg("integrator") = IntegratorOptions{}, py::call_guard<py::gil_scoped_release>(),
+      py::arg("gravity") = release_defaults.gravity,
+      py::arg("elements") = release_defaults.elements,
+      py::arg("duration") = release_defaults.duration,
+      py::arg("output_dt") = release_defaults.output_dt,
+      py::arg("frame_count") = release_defaults.frame_count,
+      py::arg("integrator") = release_defaults.integrator,
+      py::call_guard<py::gil_scoped_release>(),
       "Release test: statics under tip_force (global, N) and gravity, then released at t = 0.");
 }
 

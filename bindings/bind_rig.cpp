@@ -45,50 +45,46 @@ void bind_rig(py::module_& module) {
       .value("COLLOCATED", EmbeddedLaw::kCollocated, "eq. (61) with p_pzt")
       .value("OBSERVER", EmbeddedLaw::kObserver, "collocated + observer-based modal damping");
 
-  py::class_<EmbeddedControllerConfig>(module, "EmbeddedControllerConfig",
-                                       "One axis of the embedded IDA-PBC controller (SI).")
-      .def(py::init([](py::kwargs kwargs) {
-             EmbeddedControllerConfig config;
-             py::object self = py::cast(&config, py::return_value_policy::reference);
-             for (auto item : kwargs) {
-               const std::string name = py::str(item.first);
-               if (!py::hasattr(self, name.c_str())) {
-                 throw std::invalid_argument("EmbeddedControllerConfig has no field '" + name +
-                                             "'");
-               }
-               self.attr(name.c_str()) = item.second;
-             }
-             return checked(config);
-           }),
-           "Keyword arguments: any field; defaults: Table 7 tube, §6.3 gains, 10 kHz.")
-      .def_readwrite("sample_period", &EmbeddedControllerConfig::sample_period)
-      .def_readwrite("stiffness", &EmbeddedControllerConfig::stiffness)
-      .def_readwrite("damping", &EmbeddedControllerConfig::damping)
-      .def_readwrite("force_factor", &EmbeddedControllerConfig::force_factor)
-      .def_readwrite("Kt", &EmbeddedControllerConfig::Kt)
-      .def_readwrite("bt", &EmbeddedControllerConfig::bt)
-      .def_readwrite("velocity_cutoff_hz", &EmbeddedControllerConfig::velocity_cutoff_hz)
-      .def_readwrite("voltage_min", &EmbeddedControllerConfig::voltage_min)
-      .def_readwrite("voltage_max", &EmbeddedControllerConfig::voltage_max)
-      .def_readwrite("amplifier_gain", &EmbeddedControllerConfig::amplifier_gain)
-      .def_readwrite("sensor_min", &EmbeddedControllerConfig::sensor_min)
-      .def_readwrite("sensor_max", &EmbeddedControllerConfig::sensor_max)
-      .def_readwrite("max_stale_steps", &EmbeddedControllerConfig::max_stale_steps)
-      .def_readwrite("bumpless_time_constant", &EmbeddedControllerConfig::bumpless_time_constant)
-      .def_readwrite("safe_voltage", &EmbeddedControllerConfig::safe_voltage)
-      .def_readwrite("law", &EmbeddedControllerConfig::law)
-      .def_readwrite("bumpless_threshold", &EmbeddedControllerConfig::bumpless_threshold)
-      .def_readwrite("modal_gain", &EmbeddedControllerConfig::modal_gain)
-      .def_readwrite("force_noise", &EmbeddedControllerConfig::force_noise)
-      .def_readwrite("mode_noise", &EmbeddedControllerConfig::mode_noise)
-      .def_readwrite("sensor_noise", &EmbeddedControllerConfig::sensor_noise)
-      .def_readwrite("latency_periods", &EmbeddedControllerConfig::latency_periods)
-      .def_property(
+  py::class_<EmbeddedControllerConfig> config(module, "EmbeddedControllerConfig",
+                                              "One axis of the embedded IDA-PBC controller (SI).");
+  ValidatedFields<EmbeddedControllerConfig> config_fields(
+      config, [](const EmbeddedControllerConfig& c) { checked(c); });
+  config_fields
+      .field("sample_period", &EmbeddedControllerConfig::sample_period)
+      .field("stiffness", &EmbeddedControllerConfig::stiffness)
+      .field("damping", &EmbeddedControllerConfig::damping)
+      .field("force_factor", &EmbeddedControllerConfig::force_factor)
+      .field("Kt", &EmbeddedControllerConfig::Kt)
+      .field("bt", &EmbeddedControllerConfig::bt)
+      .field("velocity_cutoff_hz", &EmbeddedControllerConfig::velocity_cutoff_hz)
+      .field("voltage_min", &EmbeddedControllerConfig::voltage_min)
+      .field("voltage_max", &EmbeddedControllerConfig::voltage_max)
+      .field("amplifier_gain", &EmbeddedControllerConfig::amplifier_gain)
+      .field("sensor_min", &EmbeddedControllerConfig::sensor_min)
+      .field("sensor_max", &EmbeddedControllerConfig::sensor_max)
+      .field("max_stale_steps", &EmbeddedControllerConfig::max_stale_steps)
+      .field("bumpless_time_constant", &EmbeddedControllerConfig::bumpless_time_constant)
+      .field("safe_voltage", &EmbeddedControllerConfig::safe_voltage)
+      .field("law", &EmbeddedControllerConfig::law)
+      .field("bumpless_threshold", &EmbeddedControllerConfig::bumpless_threshold)
+      .field("modal_gain", &EmbeddedControllerConfig::modal_gain)
+      .field("force_noise", &EmbeddedControllerConfig::force_noise)
+      .field("mode_noise", &EmbeddedControllerConfig::mode_noise)
+      .field("sensor_noise", &EmbeddedControllerConfig::sensor_noise)
+      .field("latency_periods", &EmbeddedControllerConfig::latency_periods)
+      .property<ReducedModel>(
           "model", [](const EmbeddedControllerConfig& c) { return reduced_model(c); },
           [](EmbeddedControllerConfig& c, const ReducedModel& model) {
             set_reduced_model(c, model);
           },
           "The observer's reduced model (model_a, model_b).");
+  config.def(py::init([config_fields](py::kwargs kwargs) {
+               return config_fields.from_kwargs(kwargs, "EmbeddedControllerConfig");
+             }),
+             "Keyword arguments: any field (assigned in any order, then validated once); "
+             "defaults: the C++ EmbeddedControllerConfig{} (Table 7 tube, §6.3 gains, 10 kHz). "
+             "Every later assignment is validated too (ValueError, the config unchanged): set "
+             "the observer's model before law = OBSERVER.");
 
   py::class_<EmbeddedController>(module, "EmbeddedController")
       .def(py::init([](const EmbeddedControllerConfig& config) {
@@ -125,36 +121,55 @@ void bind_rig(py::module_& module) {
         return py::make_tuple(Eigen::MatrixXd(d.Ad), Eigen::VectorXd(d.Bd));
       });
 
-  py::class_<SensorModel>(module, "SensorModel", "Laser sensor: noise, resolution, latency.")
-      .def(py::init([](double noise_std, double quantum, int latency_periods, double range_min,
-                       double range_max, std::uint32_t seed) {
-             SensorModel model{noise_std, quantum, latency_periods, range_min, range_max, seed};
-             model.validate();
-             return model;
-           }),
-           py::kw_only(), py::arg("noise_std") = 20e-9, py::arg("quantum") = 10e-9,
-           py::arg("latency_periods") = 1, py::arg("range_min") = -200e-6,
-           py::arg("range_max") = 200e-6, py::arg("seed") = 1)
-      .def_readwrite("noise_std", &SensorModel::noise_std)
-      .def_readwrite("quantum", &SensorModel::quantum)
-      .def_readwrite("latency_periods", &SensorModel::latency_periods)
-      .def_readwrite("seed", &SensorModel::seed);
+  py::class_<SensorModel> sensor(module, "SensorModel",
+                                 "Laser sensor: noise, resolution, latency.");
+  const SensorModel sensor_defaults;
+  sensor.def(py::init([](double noise_std, double quantum, int latency_periods, double range_min,
+                         double range_max, std::uint32_t seed) {
+               SensorModel model{noise_std, quantum, latency_periods, range_min, range_max,
+                                 seed};
+               model.validate();
+               return model;
+             }),
+             py::kw_only(), py::arg("noise_std") = sensor_defaults.noise_std,
+             py::arg("quantum") = sensor_defaults.quantum,
+             py::arg("latency_periods") = sensor_defaults.latency_periods,
+             py::arg("range_min") = sensor_defaults.range_min,
+             py::arg("range_max") = sensor_defaults.range_max,
+             py::arg("seed") = sensor_defaults.seed);
+  ValidatedFields<SensorModel>(sensor)
+      .field("noise_std", &SensorModel::noise_std, "White noise, m.")
+      .field("quantum", &SensorModel::quantum, "Resolution, m (0: none).")
+      .field("latency_periods", &SensorModel::latency_periods, "Whole sample periods, 0..15.")
+      .field("range_min", &SensorModel::range_min, "m.")
+      .field("range_max", &SensorModel::range_max, "m.")
+      .field("seed", &SensorModel::seed);
 
-  py::class_<AmplifierModel>(module, "AmplifierModel", "A400DI amplifier: gain and limits.")
-      .def(py::init([](double gain, double output_min, double output_max) {
-             AmplifierModel model{gain, output_min, output_max};
-             model.validate();
-             return model;
-           }),
-           py::kw_only(), py::arg("gain") = 20.0, py::arg("output_min") = -200.0,
-           py::arg("output_max") = 200.0);
+  py::class_<AmplifierModel> amplifier(module, "AmplifierModel",
+                                       "A400DI amplifier: gain and limits.");
+  const AmplifierModel amplifier_defaults;
+  amplifier.def(py::init([](double gain, double output_min, double output_max) {
+                  AmplifierModel model{gain, output_min, output_max};
+                  model.validate();
+                  return model;
+                }),
+                py::kw_only(), py::arg("gain") = amplifier_defaults.gain,
+                py::arg("output_min") = amplifier_defaults.output_min,
+                py::arg("output_max") = amplifier_defaults.output_max);
+  ValidatedFields<AmplifierModel>(amplifier)
+      .field("gain", &AmplifierModel::gain)
+      .field("output_min", &AmplifierModel::output_min, "V.")
+      .field("output_max", &AmplifierModel::output_max, "V.");
 
+  // Disturbance has no validate() and no bound fields: only its constructor.
+  const Disturbance disturbance_defaults;
   py::class_<Disturbance>(module, "Disturbance", "A constant tip force over an interval.")
       .def(py::init([](double start, double duration, double force) {
              return Disturbance{start, duration, force};
            }),
-           py::kw_only(), py::arg("start") = 0.0, py::arg("duration") = 0.0,
-           py::arg("force") = 0.0);
+           py::kw_only(), py::arg("start") = disturbance_defaults.start,
+           py::arg("duration") = disturbance_defaults.duration,
+           py::arg("force") = disturbance_defaults.force);
 
   py::class_<LoopStatistics>(module, "LoopStatistics")
       .def_readonly("ticks", &LoopStatistics::ticks)

@@ -12,49 +12,59 @@ namespace py = pybind11;
 namespace phrod::bindings {
 
 void bind_statics(py::module_& module) {
-  py::class_<StaticsLoads>(module, "StaticsLoads", "Loads on the rod, global frame, SI units.")
-      .def(py::init([](const Eigen::Vector3d& tip_force, const Eigen::Vector3d& tip_moment,
-                       const Eigen::Vector3d& gravity, const Eigen::Vector3d& distributed_force,
-                       const Eigen::Vector3d& distributed_moment) {
-             StaticsLoads loads{tip_force, tip_moment, gravity, distributed_force,
-                                distributed_moment};
-             loads.validate();
-             return loads;
-           }),
-           py::kw_only(), py::arg("tip_force") = Eigen::Vector3d::Zero().eval(),
-           py::arg("tip_moment") = Eigen::Vector3d::Zero().eval(),
-           py::arg("gravity") = Eigen::Vector3d::Zero().eval(),
-           py::arg("distributed_force") = Eigen::Vector3d::Zero().eval(),
-           py::arg("distributed_moment") = Eigen::Vector3d::Zero().eval())
-      .def_readwrite("tip_force", &StaticsLoads::tip_force, "N.")
-      .def_readwrite("tip_moment", &StaticsLoads::tip_moment, "N m.")
-      .def_readwrite("gravity", &StaticsLoads::gravity, "m/s^2 (adds rho A g).")
-      .def_readwrite("distributed_force", &StaticsLoads::distributed_force, "N/m.")
-      .def_readwrite("distributed_moment", &StaticsLoads::distributed_moment, "N m/m.");
+  py::class_<StaticsLoads> loads(module, "StaticsLoads",
+                                 "Loads on the rod, global frame, SI units.");
+  const StaticsLoads loads_defaults;
+  loads.def(py::init([](const Eigen::Vector3d& tip_force, const Eigen::Vector3d& tip_moment,
+                        const Eigen::Vector3d& gravity, const Eigen::Vector3d& distributed_force,
+                        const Eigen::Vector3d& distributed_moment) {
+              StaticsLoads result{tip_force, tip_moment, gravity, distributed_force,
+                                  distributed_moment};
+              result.validate();
+              return result;
+            }),
+            py::kw_only(), py::arg("tip_force") = loads_defaults.tip_force,
+            py::arg("tip_moment") = loads_defaults.tip_moment,
+            py::arg("gravity") = loads_defaults.gravity,
+            py::arg("distributed_force") = loads_defaults.distributed_force,
+            py::arg("distributed_moment") = loads_defaults.distributed_moment);
+  ValidatedFields<StaticsLoads>(loads)
+      .field("tip_force", &StaticsLoads::tip_force, "N.")
+      .field("tip_moment", &StaticsLoads::tip_moment, "N m.")
+      .field("gravity", &StaticsLoads::gravity, "m/s^2 (adds rho A g).")
+      .field("distributed_force", &StaticsLoads::distributed_force, "N/m.")
+      .field("distributed_moment", &StaticsLoads::distributed_moment, "N m/m.");
 
-  py::class_<BasePose>(module, "BasePose", "Clamped base: position (m) and rotation matrix.")
-      .def(py::init([](const Eigen::Vector3d& position, const Eigen::Matrix3d& rotation) {
-             BasePose base{position, rotation};
-             base.validate();
-             return base;
+  py::class_<BasePose> base(module, "BasePose",
+                            "Clamped base: position (m) and rotation matrix.");
+  const BasePose base_defaults;
+  base.def(py::init([](const Eigen::Vector3d& position, const Eigen::Matrix3d& rotation) {
+             BasePose result{position, rotation};
+             result.validate();
+             return result;
            }),
-           py::kw_only(), py::arg("position") = Eigen::Vector3d::Zero().eval(),
-           py::arg("rotation") = Eigen::Matrix3d::Identity().eval())
-      .def_readwrite("position", &BasePose::position)
-      .def_readwrite("rotation", &BasePose::rotation);
+           py::kw_only(), py::arg("position") = base_defaults.position,
+           py::arg("rotation") = base_defaults.rotation);
+  ValidatedFields<BasePose>(base)
+      .field("position", &BasePose::position, "m.")
+      .field("rotation", &BasePose::rotation, "A rotation matrix.");
 
-  py::class_<StaticsOptions>(module, "StaticsOptions")
-      .def(py::init([](int points, int max_iterations, double tolerance, int max_load_steps) {
-             StaticsOptions options{points, max_iterations, tolerance, max_load_steps};
-             options.validate();
-             return options;
-           }),
-           py::kw_only(), py::arg("points") = 100, py::arg("max_iterations") = 50,
-           py::arg("tolerance") = 1e-11, py::arg("max_load_steps") = 64)
-      .def_readwrite("points", &StaticsOptions::points)
-      .def_readwrite("max_iterations", &StaticsOptions::max_iterations)
-      .def_readwrite("tolerance", &StaticsOptions::tolerance)
-      .def_readwrite("max_load_steps", &StaticsOptions::max_load_steps);
+  py::class_<StaticsOptions> options(module, "StaticsOptions");
+  const StaticsOptions options_defaults;
+  options.def(py::init([](int points, int max_iterations, double tolerance, int max_load_steps) {
+                StaticsOptions result{points, max_iterations, tolerance, max_load_steps};
+                result.validate();
+                return result;
+              }),
+              py::kw_only(), py::arg("points") = options_defaults.points,
+              py::arg("max_iterations") = options_defaults.max_iterations,
+              py::arg("tolerance") = options_defaults.tolerance,
+              py::arg("max_load_steps") = options_defaults.max_load_steps);
+  ValidatedFields<StaticsOptions>(options)
+      .field("points", &StaticsOptions::points, "Grid points along s, >= 2.")
+      .field("max_iterations", &StaticsOptions::max_iterations)
+      .field("tolerance", &StaticsOptions::tolerance)
+      .field("max_load_steps", &StaticsOptions::max_load_steps);
 
   py::class_<StaticsSolution>(module, "StaticsSolution",
                               "Equilibrium sampled at N points along s (rows index s).")
@@ -89,8 +99,8 @@ void bind_statics(py::module_& module) {
   py::class_<StaticsSolver>(module, "StaticsSolver",
                             "Shooting-method statics of a Cosserat rod (thesis eq. 17).")
       .def(py::init<const RodParams&, const StaticsOptions&>(), py::arg("rod"),
-           py::arg("options") = StaticsOptions{})
-      .def("solve", &StaticsSolver::solve, py::arg("loads"), py::arg("base") = BasePose{},
+           py::arg("options") = options_defaults)
+      .def("solve", &StaticsSolver::solve, py::arg("loads"), py::arg("base") = base_defaults,
            py::arg("warm_start") = true, py::call_guard<py::gil_scoped_release>(),
            "Raises ValueError for bad input and RuntimeError when Newton fails.")
       .def("solve_from", &StaticsSolver::solve_from, py::arg("loads"), py::arg("base"),

@@ -19,36 +19,38 @@ void bind_trajectory(py::module_& module) {
       .value("CONSTANT_ANGULAR_VELOCITY", SpiralTiming::kConstantAngularVelocity)
       .value("CONSTANT_LINEAR_VELOCITY", SpiralTiming::kConstantLinearVelocity);
 
-  py::class_<SpiralOptions>(module, "SpiralOptions",
-                            "Archimedean spiral from the centre to the final point (m, s).")
-      .def(py::init([](const Eigen::Vector2d& centre, const Eigen::Vector2d& final_point,
-                       int points, double turns, double start_time, double duration,
-                       SpiralTiming timing, Interpolation interpolation) {
-             SpiralOptions options{centre, final_point, points, turns, start_time, duration,
-                                   timing, interpolation};
-             options.validate();
-             return options;
-           }),
-           py::kw_only(), py::arg("centre") = Eigen::Vector2d::Zero().eval(),
-           py::arg("final_point") = Eigen::Vector2d(0.0, 10e-6), py::arg("points") = 100,
-           py::arg("turns") = 3.0, py::arg("start_time") = 0.0, py::arg("duration") = 10.0,
-           py::arg("timing") = SpiralTiming::kConstantAngularVelocity,
-           py::arg("interpolation") = Interpolation::kHold)
-      .def_readwrite("centre", &SpiralOptions::centre)
-      .def_readwrite("final_point", &SpiralOptions::final_point)
-      .def_readwrite("points", &SpiralOptions::points)
-      .def_readwrite("turns", &SpiralOptions::turns)
-      .def_readwrite("start_time", &SpiralOptions::start_time)
-      .def_readwrite("duration", &SpiralOptions::duration)
-      .def_readwrite("timing", &SpiralOptions::timing)
-      .def_readwrite("interpolation", &SpiralOptions::interpolation);
+  py::class_<SpiralOptions> spiral(module, "SpiralOptions",
+                                  "Archimedean spiral from the centre to the final point (m, s).");
+  const SpiralOptions defaults;
+  spiral.def(py::init([](const Eigen::Vector2d& centre, const Eigen::Vector2d& final_point,
+                         int points, double turns, double start_time, double duration,
+                         SpiralTiming timing, Interpolation interpolation) {
+               SpiralOptions options{centre, final_point, points, turns, start_time, duration,
+                                     timing, interpolation};
+               options.validate();
+               return options;
+             }),
+             py::kw_only(), py::arg("centre") = defaults.centre,
+             py::arg("final_point") = defaults.final_point, py::arg("points") = defaults.points,
+             py::arg("turns") = defaults.turns, py::arg("start_time") = defaults.start_time,
+             py::arg("duration") = defaults.duration, py::arg("timing") = defaults.timing,
+             py::arg("interpolation") = defaults.interpolation);
+  ValidatedFields<SpiralOptions>(spiral)
+      .field("centre", &SpiralOptions::centre, "m.")
+      .field("final_point", &SpiralOptions::final_point, "m.")
+      .field("points", &SpiralOptions::points, "Samples, >= 2.")
+      .field("turns", &SpiralOptions::turns, "> 0.")
+      .field("start_time", &SpiralOptions::start_time, "s.")
+      .field("duration", &SpiralOptions::duration, "s, > 0.")
+      .field("timing", &SpiralOptions::timing)
+      .field("interpolation", &SpiralOptions::interpolation);
 
   py::class_<Trajectory>(module, "Trajectory", "Desired tip trajectory p*(t) in (x, y), m.")
       .def_static("setpoint", &Trajectory::setpoint, py::arg("target"))
       .def_static("from_samples", &Trajectory::from_samples, py::arg("times"), py::arg("points"),
                   py::arg("interpolation") = Interpolation::kLinear,
                   "times (K,) s strictly increasing, points (K, 2) m, K >= 2.")
-      .def_static("spiral", &Trajectory::spiral, py::arg("options") = SpiralOptions{})
+      .def_static("spiral", &Trajectory::spiral, py::arg("options") = defaults)
       .def("position", &Trajectory::position, py::arg("time"))
       .def("velocity", &Trajectory::velocity, py::arg("time"))
       .def(

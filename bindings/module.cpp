@@ -11,6 +11,7 @@ PYBIND11_MODULE(_core, module) {
   phrod::bindings::bind_piezo(module);
   phrod::bindings::bind_trajectory(module);
   phrod::bindings::bind_rig(module);
+  phrod::bindings::bind_integrator(module);  // before the bindings that integrate
   phrod::bindings::bind_phs_rod(module);
   phrod::bindings::bind_cosserat_dynamics(module);
   phrod::bindings::bind_modal_observer(module);  // before closed_loop: its defaults use it

@@ -231,6 +231,9 @@ struct ClosedLoopResult {
   double wall_time_s = 0.0;
 };
 
+/// Default |p - p*| (m) beyond which simulate_closed_loop stops an unstable loop.
+inline constexpr double kDefaultDivergenceRadius = 1e-3;
+
 /// Integrates the closed loop from `initial_state` over [0, duration], with outputs every
 /// `output_dt`. An empty initial state starts the rod straight and at rest with the tube at the
 /// origin. When `integrator.atol` is empty, absolute tolerances are scaled per component to the
@@ -243,6 +246,6 @@ ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& 
                                       double duration, double output_dt,
                                       const IntegratorOptions& integrator,
                                       const Eigen::VectorXd& initial_state = {},
-                                      double divergence_radius = 1e-3);
+                                      double divergence_radius = kDefaultDivergenceRadius);
 
 }  // namespace phrod

@@ -39,13 +39,11 @@ def embedded_config(controller: str = "ida-pbc", gains=None, *, sample_rate_hz: 
     kt, bt = gains if gains is not None else CONTROLLERS[controller][1]
     config = _core.EmbeddedControllerConfig(Kt=float(kt), bt=float(bt),
                                             sample_period=1.0 / sample_rate_hz)
-    config.law = LAWS[controller]
     if controller == "observer":
         config.model = nominal_observer_model(elements)
         config.latency_periods = int(latency_periods)
         config.modal_gain = float(MODAL_GAIN if modal_gain is None else modal_gain)
-        config = _core.EmbeddedControllerConfig(**{name: getattr(config, name) for name in (
-            "Kt", "bt", "sample_period", "law", "model", "latency_periods", "modal_gain")})
+    config.law = LAWS[controller]  # validated on set: after the observer's model
     return config
 
 #: The thesis's rig gains (§6.3): unstable on this plant (docs/validation.md).
