@@ -5,10 +5,12 @@
 #include <pybind11/stl.h>
 
 #include <stdexcept>
+#include <string>
 
 #include "bindings.hpp"
 #include "phrod/modal_observer.hpp"
 #include "phrod/reduced_model.hpp"
+#include "phrod/validation.hpp"
 
 namespace py = pybind11;
 
@@ -44,9 +46,16 @@ void bind_modal_observer(py::module_& module) {
 
   py::class_<ObserverNoise> noise_class(module, "ObserverNoise",
                                         "Noise model of the observer (SI).");
+  // check() names the field and its range; the values are appended here.
   const auto check_noise = [](const ObserverNoise& noise) {
     const char* problem = noise.check();
-    if (problem[0] != '\0') throw std::invalid_argument(problem);
+    if (problem[0] != '\0') {
+      throw std::invalid_argument(std::string(problem) + "; got force_noise = " +
+                                  format_value(noise.force_noise) + ", mode_noise = " +
+                                  format_value(noise.mode_noise) + ", sensor_noise = " +
+                                  format_value(noise.sensor_noise) + ", sample_period = " +
+                                  format_value(noise.sample_period));
+    }
   };
   const ObserverNoise defaults;
   noise_class.def(py::init([check_noise](double force_noise, double mode_noise,
