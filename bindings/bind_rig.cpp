@@ -210,6 +210,7 @@ void bind_rig(py::module_& module) {
       },
       py::arg("path"), "A sample log as arrays (a torn last record is skipped).");
 
+  const RigRunOptions run_defaults;
   module.def(
       "run_rigid_fiber_rig",
       [](const PiezoParams& piezo, const Trajectory& target, double duration,
@@ -227,7 +228,7 @@ void bind_rig(py::module_& module) {
       py::arg("duration"), py::arg("controller") = EmbeddedControllerConfig{},
       py::arg("tip_sensor") = SensorModel{}, py::arg("actuator_sensor") = SensorModel{},
       py::arg("amplifier") = AmplifierModel{}, py::arg("disturbance") = Disturbance{},
-      py::arg("log_path"), py::arg("axis") = 0,
+      py::arg("log_path"), py::arg("axis") = run_defaults.axis,
       "The embedded controller on a simulated rig with a rigid fibre (tip = tube).");
 
   module.def(
