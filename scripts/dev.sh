@@ -53,7 +53,7 @@ if [ ! -f "$deps_stamp" ]; then
   $python -m pip install -q --upgrade pip
   $python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" cmake ninja \
     "numpy>=1.22" "scipy>=1.9" "matplotlib>=3.5" "tqdm>=4.60" "pytest>=7" \
-    "dask[distributed]>=2023.1" "ruff>=0.5"
+    "dask[distributed]>=2023.1" "ruff>=0.5" "control>=0.9"
   rm -f .venv/.phrod-deps-*
   touch "$deps_stamp"
 fi

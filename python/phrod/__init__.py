@@ -20,6 +20,7 @@ from ._core import (
     StaticsSolver,
     Trajectory,
 )
+from .analysis.state_space import LinearModel, linearize
 from .model.statics import solve_statics
 from .robot import Robot, RobotFileError
 
@@ -32,6 +33,7 @@ __all__ = [
     "ControllerParams",
     "Feedback",
     "IdaPbcController",
+    "LinearModel",
     "PiezoParams",
     "PiezoTube",
     "Robot",
@@ -42,5 +44,6 @@ __all__ = [
     "StaticsSolution",
     "StaticsSolver",
     "Trajectory",
+    "linearize",
     "solve_statics",
 ]

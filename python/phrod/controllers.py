@@ -123,10 +123,12 @@ def make_loop(kt: float, bt: float, *, elements: int = 20, feedback: str = "tip"
     return _core.ClosedLoop(rod or _core.RodParams.fiber(), options)
 
 
-def nominal_observer_model(elements: int = 20) -> _core.ReducedModel:
-    """The reduced model (x axis; y is the same by symmetry) of the nominal plant: the fibre of
-    Table 5/6 on the Table 7 tube."""
-    return _core.reduce_plant(make_loop(1.0, 1.0, elements=elements, feedback="actuator")).model
+def nominal_observer_model(elements: int = 20, *, rod: Optional[_core.RodParams] = None,
+                           piezo: Optional[_core.PiezoParams] = None) -> _core.ReducedModel:
+    """The reduced model (x axis; y is the same by symmetry) of the plant the controller
+    believes in: by default the fibre of Table 5/6 on the Table 7 tube."""
+    loop = make_loop(1.0, 1.0, elements=elements, feedback="actuator", rod=rod, piezo=piezo)
+    return _core.reduce_plant(loop).model
 
 
 def embedded_config(controller: str = "ida-pbc", gains=None, *, sample_rate_hz: float = 10_000.0,

@@ -15,4 +15,5 @@ COMMAND_MODULES = [
     "rig",
     "sweep",
     "release",
+    "export-model",
 ]

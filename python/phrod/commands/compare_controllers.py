@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     if any(not duration > 0 for duration in args.durations):
         raise ValueError(f"--durations = {args.durations} is invalid: every duration must be > 0")
     rows = comparison.compare_controllers(args.durations, elements=args.elements,
-                                    progress=not args.json)
+                                          progress=not args.json)
     if args.plot:
         comparison.plot_comparison(rows, args.plot)
     if args.json:
