@@ -274,8 +274,8 @@ def balanced_truncation(model: LinearModel, order: int, scaling: Optional[np.nda
     """The reduced model of ``order`` states by square-root balanced truncation (continuous,
     stable A), and its a-priori H-infinity error bound 2 sum of the discarded Hankel singular
     values. ``scaling`` (default: the model's state_scaling, the loop's energy scaling):
-    coordinates in which the Gramians are computed (conditioning). Returns (reduced LinearModel, bound, Hankel
-    singular values)."""
+    coordinates in which the Gramians are computed (conditioning). Returns (reduced
+    LinearModel, bound, Hankel singular values)."""
     if model.dt:
         raise ValueError("balanced_truncation: the model must be continuous")
     size = model.A.shape[0]
