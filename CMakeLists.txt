@@ -72,12 +72,16 @@ elseif(TARGET SUNDIALS::core)
 endif()
 
 # ---- The C++ core ------------------------------------------------------------------------------
-# One source per physical concept; new concepts are picked up without editing this file.
-file(GLOB PHROD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
+# One source per physical concept in cpp/<layer>/; new concepts are picked up without editing
+# this file.
+file(GLOB_RECURSE PHROD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
 add_library(phrod_core STATIC ${PHROD_CORE_SOURCES})
 add_library(phrod::core ALIAS phrod_core)
 target_include_directories(phrod_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+# Internal headers (cpp/integrators/newton_lu.hpp, ...) are included as "integrators/..." from
+# any layer, the same spelling wherever the includer sits.
+target_include_directories(phrod_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cpp)
 target_link_libraries(phrod_core PUBLIC Eigen3::Eigen ${PHROD_SUNDIALS_LIBS})
 target_compile_definitions(phrod_core PUBLIC
   PHROD_VERSION="${PROJECT_VERSION}" PHROD_SUNDIALS_VERSION="${SUNDIALS_VERSION}")

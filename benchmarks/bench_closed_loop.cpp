@@ -10,7 +10,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "phrod/closed_loop.hpp"
+#include "phrod/loop/closed_loop.hpp"
 
 int main(int argc, char** argv) {
   bool smoke = false;

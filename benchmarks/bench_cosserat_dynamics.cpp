@@ -12,7 +12,7 @@
 #include <exception>
 #include <vector>
 
-#include "phrod/cosserat_dynamics.hpp"
+#include "phrod/rod/cosserat_dynamics.hpp"
 
 namespace {
 

@@ -12,7 +12,7 @@
 #include <cstring>
 #include <vector>
 
-#include "phrod/c_api.h"
+#include "phrod/control/c_api.h"
 
 int main(int argc, char** argv) {
   long steps = 1000000;

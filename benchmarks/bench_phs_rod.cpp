@@ -21,7 +21,7 @@
 #include <string>
 #include <vector>
 
-#include "phrod/phs_rod.hpp"
+#include "phrod/rod/phs_rod.hpp"
 
 namespace {
 

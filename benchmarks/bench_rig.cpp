@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "phrod/fiber_plant.hpp"
+#include "phrod/rig/fiber_plant.hpp"
 
 int main(int argc, char** argv) {
   bool smoke = false;

@@ -10,7 +10,7 @@
 #include <cstring>
 #include <vector>
 
-#include "phrod/statics.hpp"
+#include "phrod/rod/statics.hpp"
 
 namespace {
 

@@ -1,5 +1,5 @@
 """NumPy/SciPy baseline of the discretised port-Hamiltonian rod (the same equations as
-``cpp/phs_rod.cpp``, written independently, vectorised over the grid), integrated with
+``cpp/rod/phs_rod.cpp``, written independently, vectorised over the grid), integrated with
 ``scipy.integrate.solve_ivp`` given the Jacobian's sparsity. It cross-checks the C++ right-hand
 side (tests/python/test_phs_rod.py) and measures the speed ratio phrod / SciPy.
 

@@ -4,7 +4,7 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
-#include "phrod/closed_loop.hpp"
+#include "phrod/loop/closed_loop.hpp"
 
 namespace py = pybind11;
 

@@ -5,7 +5,7 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
-#include "phrod/cosserat_dynamics.hpp"
+#include "phrod/rod/cosserat_dynamics.hpp"
 
 namespace py = pybind11;
 

@@ -7,8 +7,8 @@
 #include <stdexcept>
 
 #include "bindings.hpp"
-#include "phrod/modal_observer.hpp"
-#include "phrod/reduced_model.hpp"
+#include "phrod/control/modal_observer.hpp"
+#include "phrod/loop/reduced_model.hpp"
 
 namespace py = pybind11;
 

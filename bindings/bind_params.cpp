@@ -6,7 +6,7 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
-#include "phrod/params.hpp"
+#include "phrod/core/params.hpp"
 
 namespace py = pybind11;
 

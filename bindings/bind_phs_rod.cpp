@@ -9,8 +9,8 @@
 #include <optional>
 
 #include "bindings.hpp"
-#include "phrod/integrator.hpp"
-#include "phrod/phs_rod.hpp"
+#include "phrod/integrators/integrator.hpp"
+#include "phrod/rod/phs_rod.hpp"
 
 namespace py = pybind11;
 

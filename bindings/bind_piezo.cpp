@@ -3,8 +3,8 @@
 #include <pybind11/pybind11.h>
 
 #include "bindings.hpp"
-#include "phrod/ida_pbc.hpp"
-#include "phrod/piezo.hpp"
+#include "phrod/actuator/piezo.hpp"
+#include "phrod/control/ida_pbc.hpp"
 
 namespace py = pybind11;
 

@@ -5,10 +5,10 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
-#include "phrod/embedded_controller.hpp"
-#include "phrod/fiber_plant.hpp"
-#include "phrod/hardware_shim.hpp"
-#include "phrod/simulated_rig.hpp"
+#include "phrod/control/embedded_controller.hpp"
+#include "phrod/rig/fiber_plant.hpp"
+#include "phrod/rig/hardware_shim.hpp"
+#include "phrod/rig/simulated_rig.hpp"
 
 namespace py = pybind11;
 

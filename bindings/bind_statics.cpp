@@ -5,7 +5,7 @@
 #include <pybind11/stl.h>
 
 #include "bindings.hpp"
-#include "phrod/statics.hpp"
+#include "phrod/rod/statics.hpp"
 
 namespace py = pybind11;
 

@@ -4,7 +4,7 @@
 #include <pybind11/pybind11.h>
 
 #include "bindings.hpp"
-#include "phrod/trajectory.hpp"
+#include "phrod/core/trajectory.hpp"
 
 namespace py = pybind11;
 

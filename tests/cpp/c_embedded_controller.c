@@ -3,7 +3,7 @@
 #include <math.h>
 #include <stdio.h>
 
-#include "phrod/c_api.h"
+#include "phrod/control/c_api.h"
 
 static int passed = 0, failed = 0;
 #define CHECK(condition)                                                  \

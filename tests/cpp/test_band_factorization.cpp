@@ -1,6 +1,6 @@
-// The banded LU behind Radau IIA (cpp/band_factorization.hpp, internal): solutions against
-// Eigen's dense LU, pivoting, singular input, the reordering, and the integrator on the rod
-// with the band against KLU.
+// The banded LU behind Radau IIA (cpp/integrators/band_factorization.hpp, internal): solutions
+// against Eigen's dense LU, pivoting, singular input, the reordering, and the integrator on the
+// rod with the band against KLU.
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -9,10 +9,10 @@
 #include <numeric>
 #include <random>
 
-#include "../../cpp/band_factorization.hpp"
-#include "phrod/closed_loop.hpp"
-#include "phrod/integrator.hpp"
-#include "phrod/phs_rod.hpp"
+#include "../../cpp/integrators/band_factorization.hpp"
+#include "phrod/integrators/integrator.hpp"
+#include "phrod/loop/closed_loop.hpp"
+#include "phrod/rod/phs_rod.hpp"
 
 namespace {
 

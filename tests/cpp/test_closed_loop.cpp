@@ -7,7 +7,7 @@
 #include <numeric>
 #include <random>
 
-#include "phrod/closed_loop.hpp"
+#include "phrod/loop/closed_loop.hpp"
 
 namespace phrod {
 namespace {

@@ -10,8 +10,8 @@
 #include <utility>
 #include <vector>
 
-#include "phrod/cosserat_dynamics.hpp"
-#include "phrod/statics.hpp"
+#include "phrod/rod/cosserat_dynamics.hpp"
+#include "phrod/rod/statics.hpp"
 
 namespace {
 

@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "phrod/embedded_controller.hpp"
-#include "phrod/reduced_model.hpp"
+#include "phrod/control/embedded_controller.hpp"
+#include "phrod/loop/reduced_model.hpp"
 
 // Count every heap allocation of the test process.
 static std::atomic<long> g_allocations{0};

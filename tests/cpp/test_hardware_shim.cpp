@@ -10,8 +10,8 @@
 #include <numeric>
 #include <string>
 
-#include "phrod/hardware_shim.hpp"
-#include "phrod/simulated_rig.hpp"
+#include "phrod/rig/hardware_shim.hpp"
+#include "phrod/rig/simulated_rig.hpp"
 
 namespace phrod {
 namespace {

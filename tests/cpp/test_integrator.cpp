@@ -7,7 +7,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "phrod/integrator.hpp"
+#include "phrod/integrators/integrator.hpp"
 
 namespace phrod {
 namespace {

@@ -8,9 +8,9 @@
 #include <Eigen/Eigenvalues>
 #include <cmath>
 
-#include "phrod/fiber_plant.hpp"
-#include "phrod/modal_observer.hpp"
-#include "phrod/reduced_model.hpp"
+#include "phrod/control/modal_observer.hpp"
+#include "phrod/loop/reduced_model.hpp"
+#include "phrod/rig/fiber_plant.hpp"
 
 namespace phrod {
 namespace {

@@ -7,7 +7,7 @@
 #include <limits>
 #include <string>
 
-#include "phrod/params.hpp"
+#include "phrod/core/params.hpp"
 
 namespace phrod {
 namespace {

@@ -10,8 +10,8 @@
 #include <cstdio>
 #include <random>
 
-#include "phrod/integrator.hpp"
-#include "phrod/phs_rod.hpp"
+#include "phrod/integrators/integrator.hpp"
+#include "phrod/rod/phs_rod.hpp"
 
 namespace phrod {
 namespace {

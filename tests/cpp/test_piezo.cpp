@@ -6,8 +6,8 @@
 #include <cmath>
 #include <random>
 
-#include "phrod/ida_pbc.hpp"
-#include "phrod/piezo.hpp"
+#include "phrod/actuator/piezo.hpp"
+#include "phrod/control/ida_pbc.hpp"
 
 namespace phrod {
 namespace {

@@ -7,7 +7,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "phrod/integrator.hpp"
+#include "phrod/integrators/integrator.hpp"
 
 namespace phrod {
 namespace {

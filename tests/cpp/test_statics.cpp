@@ -5,8 +5,8 @@
 
 #include <cmath>
 
-#include "phrod/so3.hpp"
-#include "phrod/statics.hpp"
+#include "phrod/core/so3.hpp"
+#include "phrod/rod/statics.hpp"
 
 namespace phrod {
 namespace {

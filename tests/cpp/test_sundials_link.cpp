@@ -11,7 +11,7 @@
 #include <sunmatrix/sunmatrix_band.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 
-#include "phrod/sundials_context.hpp"
+#include "phrod/integrators/sundials_context.hpp"
 
 namespace phrod {
 namespace {

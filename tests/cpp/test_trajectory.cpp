@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "phrod/trajectory.hpp"
+#include "phrod/core/trajectory.hpp"
 
 namespace phrod {
 namespace {

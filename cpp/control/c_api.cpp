@@ -1,0 +1,188 @@
+// The C API over EmbeddedController (include/phrod/control/c_api.h).
+#include "phrod/control/c_api.h"
+
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+
+#include "phrod/control/embedded_controller.hpp"
+#include "phrod/loop/closed_loop.hpp"
+#include "phrod/loop/reduced_model.hpp"
+
+struct phrod_controller {
+  phrod::EmbeddedController controller;
+  bool owns_memory;
+};
+
+namespace {
+
+thread_local const char* last_error = "";
+
+int fail(int code, const char* message) {
+  last_error = message;
+  return code;
+}
+
+phrod::EmbeddedControllerConfig to_cpp(const phrod_controller_config& c) {
+  phrod::EmbeddedControllerConfig config;
+  config.sample_period = c.sample_period;
+  config.stiffness = c.stiffness;
+  config.damping = c.damping;
+  config.force_factor = c.force_factor;
+  config.Kt = c.kt;
+  config.bt = c.bt;
+  config.velocity_cutoff_hz = c.velocity_cutoff_hz;
+  config.voltage_min = c.voltage_min;
+  config.voltage_max = c.voltage_max;
+  config.amplifier_gain = c.amplifier_gain;
+  config.sensor_min = c.sensor_min;
+  config.sensor_max = c.sensor_max;
+  config.max_stale_steps = c.max_stale_steps;
+  config.bumpless_time_constant = c.bumpless_time_constant;
+  config.safe_voltage = c.safe_voltage;
+  config.law = static_cast<phrod::EmbeddedLaw>(c.law);
+  config.modal_gain = c.modal_gain;
+  for (int k = 0; k < 16; ++k) config.model_a[k] = c.model_a[k];
+  for (int k = 0; k < 4; ++k) config.model_b[k] = c.model_b[k];
+  config.force_noise = c.force_noise;
+  config.mode_noise = c.mode_noise;
+  config.sensor_noise = c.sensor_noise;
+  config.latency_periods = c.latency_periods;
+  config.bumpless_threshold = c.bumpless_threshold;
+  return config;
+}
+
+int place(void* buffer, const phrod_controller_config* config, bool owns_memory,
+          phrod_controller** controller) {
+  const phrod::EmbeddedControllerConfig cpp_config = to_cpp(*config);
+  const char* problem = phrod::EmbeddedController::check(cpp_config);
+  if (problem[0] != '\0') return fail(PHROD_ERROR_INVALID_CONFIG, problem);
+  *controller = new (buffer) phrod_controller{phrod::EmbeddedController(cpp_config), owns_memory};
+  last_error = "";
+  return PHROD_OK;
+}
+
+}  // namespace
+
+extern "C" {
+
+void phrod_controller_default_config(phrod_controller_config* config) {
+  if (!config) return;
+  const phrod::EmbeddedControllerConfig d;
+  *config = phrod_controller_config{d.sample_period, d.stiffness, d.damping, d.force_factor,
+                                    d.Kt, d.bt, d.velocity_cutoff_hz, d.voltage_min,
+                                    d.voltage_max, d.amplifier_gain, d.sensor_min, d.sensor_max,
+                                    d.max_stale_steps, d.bumpless_time_constant, d.safe_voltage,
+                                    static_cast<int>(d.law), d.modal_gain, {}, {},
+                                    d.force_noise, d.mode_noise, d.sensor_noise,
+                                    d.latency_periods, d.bumpless_threshold};
+}
+
+int phrod_controller_derive_fiber_model(phrod_controller_config* config, int elements) {
+  if (!config) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_derive_fiber_model: config is NULL");
+  }
+  if (elements < 1 || elements > 200) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_controller_derive_fiber_model: elements must lie in 1..200");
+  }
+  try {
+    phrod::ClosedLoopOptions options;
+    options.elements = elements;
+    options.piezo.stiffness = config->stiffness;
+    options.piezo.damping = config->damping;
+    options.piezo.force_factor = config->force_factor;
+    options.feedback = phrod::Feedback::kActuator;
+    const phrod::ClosedLoop plant(phrod::RodParams::fiber(), options);
+    phrod::EmbeddedControllerConfig cpp_config;
+    phrod::set_reduced_model(cpp_config, phrod::reduce_plant(plant, 0).model);
+    for (int k = 0; k < 16; ++k) config->model_a[k] = cpp_config.model_a[k];
+    for (int k = 0; k < 4; ++k) config->model_b[k] = cpp_config.model_b[k];
+  } catch (const std::exception&) {
+    return fail(PHROD_ERROR_INVALID_CONFIG,
+                "phrod_controller_derive_fiber_model: the tube parameters are invalid or the "
+                "modal reduction failed");
+  }
+  last_error = "";
+  return PHROD_OK;
+}
+
+size_t phrod_controller_size(void) { return sizeof(phrod_controller); }
+
+size_t phrod_controller_alignment(void) { return alignof(phrod_controller); }
+
+int phrod_controller_init(void* buffer, size_t size, const phrod_controller_config* config,
+                          phrod_controller** controller) {
+  if (!buffer || !config || !controller) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_init: a pointer argument is NULL");
+  }
+  if (size < sizeof(phrod_controller)) {
+    return fail(PHROD_ERROR_BUFFER_TOO_SMALL,
+                "phrod_controller_init: the buffer is smaller than phrod_controller_size()");
+  }
+  if (reinterpret_cast<std::uintptr_t>(buffer) % alignof(phrod_controller) != 0) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_controller_init: the buffer is not aligned to "
+                "phrod_controller_alignment()");
+  }
+  return place(buffer, config, false, controller);
+}
+
+int phrod_controller_create(const phrod_controller_config* config,
+                            phrod_controller** controller) {
+  if (!config || !controller) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_create: a pointer argument is NULL");
+  }
+  void* memory = std::malloc(sizeof(phrod_controller));
+  if (!memory) return fail(PHROD_ERROR_OUT_OF_MEMORY, "phrod_controller_create: out of memory");
+  const int status = place(memory, config, true, controller);
+  if (status != PHROD_OK) std::free(memory);
+  return status;
+}
+
+void phrod_controller_destroy(phrod_controller* controller) {
+  if (!controller || !controller->owns_memory) return;
+  controller->~phrod_controller();
+  std::free(controller);
+}
+
+int phrod_controller_step(phrod_controller* controller, phrod_sample tip, phrod_sample actuator,
+                          phrod_output* output) {
+  if (!controller || !output) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_step: a pointer argument is NULL");
+  }
+  const phrod::EmbeddedOutput result = controller->controller.step(
+      phrod::PositionSample{tip.position, tip.sequence},
+      phrod::PositionSample{actuator.position, actuator.sequence});
+  *output = phrod_output{result.voltage, result.command, result.force, result.actuator_velocity,
+                         result.status};
+  return PHROD_OK;
+}
+
+int phrod_controller_set_gains(phrod_controller* controller, double kt, double bt) {
+  if (!controller) return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_set_gains: NULL");
+  if (!controller->controller.set_gains(kt, bt)) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_controller_set_gains: kt must be finite and > 0, bt finite and >= 0");
+  }
+  return PHROD_OK;
+}
+
+int phrod_controller_set_target(phrod_controller* controller, double target) {
+  if (!controller) return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_set_target: NULL");
+  if (!controller->controller.set_target(target)) {
+    return fail(PHROD_ERROR_INVALID_VALUE, "phrod_controller_set_target: target must be finite");
+  }
+  return PHROD_OK;
+}
+
+int phrod_controller_reset(phrod_controller* controller) {
+  if (!controller) return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_reset: NULL");
+  controller->controller.reset();
+  return PHROD_OK;
+}
+
+const char* phrod_last_error(void) { return last_error; }
+
+}  // extern "C"

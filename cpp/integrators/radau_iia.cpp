@@ -1,0 +1,547 @@
+#include "phrod/integrators/radau_iia.hpp"
+
+#include "integrators/newton_lu.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <type_traits>
+
+namespace phrod {
+
+namespace {
+
+using Complex = std::complex<double>;
+using ComplexSparse = Eigen::SparseMatrix<Complex>;
+
+/// The 3-stage Radau IIA tableau and the real Schur-like form of A^-1 = T Lambda T^-1 with
+/// Lambda = [[gamma, 0, 0], [0, alpha, -beta], [0, beta, alpha]].
+struct Tableau {
+  Eigen::Matrix3d A;
+  Eigen::Vector3d c;
+  Eigen::Matrix3d T, T_inverse;
+  double gamma = 0.0, alpha = 0.0, beta = 0.0;
+  /// Weights of the embedded (order 3) error estimate on Z_1, Z_2, Z_3.
+  Eigen::Vector3d error_weights;
+
+  Tableau() {
+    const double s6 = std::sqrt(6.0);
+    c << (4.0 - s6) / 10.0, (4.0 + s6) / 10.0, 1.0;
+    A << (88.0 - 7.0 * s6) / 360.0, (296.0 - 169.0 * s6) / 1800.0, (-2.0 + 3.0 * s6) / 225.0,
+        (296.0 + 169.0 * s6) / 1800.0, (88.0 + 7.0 * s6) / 360.0, (-2.0 - 3.0 * s6) / 225.0,
+        (16.0 - s6) / 36.0, (16.0 + s6) / 36.0, 1.0 / 9.0;
+    error_weights << -(13.0 + 7.0 * s6) / 3.0, (-13.0 + 7.0 * s6) / 3.0, -1.0 / 3.0;
+    const Eigen::Matrix3d A_inverse = A.inverse();
+    Eigen::EigenSolver<Eigen::Matrix3d> eigen(A_inverse);
+    int real_index = 0, complex_index = 0;
+    for (int k = 0; k < 3; ++k) {
+      const Complex value = eigen.eigenvalues()[k];
+      if (std::abs(value.imag()) < std::abs(eigen.eigenvalues()[real_index].imag())) real_index = k;
+      if (value.imag() > eigen.eigenvalues()[complex_index].imag()) complex_index = k;
+    }
+    T.col(0) = eigen.eigenvectors().col(real_index).real();
+    T.col(1) = eigen.eigenvectors().col(complex_index).real();
+    T.col(2) = eigen.eigenvectors().col(complex_index).imag();
+    T_inverse = T.inverse();
+    const Eigen::Matrix3d lambda = T_inverse * A_inverse * T;
+    gamma = lambda(0, 0);
+    alpha = lambda(1, 1);
+    beta = lambda(2, 1);
+    const double off = std::abs(lambda(0, 1)) + std::abs(lambda(0, 2)) + std::abs(lambda(1, 0)) +
+                       std::abs(lambda(2, 0)) + std::abs(lambda(1, 2) + beta) +
+                       std::abs(lambda(2, 2) - alpha);
+    if (off > 1e-10 * lambda.norm()) {
+      throw std::logic_error("Radau IIA: the block form of A^-1 is not as expected");
+    }
+  }
+
+  /// Weights of the collocation polynomial through (0, 0), (c_i, Z_i) at tau = (t - t0)/h.
+  Eigen::Vector3d interpolation_weights(double tau) const {
+    Eigen::Vector3d w;
+    for (int i = 0; i < 3; ++i) {
+      double value = tau / c[i];
+      for (int j = 0; j < 3; ++j) {
+        if (j != i) value *= (tau - c[j]) / (c[i] - c[j]);
+      }
+      w[i] = value;
+    }
+    return w;
+  }
+};
+
+/// out.col(k) = sum_j M(k, j) in.col(j) for the n x 3 stage arrays (out = in M').
+void combine_stages(const Eigen::MatrixXd& in, const Eigen::Matrix3d& M, Eigen::MatrixXd& out) {
+  const Eigen::Index n = in.rows();
+  // `out` never aliases `in` (the callers pass different matrices): restrict lets it vectorise.
+  const double* __restrict a = in.data();
+  const double* __restrict b = a + n;
+  const double* __restrict c = b + n;
+  for (int k = 0; k < 3; ++k) {
+    double* __restrict o = out.data() + k * n;
+    const double m0 = M(k, 0), m1 = M(k, 1), m2 = M(k, 2);
+    for (Eigen::Index i = 0; i < n; ++i) o[i] = m0 * a[i] + m1 * b[i] + m2 * c[i];
+  }
+}
+
+const Tableau& tableau() {
+  static const Tableau instance;
+  return instance;
+}
+
+// Controller constants of the published RADAU5 code (its defaults).
+constexpr int kNewtonMaxIterations = 7;
+constexpr double kSafety = 0.9;
+constexpr double kMaxIncrease = 8.0;   // h_new <= 8 h
+constexpr double kMaxDecrease = 5.0;   // h_new >= h / 5
+constexpr double kReuseJacobianTheta = 0.001;  // Newton contraction below which J is kept
+constexpr double kKeepStepLow = 1.0;   // keep h (and the LUs) if h_new / h is in this range
+constexpr double kKeepStepHigh = 1.2;
+
+}  // namespace
+
+struct RadauIIA::Impl {
+  OdeSystem& system;
+  const IntegratorOptions& options;
+  int n = 0, quad_size = 0;
+  Eigen::SparseMatrix<double> jac, e1;
+  ComplexSparse e2;
+  // The Newton matrices' LUs (banded or KLU, options.linear_solver), built once the pattern is
+  // known.
+  std::unique_ptr<internal::NewtonLu<double>> lu1;
+  std::unique_ptr<internal::NewtonLu<Complex>> lu2;
+  Eigen::VectorXd equilibration;  // D of D E D^-1, fixed between factorisations
+  Eigen::VectorXd atol;           // mapped absolute tolerance
+  double rtol = 0.0;              // mapped relative tolerance
+  // Work arrays (allocated once).
+  Eigen::MatrixXd Z, W, F, G, dW, Z_previous, quad_stages, quad_rates;
+  Eigen::VectorXd f0, scale, error, work, stage_state, qdot, x_previous, q_previous,
+      output_state, output_quadrature;
+  Eigen::VectorXcd complex_rhs;
+
+  // Carried across integrate() calls when a call continues the previous one.
+  bool have_history = false;
+  double end_time = 0.0, next_step = 0.0, h_previous = 0.0;
+  Eigen::VectorXd end_state;
+  double faccon = 1.0, h_accepted = 0.0, error_accepted = 1e-2;
+  bool factored = false;
+  double factored_step = 0.0;
+
+  Impl(OdeSystem& s, const IntegratorOptions& o) : system(s), options(o) {
+    n = system.size();
+    quad_size = system.quadrature_size();
+    jac = system.jacobian_pattern();
+    jac.makeCompressed();
+    for (int col = 0; col < n; ++col) {
+      bool has_diagonal = false;
+      for (Eigen::SparseMatrix<double>::InnerIterator it(jac, col); it; ++it) {
+        if (it.row() == col) has_diagonal = true;
+      }
+      if (!has_diagonal) {
+        throw std::invalid_argument("Radau IIA: the Jacobian pattern lacks the diagonal entry " +
+                                    std::to_string(col));
+      }
+    }
+    e1 = jac;
+    e2 = jac.cast<Complex>();
+    e2.makeCompressed();
+    lu1 = std::make_unique<internal::NewtonLu<double>>(jac, options.linear_solver);
+    lu2 = std::make_unique<internal::NewtonLu<Complex>>(jac, options.linear_solver);
+    Z.setZero(n, 3);
+    W.setZero(n, 3);
+    F.setZero(n, 3);
+    G.setZero(n, 3);
+    dW.setZero(n, 3);
+    Z_previous.setZero(n, 3);
+    quad_stages.setZero(quad_size, 3);
+    quad_rates.setZero(quad_size, 3);
+    f0.setZero(n);
+    scale.setZero(n);
+    error.setZero(n);
+    work.setZero(n);
+    stage_state.setZero(n);
+    output_state.setZero(n);
+    output_quadrature.setZero(quad_size);
+    qdot.setZero(quad_size);
+    complex_rhs.setZero(n);
+    equilibration = Eigen::VectorXd::Ones(n);
+    rtol = 0.1 * std::pow(options.rtol, 2.0 / 3.0);
+    atol = (options.atol.size() == n ? options.atol
+                                     : Eigen::VectorXd::Constant(n, options.atol_scalar)) *
+           (rtol / options.rtol);
+  }
+
+  void rhs(double t, const Eigen::VectorXd& x, Eigen::Ref<Eigen::VectorXd> out,
+           IntegratorStats& stats) {
+    system.rhs(t, x, out);
+    ++stats.rhs_evaluations;
+  }
+
+  // Error scale sc_i = atol_i + rtol |x_i|.
+  void update_scale(const Eigen::VectorXd& x) {
+    scale = atol.array() + rtol * x.array().abs();
+  }
+
+  double weighted_rms(const Eigen::Ref<const Eigen::MatrixXd>& values) const {
+    double sum = 0.0;
+    for (int k = 0; k < values.cols(); ++k) {
+      sum += (values.col(k).array() / scale.array()).square().sum();
+    }
+    return std::sqrt(sum / (static_cast<double>(values.rows()) * values.cols()));
+  }
+
+  // Factorises gamma/h I - J and (alpha + i beta)/h I - J, equilibrated by D = 1/scale.
+  bool factor(double h, IntegratorStats& stats) {
+    const Tableau& tab = tableau();
+    equilibration = scale.cwiseInverse();
+    const double* values = jac.valuePtr();
+    double* real_values = e1.valuePtr();
+    Complex* complex_values = e2.valuePtr();
+    const int* outer = jac.outerIndexPtr();
+    const int* inner = jac.innerIndexPtr();
+    const double real_shift = tab.gamma / h;
+    const Complex complex_shift(tab.alpha / h, tab.beta / h);
+    // D E D^-1 entry by entry: (D)_row / (D)_col = scale_col / scale_row (one division per
+    // column, not per entry).
+    for (int col = 0; col < n; ++col) {
+      const double column_scale = scale[col];
+      for (int p = outer[col]; p < outer[col + 1]; ++p) {
+        const int row = inner[p];
+        const double ratio = column_scale * equilibration[row];
+        const double entry = -values[p] * ratio;
+        real_values[p] = entry;
+        complex_values[p] = Complex(entry, 0.0);
+        if (row == col) {
+          real_values[p] += real_shift;
+          complex_values[p] += complex_shift;
+        }
+      }
+    }
+    const bool real_ok = lu1->factor(e1);
+    const bool complex_ok = lu2->factor(e2);
+    ++stats.linear_setups;
+    factored = real_ok && complex_ok;
+    factored_step = h;
+    return factored;
+  }
+
+  // x = (gamma/h I - J)^-1 b
+  void solve_real(const Eigen::Ref<const Eigen::VectorXd>& b, Eigen::Ref<Eigen::VectorXd> x) {
+    work = b.cwiseProduct(equilibration);
+    lu1->solve(work.data());
+    x = work.cwiseQuotient(equilibration);
+  }
+
+  void jacobian(double t, const Eigen::VectorXd& x, IntegratorStats& stats) {
+    system.jacobian(t, x, jac);
+    ++stats.jacobian_evaluations;
+  }
+
+  [[noreturn]] void fail(const std::string& cause, double t, double h) const {
+    std::ostringstream message;
+    message.precision(10);
+    message << "Radau IIA: " << cause << " at t = " << t << " s (step " << h << " s)";
+    throw std::runtime_error(message.str());
+  }
+};
+
+RadauIIA::RadauIIA(OdeSystem& system, const IntegratorOptions& options)
+    : impl_(std::make_unique<Impl>(system, options)) {}
+
+RadauIIA::~RadauIIA() = default;
+
+Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
+                                    const std::vector<double>& output_times,
+                                    const IntegratorObserver& observer, IntegratorStats& stats) {
+  Impl& s = *impl_;
+  const Tableau& tab = tableau();
+  const IntegratorOptions& options = s.options;
+  const int n = s.n;
+  const double t_end = output_times.back();
+  const double eps = std::numeric_limits<double>::epsilon();
+  // Newton stops when its predicted remaining error is below 3 % of the error tolerance (the
+  // cap of the published code's default; CVODE's equivalent coefficient is 0.1). Measured on
+  // the fibre release (n = 20, rtol 1e-6): 1.3 iterations per step instead of 1.74 with
+  // min(0.03, sqrt(rtol')), the tip error unchanged (7.3e-6), 12 % fewer instructions.
+  const double newton_tolerance = std::max(10.0 * eps / s.rtol, 0.03);
+  const double max_step = options.max_step > 0.0 ? options.max_step : t_end - t0;
+  const double cfac = kSafety * (1 + 2 * kNewtonMaxIterations);
+
+  Eigen::VectorXd x = x0;
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(s.quad_size);
+  double t = t0;
+  size_t next_output = 0;
+  while (next_output < output_times.size() && output_times[next_output] <= t0) ++next_output;
+
+  const bool continuing = s.have_history && t0 == s.end_time && s.end_state.size() == n &&
+                          x0 == s.end_state;
+  bool first = !continuing;
+  double h;
+  s.update_scale(x);
+  s.rhs(t, x, s.f0, stats);
+  bool jacobian_fresh = false;
+  if (continuing) {
+    h = s.next_step;
+  } else {
+    s.faccon = 1.0;
+    s.h_accepted = 0.0;
+    s.error_accepted = 1e-2;
+    s.factored = false;
+    if (options.initial_step > 0.0) {
+      h = options.initial_step;
+    } else {
+      // Scale-free first guess (the implicit method tolerates a large one; the error test
+      // corrects it): 1 % of the time the state needs to change by its own size.
+      const double d0 = std::sqrt((x.array() / s.scale.array()).square().mean());
+      const double d1 = std::sqrt((s.f0.array() / s.scale.array()).square().mean());
+      h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    }
+  }
+  h = std::min({h, max_step, t_end - t0});
+  if (!s.factored || !continuing) {
+    s.jacobian(t, x, stats);
+    jacobian_fresh = true;
+    if (!s.factor(h, stats)) s.fail("singular Newton matrix", t, h);
+  }
+
+  bool reject = false;
+  bool last = false;
+  double theta = 1.0;
+  long steps_this_call = 0;
+  const double h_min = 16.0 * eps * std::max(1.0, std::abs(t_end));
+
+  while (t < t_end) {
+    if (h < h_min) {
+      std::ostringstream cause;
+      cause << "the step size fell below " << h_min << " s (" << stats.error_test_failures
+            << " error-test and " << stats.nonlinear_convergence_failures
+            << " Newton failures so far)";
+      s.fail(cause.str(), t, h);
+    }
+    if (t + 1.0001 * h >= t_end) {
+      h = t_end - t;
+      last = true;
+    }
+    if (s.factored_step != h || !s.factored) {
+      if (!s.factor(h, stats)) {
+        h *= 0.5;
+        reject = true;
+        last = false;
+        continue;
+      }
+    }
+    // Starting values: the previous step's collocation polynomial, extrapolated.
+    if (first) {
+      s.Z.setZero();
+    } else {
+      Eigen::Matrix3d extrapolation;
+      for (int i = 0; i < 3; ++i) {
+        extrapolation.row(i) =
+            tab.interpolation_weights(1.0 + tab.c[i] * h / s.h_previous).transpose();
+        extrapolation(i, 2) -= 1.0;
+      }
+      combine_stages(s.Z_previous, extrapolation, s.Z);
+    }
+    combine_stages(s.Z, tab.T_inverse, s.W);
+
+    // Simplified Newton iteration in the W coordinates.
+    s.faccon = std::pow(std::max(s.faccon, eps), 0.8);
+    theta = std::abs(kReuseJacobianTheta);
+    bool converged = false;
+    bool diverged = false;
+    double previous_norm = 1.0, previous_ratio = 1.0;
+    int newton = 0;
+    while (true) {
+      if (newton >= kNewtonMaxIterations) {
+        diverged = true;
+        break;
+      }
+      for (int i = 0; i < 3; ++i) {
+        s.stage_state = x + s.Z.col(i);
+        s.rhs(t + tab.c[i] * h, s.stage_state, s.F.col(i), stats);
+      }
+      ++newton;
+      ++stats.nonlinear_iterations;
+      if (!s.F.allFinite()) {
+        diverged = true;
+        break;
+      }
+      combine_stages(s.F, tab.T_inverse, s.G);
+      // Residuals: (T^-1 F) - Lambda W / h.
+      s.G.col(0) -= (tab.gamma / h) * s.W.col(0);
+      s.G.col(1) -= (tab.alpha * s.W.col(1) - tab.beta * s.W.col(2)) / h;
+      s.G.col(2) -= (tab.beta * s.W.col(1) + tab.alpha * s.W.col(2)) / h;
+      s.complex_rhs.real() = s.G.col(1).cwiseProduct(s.equilibration);
+      s.complex_rhs.imag() = s.G.col(2).cwiseProduct(s.equilibration);
+      // Both Newton systems at once (two independent substitution chains on the band).
+      s.work = s.G.col(0).cwiseProduct(s.equilibration);
+      internal::solve_pair(*s.lu1, s.work.data(), *s.lu2, s.complex_rhs.data());
+      s.dW.col(0) = s.work.cwiseQuotient(s.equilibration);
+      s.dW.col(1) = s.complex_rhs.real().cwiseQuotient(s.equilibration);
+      s.dW.col(2) = s.complex_rhs.imag().cwiseQuotient(s.equilibration);
+      const double norm = s.weighted_rms(s.dW);
+      if (!std::isfinite(norm)) {
+        diverged = true;
+        break;
+      }
+      if (newton > 1 && newton < kNewtonMaxIterations) {
+        const double ratio = norm / previous_norm;
+        theta = newton == 2 ? ratio : std::sqrt(ratio * previous_ratio);
+        previous_ratio = ratio;
+        if (theta < 0.99) {
+          s.faccon = theta / (1.0 - theta);
+          const double predicted =
+              s.faccon * norm * std::pow(theta, kNewtonMaxIterations - 1 - newton) /
+              newton_tolerance;
+          if (predicted >= 1.0) {
+            // It will not converge within the iteration budget: a smaller step, same J.
+            const double q_newton = std::max(1e-4, std::min(20.0, predicted));
+            h *= 0.8 * std::pow(q_newton, -1.0 / (4.0 + kNewtonMaxIterations - 1 - newton));
+            break;
+          }
+        } else {
+          diverged = true;
+          break;
+        }
+      }
+      previous_norm = std::max(norm, eps);
+      s.W += s.dW;
+      combine_stages(s.W, tab.T, s.Z);
+      if (s.faccon * norm <= newton_tolerance) {
+        converged = true;
+        break;
+      }
+    }
+    if (!converged) {
+      ++stats.nonlinear_convergence_failures;
+      if (diverged) h *= 0.5;  // an unexpected failure: halve the step
+      reject = true;
+      last = false;
+      if (!jacobian_fresh) {
+        s.jacobian(t, x, stats);
+        jacobian_fresh = true;
+      }
+      s.factored = false;
+      if (++steps_this_call > 4 * options.max_steps) s.fail("Newton keeps failing", t, h);
+      continue;
+    }
+
+    // Embedded error estimate, filtered by (gamma/h I - J)^-1.
+    for (int i = 0; i < n; ++i) {
+      s.scale[i] = s.atol[i] + s.rtol * std::max(std::abs(x[i]), std::abs(x[i] + s.Z(i, 2)));
+    }
+    s.stage_state.noalias() = s.Z * (tab.error_weights / h);
+    s.work = s.f0 + s.stage_state;
+    s.solve_real(s.work, s.error);
+    double err = std::max(std::sqrt((s.error.array() / s.scale.array()).square().mean()), 1e-10);
+    if (err >= 1.0 && (first || reject)) {
+      // A second, sharper estimate on the first or a rejected step (as RADAU5 does).
+      s.output_state = x + s.error;
+      s.rhs(t, s.output_state, s.work, stats);
+      s.work += s.stage_state;
+      s.solve_real(s.work, s.error);
+      err = std::max(std::sqrt((s.error.array() / s.scale.array()).square().mean()), 1e-10);
+    }
+
+    const double fac = std::min(kSafety, cfac / (newton + 2 * kNewtonMaxIterations));
+    double quot = std::max(1.0 / kMaxIncrease, std::min(kMaxDecrease, std::pow(err, 0.25) / fac));
+    double h_new = h / quot;
+
+    if (err < 1.0) {
+      // Accepted.
+      if (!first) {
+        // Predictive step control (Gustafsson).
+        double gustafsson = (s.h_accepted / h) * std::pow(err * err / s.error_accepted, 0.25) /
+                            kSafety;
+        gustafsson = std::max(1.0 / kMaxIncrease, std::min(kMaxDecrease, gustafsson));
+        quot = std::max(quot, gustafsson);
+        h_new = h / quot;
+      }
+      s.h_accepted = h;
+      s.error_accepted = std::max(1e-2, err);
+      first = false;
+      if (s.quad_size > 0) {
+        for (int i = 0; i < 3; ++i) {
+          s.stage_state = x + s.Z.col(i);
+          s.system.quadrature(t + tab.c[i] * h, s.stage_state, s.qdot);
+          s.quad_rates.col(i) = s.qdot;
+        }
+        s.quad_stages.noalias() = h * s.quad_rates * tab.A.transpose();
+      }
+      s.x_previous = x;
+      s.q_previous = q;
+      const double t_previous = t;
+      x += s.Z.col(2);
+      if (s.quad_size > 0) q += s.quad_stages.col(2);
+      t = last ? t_end : t + h;
+      ++stats.steps;
+      ++steps_this_call;
+      stats.last_step = h;
+      stats.last_order = 5;
+      stats.time_reached = t;
+      s.Z_previous = s.Z;
+      s.h_previous = h;
+      // Outputs inside (t_previous, t] from the collocation polynomial.
+      while (next_output < output_times.size() && output_times[next_output] <= t) {
+        const double t_out = output_times[next_output];
+        if (observer) {
+          if (t_out == t) {
+            observer(t_out, x, q);
+          } else {
+            const Eigen::Vector3d w = tab.interpolation_weights((t_out - t_previous) / h);
+            s.output_state.noalias() = s.x_previous + s.Z * w;
+            s.output_quadrature = q;
+            if (s.quad_size > 0) s.output_quadrature.noalias() = s.q_previous + s.quad_stages * w;
+            observer(t_out, s.output_state, s.output_quadrature);
+          }
+        }
+        ++next_output;
+      }
+      if (stats.steps > options.max_steps) {
+        s.fail("the step budget max_steps = " + std::to_string(options.max_steps) +
+                   " is exhausted",
+               t, h);
+      }
+      h_new = std::min(h_new, max_step);
+      if (reject) h_new = std::min(h_new, h);
+      if (last) {
+        s.next_step = h_new;
+        break;
+      }
+      s.rhs(t, x, s.f0, stats);
+      reject = false;
+      jacobian_fresh = false;
+      const double ratio = h_new / h;
+      if (theta <= kReuseJacobianTheta && ratio >= kKeepStepLow && ratio <= kKeepStepHigh) {
+        continue;  // same h, same Jacobian, same factorisations
+      }
+      h = h_new;
+      s.update_scale(x);
+      if (theta > kReuseJacobianTheta) {
+        s.jacobian(t, x, stats);
+        jacobian_fresh = true;
+      }
+      s.factored = false;
+    } else {
+      // Rejected by the error test.
+      ++stats.error_test_failures;
+      reject = true;
+      last = false;
+      h = first ? 0.1 * h : h_new;
+      if (!jacobian_fresh) {
+        s.jacobian(t, x, stats);
+        jacobian_fresh = true;
+      }
+      s.update_scale(x);
+      s.factored = false;
+    }
+  }
+  s.have_history = !first;
+  s.end_time = t;
+  s.end_state = x;
+  return x;
+}
+
+}  // namespace phrod

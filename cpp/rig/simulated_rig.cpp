@@ -1,0 +1,150 @@
+#include "phrod/rig/simulated_rig.hpp"
+
+#include <unsupported/Eigen/MatrixFunctions>
+
+#include <algorithm>
+#include <cmath>
+
+#include "phrod/core/validation.hpp"
+
+namespace phrod {
+
+RigidFiberPlant::RigidFiberPlant(const PiezoParams& piezo) : piezo_(piezo) {
+  piezo_.validate();
+}
+
+void RigidFiberPlant::advance(double duration, double tube_voltage, double tip_force) {
+  if (duration <= 0.0) return;
+  if (duration != cached_duration_) {
+    // Exact zero-order hold of eq. (41) with the input force as a third, constant state.
+    Eigen::Matrix3d augmented = Eigen::Matrix3d::Zero();
+    augmented(0, 1) = 1.0 / piezo_.mass;
+    augmented(1, 0) = -piezo_.stiffness;
+    augmented(1, 1) = -piezo_.damping / piezo_.mass;
+    augmented(1, 2) = 1.0;
+    transition_ = (augmented * duration).exp();
+    cached_duration_ = duration;
+  }
+  const Eigen::Vector3d state(position_, momentum_, tube_voltage / piezo_.force_factor + tip_force);
+  const Eigen::Vector3d next = transition_ * state;
+  position_ = next[0];
+  momentum_ = next[1];
+}
+
+void SensorModel::validate() const {
+  require_non_negative("SensorModel.noise_std", noise_std, "m");
+  require_non_negative("SensorModel.quantum", quantum, "m");
+  require_count("SensorModel.latency_periods", latency_periods, 0, 15);
+  require_finite("SensorModel.range_min", range_min, "m");
+  if (!(std::isfinite(range_max) && range_max > range_min)) {
+    throw std::invalid_argument("SensorModel.range_max = " + format_value(range_max) +
+                                " m is invalid: it must be finite and > range_min");
+  }
+}
+
+void AmplifierModel::validate() const {
+  require_positive("AmplifierModel.gain", gain, "");
+  require_finite("AmplifierModel.output_min", output_min, "V");
+  if (!(std::isfinite(output_max) && output_max > output_min)) {
+    throw std::invalid_argument("AmplifierModel.output_max = " + format_value(output_max) +
+                                " V is invalid: it must be finite and > output_min");
+  }
+}
+
+SimulatedRig::Sensor::Sensor(const SensorModel& model)
+    : model_(model), generator_(model.seed), noise_(0.0, 1.0) {
+  model_.validate();
+}
+
+void SimulatedRig::Sensor::convert(double true_position) {
+  double value = true_position + model_.noise_std * noise_(generator_);
+  if (model_.quantum > 0.0) value = model_.quantum * std::round(value / model_.quantum);
+  const bool valid = value >= model_.range_min && value <= model_.range_max;
+  ++conversions_;
+  // The pipeline holds the last conversions; index 0 is the newest.
+  std::move_backward(pipeline_.begin(), pipeline_.end() - 1, pipeline_.end());
+  pipeline_[0] = SensorReading{value, conversions_, valid};
+}
+
+SensorReading SimulatedRig::Sensor::read() {
+  return pipeline_[static_cast<size_t>(model_.latency_periods)];
+}
+
+void SimulatedRig::Output::write(double command) {
+  voltage = std::clamp(model_.gain * command, model_.output_min, model_.output_max);
+}
+
+void SimulatedRig::VirtualClock::sleep_until(double time) {
+  // Advance the plant to `time` with the output held, converting the sensors at every tick
+  // (the disturbance switching on and off at its own instants).
+  while (time_ < time) {
+    // Tick k is at k * T, computed like the control loop's deadlines (no accumulated error).
+    const double tick = static_cast<double>(rig_.next_tick_) * rig_.sample_period_;
+    double until = std::min(time, tick);
+    const Disturbance& push = rig_.disturbance_;
+    const double push_end = push.start + push.duration;
+    if (push.duration > 0.0) {
+      if (time_ < push.start && push.start < until) until = push.start;
+      if (time_ < push_end && push_end < until) until = push_end;
+    }
+    const bool pushing = push.duration > 0.0 && time_ >= push.start && time_ < push_end;
+    rig_.plant_.advance(until - time_, rig_.output_.voltage, pushing ? push.force : 0.0);
+    time_ = until;
+    if (time_ >= tick) {
+      rig_.tip_.convert(rig_.plant_.tip_position());
+      rig_.actuator_.convert(rig_.plant_.actuator_position());
+      ++rig_.next_tick_;
+    }
+  }
+}
+
+SimulatedRig::SimulatedRig(RigPlant& plant, double sample_period, const SensorModel& tip_sensor,
+                           const SensorModel& actuator_sensor, const AmplifierModel& amplifier)
+    : plant_(plant),
+      sample_period_(sample_period),
+      tip_(tip_sensor),
+      actuator_(actuator_sensor),
+      output_(amplifier),
+      clock_(*this) {
+  require_positive("sample_period", sample_period, "s");
+  amplifier.validate();
+  // Fill the sensor pipelines with the initial state so the first reads are defined.
+  for (int k = 0; k < 16; ++k) {
+    tip_.convert(plant_.tip_position());
+    actuator_.convert(plant_.actuator_position());
+  }
+  next_tick_ = 1;
+}
+
+void SimulatedRig::set_disturbance(const Disturbance& disturbance) {
+  require_finite("Disturbance.start", disturbance.start, "s");
+  require_non_negative("Disturbance.duration", disturbance.duration, "s");
+  require_finite("Disturbance.force", disturbance.force, "N");
+  disturbance_ = disturbance;
+}
+
+TrajectoryAxisSchedule::TrajectoryAxisSchedule(const Trajectory& trajectory, int axis)
+    : trajectory_(trajectory), axis_(axis) {
+  require_count("axis", axis, 0, 1);
+}
+
+LoopStatistics run_simulated_rig(RigPlant& plant, const Trajectory& target,
+                                 const RigRunOptions& options) {
+  require_positive("duration", options.duration, "s");
+  const char* problem = EmbeddedController::check(options.controller);
+  if (problem[0] != '\0') throw std::invalid_argument(problem);
+  if (options.log_path.empty()) {
+    throw std::invalid_argument("RigRunOptions.log_path is empty: a rig run always logs");
+  }
+  SimulatedRig rig(plant, options.controller.sample_period, options.tip_sensor,
+                   options.actuator_sensor, options.amplifier);
+  rig.set_disturbance(options.disturbance);
+  EmbeddedController controller(options.controller);
+  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(),
+                   rig.clock());
+  const TrajectoryAxisSchedule schedule(target, options.axis);
+  SampleLog log(options.log_path, options.flush_every);
+  return loop.run(options.duration, schedule, &log);
+}
+
+}  // namespace phrod

@@ -1,0 +1,161 @@
+#pragma once
+/// @file simulated_rig.hpp
+/// A simulated rig behind the hardware-shim interfaces: a plant integrated between ticks with
+/// the amplifier output held (zero-order hold), laser sensors with noise, quantisation, a
+/// latency of whole periods and a measuring range, an amplifier with gain and limits, a virtual
+/// clock, and a disturbance input (a push on the fibre's tip).
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <random>
+
+#include "phrod/core/params.hpp"
+#include "phrod/core/trajectory.hpp"
+#include "phrod/rig/hardware_shim.hpp"
+
+namespace phrod {
+
+/// What the simulated rig drives: one lateral axis.
+class RigPlant {
+ public:
+  virtual ~RigPlant() = default;
+  /// Advances by `duration` s with the tube voltage and the tip disturbance force held.
+  virtual void advance(double duration, double tube_voltage, double tip_force) = 0;
+  virtual double tip_position() const = 0;       ///< m.
+  virtual double actuator_position() const = 0;  ///< m.
+};
+
+/// The tube with a rigid, massless fibre (tip = tube position; a push acts on the tube):
+/// advanced exactly (matrix exponential of the 2x2 system). For testing the rig machinery and
+/// as the limit of a very stiff fibre.
+class RigidFiberPlant final : public RigPlant {
+ public:
+  explicit RigidFiberPlant(const PiezoParams& piezo);
+  void advance(double duration, double tube_voltage, double tip_force) override;
+  double tip_position() const override { return position_; }
+  double actuator_position() const override { return position_; }
+
+ private:
+  PiezoParams piezo_;
+  double position_ = 0.0;
+  double momentum_ = 0.0;
+  double cached_duration_ = -1.0;
+  Eigen::Matrix3d transition_;
+};
+
+/// A laser displacement sensor (Keyence LC-2420 class by default).
+struct SensorModel {
+  double noise_std = 20e-9;   ///< White noise, m.
+  double quantum = 10e-9;     ///< Resolution, m (0: none).
+  int latency_periods = 1;    ///< Delay in whole sample periods, 0..15.
+  double range_min = -200e-6; ///< Beyond the range the reading is invalid, m.
+  double range_max = 200e-6;
+  std::uint32_t seed = 1;
+
+  void validate() const;
+};
+
+/// The A400DI voltage amplifier: gain and output limits.
+struct AmplifierModel {
+  double gain = 20.0;
+  double output_min = -200.0;  ///< V.
+  double output_max = 200.0;   ///< V.
+
+  void validate() const;
+};
+
+/// A push on the fibre: a constant tip force over [start, start + duration).
+struct Disturbance {
+  double start = 0.0;     ///< s.
+  double duration = 0.0;  ///< s.
+  double force = 0.0;     ///< N.
+};
+
+class SimulatedRig {
+ public:
+  /// `sample_period` is the rate at which the sensors convert (the control rate).
+  SimulatedRig(RigPlant& plant, double sample_period, const SensorModel& tip_sensor = {},
+               const SensorModel& actuator_sensor = {}, const AmplifierModel& amplifier = {});
+
+  PositionSensor& tip_sensor() { return tip_; }
+  PositionSensor& actuator_sensor() { return actuator_; }
+  VoltageOutput& output() { return output_; }
+  Clock& clock() { return clock_; }
+
+  void set_disturbance(const Disturbance& disturbance);
+  double tube_voltage() const { return output_.voltage; }
+  const RigPlant& plant() const { return plant_; }
+
+ private:
+  class Sensor final : public PositionSensor {
+   public:
+    explicit Sensor(const SensorModel& model);
+    SensorReading read() override;
+    void convert(double true_position);  // one conversion at a tick
+   private:
+    SensorModel model_;
+    std::mt19937_64 generator_;
+    std::normal_distribution<double> noise_;
+    std::array<SensorReading, 16> pipeline_{};
+    std::uint32_t conversions_ = 0;
+  };
+  class Output final : public VoltageOutput {
+   public:
+    explicit Output(const AmplifierModel& model) : model_(model) {}
+    void write(double command) override;
+    AmplifierModel model_;
+    double voltage = 0.0;
+  };
+  class VirtualClock final : public Clock {
+   public:
+    explicit VirtualClock(SimulatedRig& rig) : rig_(rig) {}
+    double now() override { return time_; }
+    void sleep_until(double time) override;
+    double time_ = 0.0;
+   private:
+    SimulatedRig& rig_;
+  };
+
+  RigPlant& plant_;
+  double sample_period_;
+  Sensor tip_;
+  Sensor actuator_;
+  Output output_;
+  VirtualClock clock_;
+  Disturbance disturbance_;
+  long next_tick_ = 1;  ///< Index of the next sensor conversion, at next_tick_ * period.
+};
+
+/// p*(t) for one axis of a Trajectory.
+class TrajectoryAxisSchedule final : public TargetSchedule {
+ public:
+  /// axis 0 = x, 1 = y; throws std::invalid_argument otherwise.
+  TrajectoryAxisSchedule(const Trajectory& trajectory, int axis);
+  double target(double time) const override { return trajectory_.position(time)[axis_]; }
+
+ private:
+  Trajectory trajectory_;
+  int axis_;
+};
+
+/// Everything a simulated rig run needs besides its plant.
+struct RigRunOptions {
+  double duration = 1.0;              ///< s.
+  EmbeddedControllerConfig controller;
+  SensorModel tip_sensor;
+  SensorModel actuator_sensor;
+  AmplifierModel amplifier;
+  Disturbance disturbance;
+  std::string log_path;               ///< Every period is logged here (required).
+  int flush_every = 1000;
+  int axis = 0;                       ///< Lateral axis of the trajectory to follow (0 = x).
+};
+
+/// Runs the embedded controller on the simulated rig around `plant` for options.duration,
+/// following one axis of `target`, logging to options.log_path. Throws std::invalid_argument
+/// for invalid options (the controller configuration included).
+LoopStatistics run_simulated_rig(RigPlant& plant, const Trajectory& target,
+                                 const RigRunOptions& options);
+
+}  // namespace phrod
