@@ -1,7 +1,12 @@
 # phrod: port-Hamiltonian Cosserat rods for continuum robots.
 #
 # Targets:
-#   phrod_core   C++17 library (Eigen, SUNDIALS), no Python dependency.
+#   phrod_embedded C++17 library, Eigen only: the control laws, the observer step, the embedded
+#                controller and its C API, the hardware shim, and the core/ layer they stand on.
+#                Nothing in it or on its link line needs SUNDIALS (checked by the ctest
+#                embedded_link_check), so it builds for a target that has none.
+#   phrod_core   C++17 library (Eigen, SUNDIALS): the rod, the integrators, the tube, the closed
+#                loop, the simulated rig; links phrod_embedded. No Python dependency.
 #   _core        pybind11 module, installed as phrod._core (only when built by scikit-build-core
 #                or with -DPHROD_BUILD_PYTHON=ON).
 #   phrod_test_* GoogleTest executables run by ctest (-DPHROD_BUILD_TESTS=ON).
@@ -25,6 +30,15 @@ endif()
 option(PHROD_BUILD_PYTHON "Build the pybind11 module phrod._core" ${_phrod_python_default})
 option(PHROD_BUILD_TESTS "Build the C++ tests (GoogleTest, run by ctest)" OFF)
 option(PHROD_BUILD_BENCHMARKS "Build the benchmark executables" OFF)
+# The proof that phrod_embedded needs no SUNDIALS: this configuration never looks for it.
+option(PHROD_EMBEDDED_ONLY
+  "Build only phrod_embedded and its tests, without SUNDIALS (no phrod_core, Python, benchmarks)"
+  OFF)
+if(PHROD_EMBEDDED_ONLY AND (PHROD_BUILD_PYTHON OR PHROD_BUILD_BENCHMARKS))
+  message(FATAL_ERROR
+    "PHROD_EMBEDDED_ONLY=ON builds phrod_embedded alone; the Python module and the benchmarks "
+    "need phrod_core. Configure with -DPHROD_BUILD_PYTHON=OFF -DPHROD_BUILD_BENCHMARKS=OFF.")
+endif()
 
 # ---- System libraries -------------------------------------------------------------------------
 find_package(Eigen3 CONFIG QUIET)
@@ -34,59 +48,90 @@ if(NOT Eigen3_FOUND)
     "On Debian/Ubuntu install it with:  apt-get install libeigen3-dev")
 endif()
 
-find_package(SUNDIALS CONFIG QUIET)
-if(NOT SUNDIALS_FOUND)
-  message(FATAL_ERROR
-    "phrod needs SUNDIALS (CVODE, IDA, KLU, band) and did not find its CMake config "
-    "(SUNDIALSConfig.cmake).\nOn Debian/Ubuntu install it with:  apt-get install libsundials-dev")
-endif()
-if(SUNDIALS_VERSION VERSION_LESS 6.0)
-  message(FATAL_ERROR
-    "phrod needs SUNDIALS 6.0 or newer, found ${SUNDIALS_VERSION}. "
-    "On Debian/Ubuntu install it with:  apt-get install libsundials-dev")
-endif()
-foreach(_component cvode ida sunlinsolklu sunlinsolband sunmatrixsparse sunmatrixband
-                   nvecserial)
-  if(NOT TARGET SUNDIALS::${_component}_shared AND NOT TARGET SUNDIALS::${_component})
+if(NOT PHROD_EMBEDDED_ONLY)
+  find_package(SUNDIALS CONFIG QUIET)
+  if(NOT SUNDIALS_FOUND)
     message(FATAL_ERROR
-      "The SUNDIALS found (${SUNDIALS_VERSION}) lacks the component '${_component}'. "
-      "On Debian/Ubuntu install the full package:  apt-get install libsundials-dev")
+      "phrod needs SUNDIALS (CVODE, IDA, KLU, band) and did not find its CMake config "
+      "(SUNDIALSConfig.cmake).\nOn Debian/Ubuntu install it with:  apt-get install libsundials-dev")
   endif()
-endforeach()
-message(STATUS "phrod: SUNDIALS ${SUNDIALS_VERSION}, Eigen ${Eigen3_VERSION}")
+  if(SUNDIALS_VERSION VERSION_LESS 6.0)
+    message(FATAL_ERROR
+      "phrod needs SUNDIALS 6.0 or newer, found ${SUNDIALS_VERSION}. "
+      "On Debian/Ubuntu install it with:  apt-get install libsundials-dev")
+  endif()
+  foreach(_component cvode ida sunlinsolklu sunlinsolband sunmatrixsparse sunmatrixband
+                     nvecserial)
+    if(NOT TARGET SUNDIALS::${_component}_shared AND NOT TARGET SUNDIALS::${_component})
+      message(FATAL_ERROR
+        "The SUNDIALS found (${SUNDIALS_VERSION}) lacks the component '${_component}'. "
+        "On Debian/Ubuntu install the full package:  apt-get install libsundials-dev")
+    endif()
+  endforeach()
+  message(STATUS "phrod: SUNDIALS ${SUNDIALS_VERSION}, Eigen ${Eigen3_VERSION}")
 
-# SUNDIALS 7 renamed its core target (generic -> core); pick whichever exists.
-set(PHROD_SUNDIALS_LIBS)
-foreach(_component cvode ida sunlinsolklu sunlinsolband sunmatrixsparse sunmatrixband
-                   sunmatrixdense sunlinsoldense nvecserial)
-  if(TARGET SUNDIALS::${_component}_shared)
-    list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::${_component}_shared)
-  elseif(TARGET SUNDIALS::${_component})
-    list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::${_component})
+  # SUNDIALS 7 renamed its core target (generic -> core); pick whichever exists.
+  set(PHROD_SUNDIALS_LIBS)
+  foreach(_component cvode ida sunlinsolklu sunlinsolband sunmatrixsparse sunmatrixband
+                     sunmatrixdense sunlinsoldense nvecserial)
+    if(TARGET SUNDIALS::${_component}_shared)
+      list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::${_component}_shared)
+    elseif(TARGET SUNDIALS::${_component})
+      list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::${_component})
+    endif()
+  endforeach()
+  if(TARGET SUNDIALS::core_shared)
+    list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::core_shared)
+  elseif(TARGET SUNDIALS::core)
+    list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::core)
   endif()
-endforeach()
-if(TARGET SUNDIALS::core_shared)
-  list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::core_shared)
-elseif(TARGET SUNDIALS::core)
-  list(APPEND PHROD_SUNDIALS_LIBS SUNDIALS::core)
+else()
+  message(STATUS "phrod: embedded only (phrod_embedded without SUNDIALS), Eigen ${Eigen3_VERSION}")
 endif()
 
-# ---- The C++ core ------------------------------------------------------------------------------
-# One source per physical concept in cpp/<layer>/; new concepts are picked up without editing
-# this file.
-file(GLOB_RECURSE PHROD_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
-add_library(phrod_core STATIC ${PHROD_CORE_SOURCES})
-add_library(phrod::core ALIAS phrod_core)
-target_include_directories(phrod_core PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
-# Internal headers (cpp/integrators/newton_lu.hpp, ...) are included as "integrators/..." from
-# any layer, the same spelling wherever the includer sits.
-target_include_directories(phrod_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cpp)
-target_link_libraries(phrod_core PUBLIC Eigen3::Eigen ${PHROD_SUNDIALS_LIBS})
-target_compile_definitions(phrod_core PUBLIC
-  PHROD_VERSION="${PROJECT_VERSION}" PHROD_SUNDIALS_VERSION="${SUNDIALS_VERSION}")
-if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(phrod_core PRIVATE -Wall -Wextra -Wpedantic)
+# ---- The libraries ---------------------------------------------------------------------------
+# One source per physical concept, cpp/<layer>/<concept>.cpp beside include/phrod/<layer>/. A new
+# concept in a layer is picked up without editing this file; a new layer must be given to one of
+# the two libraries below (the configure fails until it is).
+set(_phrod_src ${CMAKE_CURRENT_SOURCE_DIR}/cpp)
+file(GLOB PHROD_EMBEDDED_SOURCES CONFIGURE_DEPENDS
+  ${_phrod_src}/core/*.cpp ${_phrod_src}/control/*.cpp)
+list(APPEND PHROD_EMBEDDED_SOURCES ${_phrod_src}/rig/hardware_shim.cpp)
+file(GLOB PHROD_CORE_SOURCES CONFIGURE_DEPENDS
+  ${_phrod_src}/rod/*.cpp ${_phrod_src}/integrators/*.cpp ${_phrod_src}/actuator/*.cpp
+  ${_phrod_src}/loop/*.cpp ${_phrod_src}/rig/*.cpp)
+list(REMOVE_ITEM PHROD_CORE_SOURCES ${_phrod_src}/rig/hardware_shim.cpp)
+file(GLOB_RECURSE _phrod_all_sources CONFIGURE_DEPENDS ${_phrod_src}/*.cpp)
+list(REMOVE_ITEM _phrod_all_sources ${PHROD_EMBEDDED_SOURCES} ${PHROD_CORE_SOURCES})
+if(_phrod_all_sources)
+  message(FATAL_ERROR
+    "These sources are in neither phrod_embedded nor phrod_core: ${_phrod_all_sources}. "
+    "Add their directory to one of the two lists in CMakeLists.txt.")
+endif()
+
+function(phrod_library_settings target)
+  target_include_directories(${target} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+  # Internal headers (cpp/integrators/newton_lu.hpp, ...) are included as "<layer>/..." from any
+  # layer, the same spelling wherever the includer sits.
+  target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cpp)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  endif()
+endfunction()
+
+add_library(phrod_embedded STATIC ${PHROD_EMBEDDED_SOURCES})
+add_library(phrod::embedded ALIAS phrod_embedded)
+phrod_library_settings(phrod_embedded)
+target_link_libraries(phrod_embedded PUBLIC Eigen3::Eigen)
+target_compile_definitions(phrod_embedded PUBLIC PHROD_VERSION="${PROJECT_VERSION}")
+
+if(NOT PHROD_EMBEDDED_ONLY)
+  add_library(phrod_core STATIC ${PHROD_CORE_SOURCES})
+  add_library(phrod::core ALIAS phrod_core)
+  phrod_library_settings(phrod_core)
+  target_link_libraries(phrod_core PUBLIC phrod_embedded ${PHROD_SUNDIALS_LIBS})
+  target_compile_definitions(phrod_core PUBLIC PHROD_SUNDIALS_VERSION="${SUNDIALS_VERSION}")
 endif()
 
 # ---- Python module -----------------------------------------------------------------------------
@@ -106,4 +151,47 @@ if(PHROD_BUILD_TESTS)
 endif()
 if(PHROD_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+
+# ---- What phrod_embedded links, for the ctest embedded_link_check ------------------------------
+# Last in this file, so that every target_link_libraries above has been seen.
+# Everything `target` links, followed through each CMake target on the way (LINK_LIBRARIES and
+# INTERFACE_LINK_LIBRARIES, generator expressions kept as written): a SUNDIALS target reached
+# through an intermediate library shows up here, not only one linked directly.
+function(phrod_link_closure target out)
+  set(_queue ${target})
+  set(_seen)
+  while(_queue)
+    list(POP_FRONT _queue _item)
+    if(_item IN_LIST _seen)
+      continue()
+    endif()
+    list(APPEND _seen "${_item}")
+    string(REGEX REPLACE "^\\$<LINK_ONLY:(.*)>$" "\\1" _name "${_item}")
+    if(NOT TARGET "${_name}")
+      continue()
+    endif()
+    get_target_property(_type "${_name}" TYPE)
+    get_target_property(_imported "${_name}" IMPORTED)
+    set(_links)
+    if(NOT _imported AND NOT _type STREQUAL "INTERFACE_LIBRARY")
+      get_target_property(_links "${_name}" LINK_LIBRARIES)
+    endif()
+    get_target_property(_interface "${_name}" INTERFACE_LINK_LIBRARIES)
+    foreach(_dep IN LISTS _links _interface)
+      if(_dep AND NOT _dep MATCHES "-NOTFOUND$")
+        list(APPEND _queue "${_dep}")
+      endif()
+    endforeach()
+  endwhile()
+  set(${out} "${_seen}" PARENT_SCOPE)
+endfunction()
+if(PHROD_BUILD_TESTS)
+  phrod_link_closure(phrod_embedded _phrod_embedded_closure)
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/phrod_embedded_link_closure.txt
+    "${_phrod_embedded_closure}\n")
+  # The same target's link properties as the generator resolves them (generate time).
+  file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/phrod_embedded_link.txt CONTENT
+    "LINK_LIBRARIES: $<TARGET_PROPERTY:phrod_embedded,LINK_LIBRARIES>\n\
+INTERFACE_LINK_LIBRARIES: $<TARGET_PROPERTY:phrod_embedded,INTERFACE_LINK_LIBRARIES>\n")
 endif()

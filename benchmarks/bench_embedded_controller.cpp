@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "phrod/control/c_api.h"
+#include "phrod/loop/c_api_host.h"
 
 int main(int argc, char** argv) {
   long steps = 1000000;

@@ -1,4 +1,5 @@
-// The C API over EmbeddedController (include/phrod/control/c_api.h).
+// The C API over EmbeddedController (include/phrod/control/c_api.h), in phrod_embedded (Eigen
+// only). The host-side model derivation is cpp/loop/c_api_host.cpp, in phrod_core.
 #include "phrod/control/c_api.h"
 
 #include <cstdint>
@@ -6,9 +7,8 @@
 #include <cstring>
 #include <new>
 
+#include "control/c_api_error.hpp"
 #include "phrod/control/embedded_controller.hpp"
-#include "phrod/loop/closed_loop.hpp"
-#include "phrod/loop/reduced_model.hpp"
 
 struct phrod_controller {
   phrod::EmbeddedController controller;
@@ -19,10 +19,22 @@ namespace {
 
 thread_local const char* last_error = "";
 
+}  // namespace
+
+namespace phrod::c_api {
+
 int fail(int code, const char* message) {
   last_error = message;
   return code;
 }
+
+void clear_error() { last_error = ""; }
+
+}  // namespace phrod::c_api
+
+namespace {
+
+using phrod::c_api::fail;
 
 phrod::EmbeddedControllerConfig to_cpp(const phrod_controller_config& c) {
   phrod::EmbeddedControllerConfig config;
@@ -77,35 +89,6 @@ void phrod_controller_default_config(phrod_controller_config* config) {
                                     static_cast<int>(d.law), d.modal_gain, {}, {},
                                     d.force_noise, d.mode_noise, d.sensor_noise,
                                     d.latency_periods, d.bumpless_threshold};
-}
-
-int phrod_controller_derive_fiber_model(phrod_controller_config* config, int elements) {
-  if (!config) {
-    return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_derive_fiber_model: config is NULL");
-  }
-  if (elements < 1 || elements > 200) {
-    return fail(PHROD_ERROR_INVALID_VALUE,
-                "phrod_controller_derive_fiber_model: elements must lie in 1..200");
-  }
-  try {
-    phrod::ClosedLoopOptions options;
-    options.elements = elements;
-    options.piezo.stiffness = config->stiffness;
-    options.piezo.damping = config->damping;
-    options.piezo.force_factor = config->force_factor;
-    options.feedback = phrod::Feedback::kActuator;
-    const phrod::ClosedLoop plant(phrod::RodParams::fiber(), options);
-    phrod::EmbeddedControllerConfig cpp_config;
-    phrod::set_reduced_model(cpp_config, phrod::reduce_plant(plant, 0).model);
-    for (int k = 0; k < 16; ++k) config->model_a[k] = cpp_config.model_a[k];
-    for (int k = 0; k < 4; ++k) config->model_b[k] = cpp_config.model_b[k];
-  } catch (const std::exception&) {
-    return fail(PHROD_ERROR_INVALID_CONFIG,
-                "phrod_controller_derive_fiber_model: the tube parameters are invalid or the "
-                "modal reduction failed");
-  }
-  last_error = "";
-  return PHROD_OK;
 }
 
 size_t phrod_controller_size(void) { return sizeof(phrod_controller); }

@@ -5,7 +5,11 @@
  * Storage is the caller's: phrod_controller_init places a controller in a buffer of
  * phrod_controller_size() bytes aligned to phrod_controller_alignment() (static memory on a
  * target without a heap). phrod_controller_create/destroy are conveniences that use malloc,
- * outside the control loop. Units: SI (m, s, V, N). */
+ * outside the control loop. Units: SI (m, s, V, N).
+ *
+ * Everything here is in the library phrod_embedded (Eigen only, no SUNDIALS). The observer law's
+ * reduced model is derived on the host by phrod_controller_derive_fiber_model, declared in
+ * phrod/loop/c_api_host.h and linked from phrod_core. */
 #ifndef PHROD_C_API_H
 #define PHROD_C_API_H
 
@@ -55,7 +59,7 @@ typedef struct {
   /* Observer law only (active damping of the fibre's first bending mode): */
   double modal_gain;           /* g, 1/s: the damping asks the tube for q_d = g delta^ */
   double model_a[16];          /* reduced model z' = A z + B F, z = [p_pzt, q_pzt, delta, delta'], */
-  double model_b[4];           /*   A row-major; fill with phrod_controller_derive_fiber_model */
+  double model_b[4];           /*   A row-major; derive on the host (phrod/loop/c_api_host.h) */
   double force_noise;          /* observer process noise on the tube force, N/sqrt(Hz) */
   double mode_noise;           /* on the mode's acceleration, m/s^2/sqrt(Hz) */
   double sensor_noise;         /* per-sample sensor std, m */
@@ -81,10 +85,6 @@ typedef struct {
 
 /* Fills the defaults: Table 7 tube, the rig gains of §6.3 (kt 500, bt 1), 10 kHz, eq. (61). */
 void phrod_controller_default_config(phrod_controller_config* config);
-/* Host side, not real time (allocates): derives model_a/model_b from the port-Hamiltonian
- * fibre (thesis Table 5/6) on the tube described by config (stiffness, damping; mass 1 g) with
- * `elements` rod elements (1..200), by modal reduction of the linearised plant. */
-int phrod_controller_derive_fiber_model(phrod_controller_config* config, int elements);
 size_t phrod_controller_size(void);
 size_t phrod_controller_alignment(void);
 int phrod_controller_init(void* buffer, size_t size, const phrod_controller_config* config,
