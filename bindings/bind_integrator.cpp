@@ -9,7 +9,7 @@
 #include <string>
 
 #include "bindings.hpp"
-#include "phrod/integrator.hpp"
+#include "phrod/integrators/integrator.hpp"
 
 namespace py = pybind11;
 

@@ -8,9 +8,9 @@
 #include <string>
 
 #include "bindings.hpp"
-#include "phrod/modal_observer.hpp"
-#include "phrod/reduced_model.hpp"
-#include "phrod/validation.hpp"
+#include "phrod/control/modal_observer.hpp"
+#include "phrod/core/validation.hpp"
+#include "phrod/loop/reduced_model.hpp"
 
 namespace py = pybind11;
 
