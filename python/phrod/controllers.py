@@ -131,17 +131,18 @@ def nominal_observer_model(elements: int = 20) -> _core.ReducedModel:
 
 def embedded_config(controller: str = "ida-pbc", gains=None, *, sample_rate_hz: float = 10_000.0,
                     latency_periods: int = 1, elements: int = 20,
-                    modal_gain: Optional[float] = None) -> _core.EmbeddedControllerConfig:
+                    modal_gain: Optional[float] = None,
+                    model: Optional[_core.ReducedModel] = None) -> _core.EmbeddedControllerConfig:
     """The embedded step's configuration for a controller (its default gains unless given); the
-    observer law gets the reduced model of the nominal plant (n = ``elements``) and compensates
-    ``latency_periods`` of sensor latency."""
+    observer law gets ``model`` (default: the reduced model of the nominal plant, n =
+    ``elements``) and compensates ``latency_periods`` of sensor latency."""
     law = controller_named(controller)
     kt, bt = gains if gains is not None else law.gains
     config = _core.EmbeddedControllerConfig(Kt=float(kt), bt=float(bt),
                                             sample_period=1.0 / sample_rate_hz)
     config.law = law.law
     if law.has_observer:
-        config.model = nominal_observer_model(elements)
+        config.model = nominal_observer_model(elements) if model is None else model
         config.latency_periods = int(latency_periods)
         config.modal_gain = float(MODAL_GAIN if modal_gain is None else modal_gain)
         config = _core.EmbeddedControllerConfig(**{name: getattr(config, name) for name in (

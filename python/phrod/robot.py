@@ -27,7 +27,7 @@ from typing import Optional, Tuple, Union
 import numpy as np
 
 from . import _core
-from .controllers import CONTROLLERS, MODAL_GAIN
+from .controllers import CONTROLLERS, MODAL_GAIN, controller_named, embedded_config, make_loop
 from .io import atomic_write_text
 
 try:
@@ -60,6 +60,15 @@ PRESET_FOLDER = Path(__file__).resolve().parent / "robots"
 RESERVED_SECTIONS = ("actuator.hysteresis", "actuator.creep")
 #: Comments in a written file wrap at this column.
 COMMENT_WIDTH = 96
+
+
+#: The presets once read (a Robot is immutable).
+_PRESET_CACHE: dict = {}
+
+
+def robot_or_preset(robot: Optional[Robot], preset: str = "fiber") -> Robot:
+    """``robot``, or the preset ``preset`` when None (the library's default: the fibre)."""
+    return Robot.preset(preset) if robot is None else robot
 
 
 class RobotFileError(ValueError):
@@ -566,11 +575,15 @@ class Robot:
     @classmethod
     def preset(cls, name: str) -> Robot:
         """A robot shipped with phrod: "fiber" (thesis Tables 5-7) or "steel" (Tables 3/4)."""
+        if name in _PRESET_CACHE:
+            return _PRESET_CACHE[name]
         if name not in PRESETS:
             raise RobotFileError(f"robot preset {name!r} is unknown: use one of "
                                  f"{sorted(set(PRESETS) - {'fibre'})}{_suggestion(name, PRESETS)}")
         robot = cls.load(PRESET_FOLDER / PRESETS[name])
-        return dataclasses.replace(robot, source=f"preset {name}")
+        robot = dataclasses.replace(robot, source=f"preset {name}")
+        _PRESET_CACHE[name] = robot
+        return robot
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "<string>") -> Robot:
@@ -727,6 +740,62 @@ class Robot:
         amplifier = self.actuator.amplifier
         return _core.AmplifierModel(gain=amplifier.gain, output_min=amplifier.output_min_v,
                                     output_max=amplifier.output_max_v)
+
+    # -- the loops built on this robot (orchestration: the physics is the core's) -------------
+
+    def gains_for(self, controller: str, gains=None) -> Tuple[float, float]:
+        """(Kt, bt) for ``controller``: ``gains`` when given, else the robot's when the robot's
+        law is ``controller``, else the law's defaults (phrod.controllers)."""
+        if gains is not None:
+            return (float(gains[0]), float(gains[1]))
+        if controller == self.controller.law:
+            return self.controller_gains()
+        return tuple(float(value) for value in controller_named(controller).gains)
+
+    def make_loop(self, kt: float, bt: float, *, elements: Optional[int] = None,
+                  feedback: str = "tip", plant_rod: Optional[_core.RodParams] = None,
+                  plant_piezo: Optional[_core.PiezoParams] = None,
+                  modal_gain: Optional[float] = None,
+                  observer_model: Optional[_core.ReducedModel] = None,
+                  observer_noise: Optional[_core.ObserverNoise] = None) -> _core.ClosedLoop:
+        """phrod.controllers.make_loop on this robot: the plant is the robot's rod on its tube
+        unless ``plant_rod``/``plant_piezo`` say the true plant differs; the controller
+        believes in the robot's tube and, with the observer law, in the reduced model of the
+        robot's rod on its tube. ``elements``: default the robot's ``rod.elements``."""
+        elements = self.rod.elements if elements is None else elements
+        overridden = plant_rod is not None or plant_piezo is not None
+        if feedback == "observer" and observer_model is None and overridden:
+            observer_model = self.observer_model(elements)
+        return make_loop(kt, bt, elements=elements, feedback=feedback,
+                         rod=plant_rod or self.rod_params(),
+                         piezo=plant_piezo or self.piezo_params(),
+                         controller_piezo=self.piezo_params() if plant_piezo is not None
+                         else None,
+                         modal_gain=modal_gain, observer_model=observer_model,
+                         observer_noise=observer_noise)
+
+    def observer_model(self, elements: Optional[int] = None) -> _core.ReducedModel:
+        """The reduced model (x axis) the observer law believes in: the robot's rod on its
+        tube (phrod.controllers.nominal_observer_model for the fibre preset)."""
+        loop = self.make_loop(1.0, 1.0, elements=elements, feedback="actuator")
+        return _core.reduce_plant(loop).model
+
+    def embedded_config(self, controller: Optional[str] = None, gains=None, *,
+                        sample_rate_hz: Optional[float] = None,
+                        latency_periods: Optional[int] = None, elements: Optional[int] = None,
+                        modal_gain: Optional[float] = None) -> _core.EmbeddedControllerConfig:
+        """phrod.controllers.embedded_config on this robot: its law, gains, sensors' rate and
+        latency, modal gain, and (observer law) the observer's model of this robot."""
+        controller = controller or self.controller.law
+        elements = self.rod.elements if elements is None else elements
+        rate = self.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+        latency = self.sensors.latency_periods if latency_periods is None else latency_periods
+        gain = self.controller.modal_gain_per_s if modal_gain is None else modal_gain
+        return embedded_config(controller, self.gains_for(controller, gains),
+                                 sample_rate_hz=rate, latency_periods=latency,
+                                 elements=elements, modal_gain=gain,
+                                 model=(self.observer_model(elements)
+                                        if controller_named(controller).has_observer else None))
 
     # -- derived quantities -------------------------------------------------------------------
 

@@ -14,8 +14,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .. import _core
-from ..controllers import controller_named, embedded_config, make_loop
+from ..controllers import controller_named
 from ..io import save_figure
+from ..robot import Robot, robot_or_preset
 from .linearization import linear_step_response, output_and_input_maps
 from .signals import settling_time
 
@@ -53,8 +54,11 @@ class GainMap:
 
 
 def gain_map(kt: Sequence[float], bt: Sequence[float], *, elements: int = 10,
-             feedback: str = "tip", horizon: float = 60.0, progress: bool = False) -> GainMap:
-    """Eigenvalues and the linear step response's 2 % settling time at every (Kt, bt)."""
+             feedback: str = "tip", horizon: float = 60.0, progress: bool = False,
+             robot: Optional[Robot] = None) -> GainMap:
+    """Eigenvalues and the linear step response's 2 % settling time at every (Kt, bt), the
+    loop on ``robot`` (default: the fibre)."""
+    robot = robot_or_preset(robot)
     from tqdm import tqdm
 
     kt = np.asarray(kt, dtype=float)
@@ -67,7 +71,7 @@ def gain_map(kt: Sequence[float], bt: Sequence[float], *, elements: int = 10,
     times = settling_times_grid(horizon)
     cells = [(i, j) for i in range(kt.size) for j in range(bt.size)]
     for i, j in tqdm(cells, disable=not progress, desc="gain map", unit="point"):
-        loop = make_loop(kt[i], bt[j], elements=elements, feedback=feedback)
+        loop = robot.make_loop(kt[i], bt[j], elements=elements, feedback=feedback)
         report = loop.stability()
         max_real[i, j] = report.max_real_part
         frequency[i, j] = report.dominant_frequency_hz
@@ -170,20 +174,30 @@ def _replica_step(config, latency: int, c: np.ndarray, m: np.ndarray, target: fl
 
 
 def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elements: int = 10,
-                             sample_rate_hz: float = 10_000.0, latency_periods: int = 1,
+                             sample_rate_hz: Optional[float] = None,
+                             latency_periods: Optional[int] = None,
                              gain_scale: float = 1.0, modal_gain: Optional[float] = None,
-                             sensor_latency: Optional[int] = None):
+                             sensor_latency: Optional[int] = None,
+                             robot: Optional[Robot] = None):
     """Eigenvalues (z-plane) of the linearised plant (ZOH at the sample period) closed by the
     embedded step, both axes: the controller configured for ``latency_periods`` (the observer
     compensates it), the sensors delayed by ``sensor_latency`` periods (default: the same).
-    Returns (eigenvalues, spectral radius). ``gain_scale`` multiplies Kt and bt."""
+    Returns (eigenvalues, spectral radius). ``gain_scale`` multiplies Kt and bt. ``robot``:
+    the plant and the controller's model (default: the fibre); ``sample_rate_hz``,
+    ``latency_periods`` and ``modal_gain`` default to the robot's (10 kHz, 1, 50 1/s for the
+    fibre), ``gains`` to the robot's when ``controller`` is its law, else the law's."""
     from scipy.linalg import expm
 
-    kt, bt = gains if gains is not None else controller_named(controller).gains
-    config = embedded_config(controller, (kt * gain_scale, bt * gain_scale),
-                             sample_rate_hz=sample_rate_hz, latency_periods=latency_periods,
-                             elements=elements, modal_gain=modal_gain)
-    loop = make_loop(1.0, 1.0, elements=elements, feedback="actuator")
+    robot = robot_or_preset(robot)
+    sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+    latency_periods = (robot.sensors.latency_periods if latency_periods is None
+                       else latency_periods)
+    kt, bt = robot.gains_for(controller, gains)
+    config = robot.embedded_config(controller, (kt * gain_scale, bt * gain_scale),
+                                   sample_rate_hz=sample_rate_hz,
+                                   latency_periods=latency_periods, elements=elements,
+                                   modal_gain=modal_gain)
+    loop = robot.make_loop(1.0, 1.0, elements=elements, feedback="actuator")
     n = loop.plant_state_size
     scaling = np.asarray(loop.energy_scaling())[:n]
     A = scaling[:, None] * np.asarray(loop.plant_linearization()) / scaling[None, :]
@@ -234,27 +248,34 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
 
 
 def stability_margins(controller: str = "observer", gains=None, *, elements: int = 10,
-                      sample_rate_hz: float = 10_000.0, latency_periods: int = 1) -> dict:
+                      sample_rate_hz: Optional[float] = None,
+                      latency_periods: Optional[int] = None,
+                      robot: Optional[Robot] = None) -> dict:
     """Margins of a variant: the continuous loop's largest real part of its lateral modes
     (dominant pole), the continuous gain margin (factor on Kt and bt to instability, bisection,
     capped at 1000), and of the sampled-data loop: its spectral radius, the equivalent
     continuous decay rate ln(rho) / T (the slowest mode, an axial wave at -3.1e-3 1/s that
     lateral control does not reach), the gain margin, and the delay margin (largest sensor
     latency, in periods up to 15, that stays stable; the observer compensates the nominal
-    latency only)."""
+    latency only). ``robot``: the plant and the controller's model (default: the fibre; its
+    sample rate and latency unless given)."""
     law = controller_named(controller)
     feedback = law.feedback
-    kt, bt = gains if gains is not None else law.gains
+    robot = robot_or_preset(robot)
+    sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+    latency_periods = (robot.sensors.latency_periods if latency_periods is None
+                       else latency_periods)
+    kt, bt = robot.gains_for(controller, gains)
 
     def continuous_stable(scale):
-        return make_loop(kt * scale, bt * scale, elements=elements, feedback=feedback,
+        return robot.make_loop(kt * scale, bt * scale, elements=elements, feedback=feedback,
                          observer_model=None).stability().stable
 
     def discrete_radius(scale=1.0, latency=latency_periods):
         return sampled_data_eigenvalues(controller, (kt, bt), elements=elements,
                                         sample_rate_hz=sample_rate_hz,
                                         latency_periods=latency_periods, gain_scale=scale,
-                                        sensor_latency=latency)[1]
+                                        sensor_latency=latency, robot=robot)[1]
 
     def margin(stable, cap=1000.0):
         if not stable(1.0):
@@ -269,7 +290,7 @@ def stability_margins(controller: str = "observer", gains=None, *, elements: int
                 break
         return float(low)
 
-    report = make_loop(kt, bt, elements=elements, feedback=feedback).stability()
+    report = robot.make_loop(kt, bt, elements=elements, feedback=feedback).stability()
     eigenvalues = np.asarray(report.eigenvalues)
     lateral = eigenvalues[(np.abs(eigenvalues) > 1.0) & (np.abs(eigenvalues) < 2 * np.pi * 1e3)]
     radius = discrete_radius()

@@ -25,6 +25,7 @@ from scipy.optimize import least_squares
 from .. import _core
 from ..model.phs_rod import simulate_release
 from ..records import Record, nrmse, trim_record
+from ..robot import Robot, robot_or_preset
 
 __all__ = [
     "FIBER_PARAMETERS",
@@ -33,8 +34,10 @@ __all__ = [
     "PIEZO_PARAMETERS",
     "FitResult",
     "fiber_damping",
+    "fit_comment",
     "fit_fiber",
     "fit_piezo",
+    "fitted_robot",
     "simulate_fiber_record",
     "simulate_piezo_record",
     "synthesize_fiber_release",
@@ -215,14 +218,15 @@ def simulate_piezo_record(params: _core.PiezoParams, record: Record) -> np.ndarr
 
 def fit_piezo(record: Record, *, free_mass: bool = False,
               initial: Optional[_core.PiezoParams] = None,
-              validate: Sequence[Record] = ()) -> FitResult:
-    """Fit K, b and the force factor (and M when ``free_mass``) to a voltage step response.
+              validate: Sequence[Record] = (), robot: Optional[Robot] = None) -> FitResult:
+    """Fit K, b and the force factor (and M when ``free_mass``) to a voltage step response,
+    starting from ``initial`` (default: the tube of ``robot``, default the fibre preset's).
 
     The sensor's zero offset is a nuisance parameter. With the mass free, a step response
     determines only K/M, b/M and M * force factor, so one direction is unidentifiable and is
     reported as such (rank 3 of 4).
     """
-    initial = initial or _core.PiezoParams.pt230_94()
+    initial = initial or robot_or_preset(robot).piezo_params()
     names = ["stiffness", "damping", "force_factor"] + (["mass"] if free_mass else [])
     start = {name: getattr(initial, name) for name in PIEZO_PARAMETERS}
     simulation_seconds = [0.0, 0]  # time spent simulating, simulations run by the fit
@@ -284,13 +288,15 @@ def _check_synthetic_sampling(duration: float, sample_rate_hz: float, noise_std:
 def synthesize_piezo_step(params: Optional[_core.PiezoParams] = None, *, voltage: float = 200.0,
                           duration: float = 0.2, step_time: float = 0.01,
                           sample_rate_hz: float = 10_000.0, noise_std: float = 20e-9,
-                          seed: int = 0, axis: str = "x") -> Record:
-    """A voltage step record from known parameters with white sensor noise (std in m; default
-    20 nm, a Keyence LC-2420-class sensor)."""
+                          seed: int = 0, axis: str = "x",
+                          robot: Optional[Robot] = None) -> Record:
+    """A voltage step record from known parameters (default: the tube of ``robot``, default
+    the fibre preset's) with white sensor noise (std in m; default 20 nm, a Keyence
+    LC-2420-class sensor)."""
     _check_synthetic_sampling(duration, sample_rate_hz, noise_std)
     if not (0 <= step_time < duration):
         raise ValueError(f"step_time = {step_time} s is invalid: must lie in [0, duration)")
-    params = params or _core.PiezoParams.pt230_94()
+    params = params or robot_or_preset(robot).piezo_params()
     samples = round(duration * sample_rate_hz) + 1
     times = np.linspace(0.0, duration, samples)
     volts = np.where(times >= step_time, voltage, 0.0)
@@ -433,7 +439,8 @@ def fit_fiber(record: Record, *, params: Sequence[str] = FIBER_PARAMETERS, eleme
               validate: Sequence[Record] = (), rod: Optional[_core.RodParams] = None,
               initial: Optional[Dict[str, float]] = None, integrator: str = "midpoint",
               rtol: float = 1e-6, gravity: Sequence[float] = (0.0, 0.0, 0.0),
-              release_time: Optional[float] = None, max_nfev: int = 20) -> FitResult:
+              release_time: Optional[float] = None, max_nfev: int = 20,
+              robot: Optional[Robot] = None) -> FitResult:
     """Fit the fibre's damping entries ``params`` to a free decay of its tip (thesis §5.4).
 
     The experiment is the port-Hamiltonian rod's release (``phs_rod.simulate_release``, the
@@ -484,7 +491,7 @@ def fit_fiber(record: Record, *, params: Sequence[str] = FIBER_PARAMETERS, eleme
                          + ", ".join(FIBER_PARAMETERS))
     if len(set(names)) != len(names):
         raise ValueError(f"params = {names} names a parameter twice")
-    rod = rod or _core.RodParams.fiber()
+    rod = rod or robot_or_preset(robot).rod_params()
     initial = dict(initial or {})
     unknown = [name for name in initial if name not in FIBER_PARAMETERS]
     if unknown:
@@ -601,7 +608,8 @@ def synthesize_fiber_release(rod: Optional[_core.RodParams] = None, *,
                              noise_std: float = 20e-9, sample_rate_hz: float = 10_000.0,
                              duration: float = 1.5, seed: int = 0, axis: str = "x",
                              elements: int = 20, integrator: str = "midpoint",
-                             piezo: Optional[_core.PiezoParams] = None) -> Record:
+                             piezo: Optional[_core.PiezoParams] = None,
+                             robot: Optional[Robot] = None) -> Record:
     """A free decay of the fibre's tip from known parameters (default the fibre preset, Table 6
     damping) with white sensor noise (std in m; default 20 nm, a Keyence LC-2420).
 
@@ -610,12 +618,15 @@ def synthesize_fiber_release(rod: Optional[_core.RodParams] = None, *,
     stroke V / force_factor / K (4.8 µm at 100 V), held by the tip force that produces it; or
     by ``tip_force`` (N along ``axis``; the thesis's Fig. 22 uses -1.6396e-6 N). The record
     starts at the release (t = 0) and has the column ``tip_<axis>_um`` when written.
+    ``robot``: the rod and tube when ``rod``/``piezo`` are not given (default: the fibre).
     """
     if (voltage is None) == (tip_force is None):
         raise ValueError("give exactly one of voltage (V) and tip_force (N)")
     _check_synthetic_sampling(duration, sample_rate_hz, noise_std)
     _check_axis(axis)
-    rod = rod or _core.RodParams.fiber()
+    robot = robot_or_preset(robot)
+    rod = rod or robot.rod_params()
+    piezo = piezo or robot.piezo_params()
     if voltage is not None:
         if not (np.isfinite(voltage) and voltage != 0):
             raise ValueError(f"voltage = {voltage} V is invalid: must be finite and nonzero")
@@ -638,3 +649,51 @@ def synthesize_fiber_release(rod: Optional[_core.RodParams] = None, *,
     noise = np.random.default_rng(seed).normal(0.0, noise_std, samples)
     return Record(time=times, displacement=signal + noise, axis=axis, column=clean.column,
                   source=f"synthetic fibre release {label}")
+
+
+#: A fitted parameter's name to the robot file's (section, key) it replaces.
+ROBOT_KEYS = {"stiffness": ("actuator", "stiffness_n_per_m"),
+              "damping": ("actuator", "damping_n_s_per_m"),
+              "force_factor": ("actuator", "force_factor_v_per_n"),
+              "mass": ("actuator", "mass_kg")}
+_DAMPING_KEYS = {"bse": "damping_shear_extension_n_s_per_m2",
+                 "bbt": "damping_bending_torsion_n_s"}
+
+
+def fitted_robot(robot: Robot, result: FitResult) -> Robot:
+    """``robot`` with the fitted parameters of ``result`` in place of its own (the tube's K,
+    b, force factor, M; the rod's damping diagonals), checked as a robot file is."""
+    changes: Dict[str, dict] = {}
+    matrices = {}
+    for name, value in result.parameters.items():
+        if name in ROBOT_KEYS:
+            section, key = ROBOT_KEYS[name]
+            changes.setdefault(section, {})[key] = float(value)
+        elif name[:3] in _DAMPING_KEYS and name[-1] in "xyz":
+            key = _DAMPING_KEYS[name[:3]]
+            if key not in matrices:
+                matrices[key] = [list(row) for row in getattr(robot.rod, key)]
+            index = "xyz".index(name[-1])
+            matrices[key][index][index] = float(value)
+    if matrices:
+        changes["rod"] = matrices
+    return robot.updated(changes)
+
+
+def fit_comment(result: FitResult, title: str) -> str:
+    """Comment lines (``# ...``) for the top of a fitted robot file: each fitted parameter =
+    value +- standard error, unit, identifiable or not, and the fit's rank and NRMSE."""
+    lines = [f"# {title}", "# Fitted parameters (value +- standard error; SI):"]
+    for name, value in result.parameters.items():
+        error = result.standard_errors[name]
+        verdict = "identifiable" if result.identifiable[name] else "NOT identifiable"
+        where = ROBOT_KEYS.get(name)
+        key = (f"{where[0]}.{where[1]}" if where else
+               f"rod.{_DAMPING_KEYS.get(name[:3], name)}[{name[-1]}]")
+        lines.append(f"#   {name} = {value:.9g} +- {error:.3g} {PARAMETER_UNITS.get(name, '')}"
+                     f" ({verdict}) -> {key}")
+    lines.append(f"#   rank {result.rank} of {len(result.names)}, condition "
+                 f"{result.condition_number:.3g}")
+    for source, score in result.nrmse.items():
+        lines.append(f"#   NRMSE {score:.3e} on {source}")
+    return "\n".join(lines) + "\n"

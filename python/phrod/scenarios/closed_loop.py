@@ -12,7 +12,8 @@ from typing import Optional
 import numpy as np
 
 from .. import _core
-from ..controllers import make_loop, nominal_observer_model
+from ..controllers import make_loop
+from ..robot import Robot, robot_or_preset
 
 __all__ = ["RADAU_MAX_STEP", "ScanRun", "run_closed_loop"]
 
@@ -63,18 +64,22 @@ def run_closed_loop(kind: str, trajectory: _core.Trajectory, duration: float, *,
                     desired: Optional[_core.Trajectory] = None, trajectory_start: float = 0.0,
                     plant_rod: Optional[_core.RodParams] = None,
                     plant_piezo: Optional[_core.PiezoParams] = None,
-                    modal_gain: Optional[float] = None) -> ScanRun:
+                    modal_gain: Optional[float] = None,
+                    robot: Optional[Robot] = None) -> ScanRun:
     """Runs the loop (gains (Kt, bt), ``feedback``, the observer law's ``modal_gain``, default
     MODAL_GAIN) on ``trajectory`` for ``duration`` s and returns its outputs every
     ``output_dt`` s. ``desired``: the path the tip is judged against when the loop is given a
-    shaped reference; ``plant_rod``/``plant_piezo``: a plant that differs from the model."""
+    shaped reference; ``plant_rod``/``plant_piezo``: a plant that differs from the model;
+    ``robot``: the plant and the model the controller believes in (default: the fibre)."""
     kt, bt = gains
-    # The controller always believes in the nominal tube (Table 7) and, with the observer, in
-    # the nominal fibre; the plant may differ.
-    model = nominal_observer_model(elements) if feedback == "observer" else None
-    loop = make_loop(kt, bt, elements=elements, feedback=feedback, rod=plant_rod,
-                     piezo=plant_piezo, controller_piezo=_core.PiezoParams.pt230_94(),
-                     observer_model=model, modal_gain=modal_gain)
+    # The controller always believes in the robot's tube and, with the observer, in the
+    # robot's rod on it; the plant may differ.
+    robot = robot_or_preset(robot)
+    model = robot.observer_model(elements) if feedback == "observer" else None
+    loop = make_loop(kt, bt, elements=elements, feedback=feedback,
+                     rod=plant_rod or robot.rod_params(), piezo=plant_piezo or robot.piezo_params(),
+                     controller_piezo=robot.piezo_params(), observer_model=model,
+                     modal_gain=modal_gain)
     # Radau's filtered error estimate lets it step over the lightly excited first bending mode
     # (30 Hz) of a scan and damp it numerically (3 s eased spiral: 0.099 µm tracking error
     # against 0.0031 µm converged, measured): its step is capped at 1/6 of that mode's period.

@@ -5,8 +5,11 @@ and the smooth end, and its figure.
 
 from __future__ import annotations
 
-from ..controllers import CONTROLLERS, make_loop
+from typing import Optional
+
+from ..controllers import CONTROLLERS
 from ..io import save_figure
+from ..robot import Robot, robot_or_preset
 from .scan import run_spiral, tracking_metrics
 
 __all__ = ["VARIANTS", "compare_controllers", "plot_comparison"]
@@ -21,9 +24,12 @@ VARIANTS = (("ida-pbc", False, 0.0), ("ida-pbc", True, 0.0), ("ida-pbc", True, 0
 
 
 def compare_controllers(durations=(1.0, 3.0, 10.0, 30.0), *, elements: int = 10,
-                        settle: float = 0.3, progress: bool = False, variants=VARIANTS) -> list:
+                        settle: float = 0.3, progress: bool = False, variants=VARIANTS,
+                        robot: Optional[Robot] = None) -> list:
     """Max and RMS tip error of the thesis spiral against its duration for every variant
-    (each at its default stable gains); one row per variant and duration."""
+    (each at its default stable gains, the robot's for its own law); one row per variant and
+    duration, on ``robot`` (default: the fibre)."""
+    robot = robot_or_preset(robot)
     from tqdm import tqdm
 
     rows = []
@@ -31,16 +37,16 @@ def compare_controllers(durations=(1.0, 3.0, 10.0, 30.0), *, elements: int = 10,
     cells = [(variant, duration) for variant in variants for duration in durations]
     for (controller, feedforward, ease), duration in tqdm(cells, disable=not progress,
                                                            desc="compare", unit="run"):
-        feedback, gains = CONTROLLERS[controller].feedback, CONTROLLERS[controller].gains
+        feedback, gains = CONTROLLERS[controller].feedback, robot.gains_for(controller)
         if controller not in stable:
-            stable[controller] = bool(make_loop(*gains, elements=elements,
+            stable[controller] = bool(robot.make_loop(*gains, elements=elements,
                                                 feedback=feedback).stability().stable)
         name = controller + ("+feedforward" if feedforward else "") + \
             ("+smooth-end" if ease > 0 else "")
         row = {"controller": name, "duration_s": float(duration), "Kt": gains[0],
                "bt": gains[1], "stable": stable[controller]}
         run = run_spiral(duration=duration, settle=settle, gains=gains, feedback=feedback,
-                         elements=elements, feedforward=feedforward, ease=ease)
+                         elements=elements, feedforward=feedforward, ease=ease, robot=robot)
         metrics = tracking_metrics(run)
         row.update(max_error_um=metrics["max_error_um"], rms_error_um=metrics["rms_error_um"],
                    max_error_fraction=metrics["max_error_fraction"],

@@ -40,8 +40,9 @@ import numpy as np
 
 from .. import _core
 from ..analysis.linearization import first_mode_eigenvalue, tip_transfer_matrix
-from ..controllers import controller_named, make_loop
+from ..controllers import controller_named
 from ..io import save_figure
+from ..robot import Robot, robot_or_preset
 from .closed_loop import ScanRun, run_closed_loop
 from .feedforward import shaped_reference_2d
 from .scan import label_path_axes, output_times
@@ -101,7 +102,8 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
                  integrator: str = "radau", rtol: float = 1e-6, output_dt: float = 1e-3,
                  cutoff_factor: float = 1.5, frequency_hz: Optional[float] = None,
                  plant_rod: Optional[_core.RodParams] = None,
-                 plant_piezo: Optional[_core.PiezoParams] = None) -> ResonantScan:
+                 plant_piezo: Optional[_core.PiezoParams] = None,
+                 robot: Optional[Robot] = None) -> ResonantScan:
     """Run a resonant spiral (radius ``radius`` m over ``scan_time`` s, braking over
     ``brake_periods`` periods, ``settle`` s at rest after, ``lead_in`` s before) on the
     simulated closed loop with ``controller`` (a key of phrod.controllers.CONTROLLERS;
@@ -109,7 +111,8 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
     ``frequency_hz`` is given (for detuning studies). The feedforward linearises the nominal
     loop at the same ``elements`` as the plant: the resonance is sharp (half-power band
     2 zeta f_r = 0.5 Hz without the observer), so a coarser model's 0.1 % frequency offset
-    would matter. Throws ValueError on bad input."""
+    would matter. ``robot``: the plant and the model (default: the fibre); ``gains`` None: the
+    robot's when ``controller`` is its law, else the law's. Throws ValueError on bad input."""
     law = controller_named(controller)
     for name, value in (("radius", radius), ("scan_time", scan_time),
                         ("brake_periods", brake_periods), ("output_dt", output_dt),
@@ -123,8 +126,9 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
         raise ValueError(f"cutoff_factor = {cutoff_factor} is invalid: must lie in (0, 4) "
                          "(the second bending mode sits near 6.3 f_r)")
     feedback = law.feedback
-    gains = tuple(law.gains if gains is None else gains)
-    linear = make_loop(gains[0], gains[1], elements=elements, feedback=feedback)
+    robot = robot_or_preset(robot)
+    gains = robot.gains_for(controller, gains)
+    linear = robot.make_loop(gains[0], gains[1], elements=elements, feedback=feedback)
     mode_hz, damping = first_lateral_mode(linear)
     if frequency_hz is None:
         frequency_hz = mode_hz
@@ -142,7 +146,7 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
                           elements=elements, integrator=integrator, rtol=rtol,
                           output_dt=output_dt, trajectory_end=lead_in + scan_time,
                           desired=desired, trajectory_start=lead_in, plant_rod=plant_rod,
-                          plant_piezo=plant_piezo)
+                          plant_piezo=plant_piezo, robot=robot)
     transfer = complex(tip_transfer_matrix(linear, np.array([frequency_hz]))[0, 0, 0])
     return ResonantScan(run=run, controller=controller, frequency_hz=float(frequency_hz),
                         damping_ratio=damping, transfer_at_resonance=transfer, radius=radius,

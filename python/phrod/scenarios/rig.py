@@ -17,8 +17,9 @@ from typing import Optional
 import numpy as np
 
 from .. import _core
-from ..controllers import controller_named, embedded_config
+from ..controllers import controller_named
 from ..io import save_figure
+from ..robot import Robot, robot_or_preset
 from .scan import run_spiral_reference
 
 __all__ = ["RIG_SCENARIOS", "RigRun", "plot_rig", "rig_metrics", "run_rig"]
@@ -45,36 +46,60 @@ class RigRun:
 
 
 def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
-            elements: int = 20, sample_rate_hz: float = 10_000.0, noise_um: float = 0.02,
-            latency_periods: int = 1, target_um: Optional[float] = None,
+            elements: int = 20, sample_rate_hz: Optional[float] = None,
+            noise_um: Optional[float] = None,
+            latency_periods: Optional[int] = None, target_um: Optional[float] = None,
             push_force_un: float = -0.6, push_start: float = 1.5, push_duration: float = 0.1,
-            amplitude_um: float = 4.0, frequency_hz: float = 0.1, seed: int = 1,
+            amplitude_um: float = 4.0, frequency_hz: float = 0.1, seed: Optional[int] = None,
             log_path=None, plant: str = "fiber", controller: str = "ida-pbc",
             ease: float = 0.1, feedforward: bool = True,
-            voltage_limit: float = 200.0) -> RigRun:
+            voltage_limit: Optional[float] = None,
+            robot: Optional[Robot] = None) -> RigRun:
     """Runs one rig scenario (``step``, ``push``, ``track`` or ``spiral``: the x component of
     the thesis spiral over ``duration`` s, default 1, with ``ease`` and reference shaping as in
     phrod.scenarios.scan.run_spiral) and returns its log as arrays. ``gains`` None: the
     controller's. ``voltage_limit``: the tube's and the amplifier's +- limit, V (200: the
-    A400DI; the thesis spiral's 10 µm needs 208 V static, so it saturates there)."""
+    A400DI; the thesis spiral's 10 µm needs 208 V static, so it saturates there).
+
+    ``robot`` (default: the fibre preset) gives the plant (its rod on its tube), the model the
+    controller believes in, the sensors (rate, noise, quantisation, latency, range, seed) and
+    the amplifier (gain; its output limits, unless ``voltage_limit`` is given); the arguments
+    ``sample_rate_hz``, ``noise_um``, ``latency_periods``, ``seed`` and ``voltage_limit``
+    (the tube's limit, default the robot's ``actuator.voltage_limit_v``) override it."""
+    robot = robot_or_preset(robot)
+    sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+    latency_periods = (robot.sensors.latency_periods if latency_periods is None
+                       else latency_periods)
+    seed = robot.sensors.seed if seed is None else seed
 
     if kind not in RIG_SCENARIOS:
         raise ValueError(f"rig scenario {kind!r} is unknown: use step, push, track or spiral")
     law = controller_named(controller)
-    if gains is None:
-        gains = law.gains
+    gains = robot.gains_for(controller, gains)
     kt, bt = gains
     name = controller
-    controller = embedded_config(name, gains, sample_rate_hz=sample_rate_hz,
-                                 latency_periods=latency_periods, elements=elements)
+    controller = robot.embedded_config(name, gains, sample_rate_hz=sample_rate_hz,
+                                       latency_periods=latency_periods, elements=elements)
+    limits = robot.actuator.amplifier
+    output = (limits.output_min_v, limits.output_max_v)
+    if voltage_limit is None:
+        voltage_limit = robot.actuator.voltage_limit_v
+    else:
+        output = (-float(voltage_limit), float(voltage_limit))
     if not voltage_limit > 0:
         raise ValueError(f"voltage_limit = {voltage_limit} V is invalid: must be > 0")
     controller.voltage_min, controller.voltage_max = -float(voltage_limit), float(voltage_limit)
-    amplifier = _core.AmplifierModel(output_min=-float(voltage_limit),
-                                     output_max=float(voltage_limit))
+    amplifier = _core.AmplifierModel(gain=limits.gain, output_min=output[0],
+                                     output_max=output[1])
     desired_trajectory = None
-    sensors = [_core.SensorModel(noise_std=noise_um * 1e-6, latency_periods=latency_periods,
-                                 seed=seed + k) for k in range(2)]
+    sensors = []
+    for k, which in enumerate(("tip", "actuator")):
+        sensor = robot.sensor_model(which)
+        sensor.latency_periods = int(latency_periods)
+        sensor.seed = int(seed) + k
+        if noise_um is not None:
+            sensor.noise_std = noise_um * 1e-6
+        sensors.append(sensor)
     disturbance = _core.Disturbance()
     if kind == "step":
         duration = duration or 3.0
@@ -90,7 +115,7 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
         scan_duration = duration or 1.0
         reference, desired_trajectory, window = run_spiral_reference(
             scan_duration, feedback=law.feedback, gains=gains, ease=ease,
-            feedforward=feedforward)
+            feedforward=feedforward, robot=robot)
         target = reference
         duration = window[1] + 0.3
         settle_from = window[0]
@@ -108,9 +133,10 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
                       tip_sensor=sensors[0], actuator_sensor=sensors[1],
                       disturbance=disturbance, log_path=str(path), amplifier=amplifier)
         if plant == "fiber":
-            statistics = _core.run_fiber_rig(elements=elements, **common)
+            statistics = _core.run_fiber_rig(elements=elements, rod=robot.rod_params(),
+                                             piezo=robot.piezo_params(), **common)
         elif plant == "rigid":
-            statistics = _core.run_rigid_fiber_rig(**common)
+            statistics = _core.run_rigid_fiber_rig(piezo=robot.piezo_params(), **common)
         else:
             raise ValueError(f"plant = {plant!r} is invalid: use 'fiber' or 'rigid'")
         wall = time.perf_counter() - started

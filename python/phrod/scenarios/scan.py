@@ -17,8 +17,9 @@ import numpy as np
 from .. import _core
 from ..analysis.linearization import first_mode
 from ..analysis.signals import last_time_outside
-from ..controllers import DEFAULT_GAINS, make_loop
+from ..controllers import DEFAULT_GAINS
 from ..io import atomic_write_text, save_figure
+from ..robot import Robot, robot_or_preset
 from .closed_loop import ScanRun, run_closed_loop
 from .feedforward import apply_shaper, input_shaper, shaped_reference
 
@@ -81,11 +82,13 @@ def warped_times(times: np.ndarray, start: float, duration: float, ease: float) 
 
 
 def shaped_trajectory(times: np.ndarray, path: np.ndarray, *, gains, feedback: str,
-                      elements: int, modal_gain: Optional[float] = None) -> _core.Trajectory:
+                      elements: int, modal_gain: Optional[float] = None,
+                      robot: Optional[Robot] = None) -> _core.Trajectory:
     """The reference that makes the linearised loop's tip follow ``path`` (T, 2) at ``times``
-    (phrod.scenarios.feedforward.shaped_reference), cubic between the samples."""
-    linear = make_loop(gains[0], gains[1], elements=elements, feedback=feedback,
-                       modal_gain=modal_gain)
+    (phrod.scenarios.feedforward.shaped_reference), cubic between the samples; the loop is
+    the model of ``robot`` (default: the fibre)."""
+    linear = robot_or_preset(robot).make_loop(gains[0], gains[1], elements=elements,
+                                              feedback=feedback, modal_gain=modal_gain)
     return _core.Trajectory.from_samples(times, shaped_reference(linear, times, path),
                                          _core.Interpolation.CUBIC)
 
@@ -98,13 +101,14 @@ def _check_ease(ease: float) -> None:
 def run_setpoint(target: Sequence[float], duration: float = 3.0, *, gains=DEFAULT_GAINS,
                  feedback: str = "tip", elements: int = 20, integrator: str = "radau",
                  rtol: float = 1e-6, output_dt: float = 1e-3,
-                 modal_gain: Optional[float] = None) -> ScanRun:
-    """A step of p* from the origin to ``target`` (m, (x, y)) at t = 0 (thesis Fig. 27)."""
+                 modal_gain: Optional[float] = None, robot: Optional[Robot] = None) -> ScanRun:
+    """A step of p* from the origin to ``target`` (m, (x, y)) at t = 0 (thesis Fig. 27), on
+    ``robot`` (default: the fibre)."""
     target = np.asarray(target, dtype=float)
     return run_closed_loop("setpoint", _core.Trajectory.setpoint(target), duration,
                            gains=gains, feedback=feedback, elements=elements,
                            integrator=integrator, rtol=rtol, output_dt=output_dt,
-                           trajectory_end=0.0, modal_gain=modal_gain)
+                           trajectory_end=0.0, modal_gain=modal_gain, robot=robot)
 
 
 def run_spiral(final_point: Sequence[float] = THESIS_SPIRAL_END, *, points: int = 100,
@@ -114,7 +118,8 @@ def run_spiral(final_point: Sequence[float] = THESIS_SPIRAL_END, *, points: int 
                rtol: float = 1e-6, output_dt: float = 1e-3, feedforward: bool = False,
                lead_in: float = 0.5, plant_rod: Optional[_core.RodParams] = None,
                plant_piezo: Optional[_core.PiezoParams] = None, ease: float = 0.0,
-               modal_gain: Optional[float] = None, shaper: Optional[str] = None) -> ScanRun:
+               modal_gain: Optional[float] = None, shaper: Optional[str] = None,
+               robot: Optional[Robot] = None) -> ScanRun:
     """The Archimedean spiral of thesis §6.2 (default [0, 10] µm, 100 points, 3 turns) over
     ``duration`` s, then ``settle`` s holding the final point.
 
@@ -134,7 +139,10 @@ def run_spiral(final_point: Sequence[float] = THESIS_SPIRAL_END, *, points: int 
     ``shaper`` ("zv" or "zvd", instead of ``feedforward``): the loop is given the path
     convolved with a zero-vibration input shaper at its own first mode (frequency and damping
     from the nominal loop's eigenvalues); the tip is judged against the path delayed by the
-    shaper's mean delay sum A_i t_i (a scan's timing is known, so a pure delay costs nothing)."""
+    shaper's mean delay sum A_i t_i (a scan's timing is known, so a pure delay costs nothing).
+
+    ``robot``: the plant and the model the controller and the feedforward believe in (default:
+    the fibre preset); ``plant_rod``/``plant_piezo`` still replace its plant."""
     if not settle >= 0:
         raise ValueError(f"settle = {settle} s is invalid: must be >= 0")
     if not lead_in >= 0:
@@ -142,7 +150,7 @@ def run_spiral(final_point: Sequence[float] = THESIS_SPIRAL_END, *, points: int 
     _check_ease(ease)
     common = dict(gains=gains, feedback=feedback, elements=elements, integrator=integrator,
                   rtol=rtol, output_dt=output_dt, plant_rod=plant_rod, plant_piezo=plant_piezo,
-                  modal_gain=modal_gain)
+                  modal_gain=modal_gain, robot=robot)
     shape = dict(points=points, turns=turns, duration=duration, timing=timing,
                  interpolation=interpolation)
     inversion_elements = min(elements, INVERSION_ELEMENTS)
@@ -166,7 +174,7 @@ def run_spiral(final_point: Sequence[float] = THESIS_SPIRAL_END, *, points: int 
         desired = spiral
     given = desired if not feedforward else shaped_trajectory(
         times, np.asarray(desired.positions(times)), gains=gains, feedback=feedback,
-        elements=inversion_elements, modal_gain=modal_gain)
+        elements=inversion_elements, modal_gain=modal_gain, robot=robot)
     return run_closed_loop("spiral", given, total, trajectory_end=start + duration,
                            points=points_array, desired=desired, trajectory_start=start,
                            **common)
@@ -176,7 +184,7 @@ def _run_input_shaped(final_point, shape: dict, *, settle, ease, shaper, inversi
                       **common) -> ScanRun:
     duration = shape["duration"]
     spiral = _core.Trajectory.spiral(spiral_options(final_point, **shape))
-    frequency, damping = first_mode(make_loop(
+    frequency, damping = first_mode(robot_or_preset(common["robot"]).make_loop(
         common["gains"][0], common["gains"][1], elements=inversion_elements,
         feedback=common["feedback"], modal_gain=common["modal_gain"]))
     impulses = input_shaper(frequency, damping, shaper)
@@ -214,9 +222,11 @@ def eased_progress(tau: np.ndarray, ease: float) -> np.ndarray:
 
 def run_spiral_reference(duration: float, *, feedback: str, gains, ease: float = 0.1,
                          feedforward: bool = True, lead_in: float = 0.5, settle: float = 0.3,
-                         output_dt: float = 1e-3, elements: int = 10):
+                         output_dt: float = 1e-3, elements: int = 10,
+                         robot: Optional[Robot] = None):
     """The thesis spiral's reference for a rig run: (reference Trajectory the controller is
-    given, desired Trajectory the tip must follow, (scan start, scan end) in s)."""
+    given, desired Trajectory the tip must follow, (scan start, scan end) in s); the reference
+    is shaped on the model of ``robot`` (default: the fibre)."""
     _check_ease(ease)
     spiral = _core.Trajectory.spiral(spiral_options(THESIS_SPIRAL_END, points=100, turns=3.0,
                                                     duration=duration, start_time=lead_in))
@@ -228,7 +238,7 @@ def run_spiral_reference(duration: float, *, feedback: str, gains, ease: float =
     if not feedforward:
         return desired, desired, window
     return shaped_trajectory(times, path, gains=gains, feedback=feedback,
-                             elements=elements), desired, window
+                             elements=elements, robot=robot), desired, window
 
 
 def setpoint_metrics(run: ScanRun, band: float = 0.02) -> dict:

@@ -1,6 +1,7 @@
 """Scenarios for sweeps: module-level functions ``case -> metrics`` (picklable, so any worker
 process or Dask worker can run them). Each takes a plain dict of inputs and returns a plain
-dict of numbers; a scenario raises on failure and the sweep records the error.
+dict of numbers; a scenario raises on failure and the sweep records the error. A case's
+``robot`` (a robot file's path; absent or empty: the fibre preset) is the robot it runs on.
 """
 
 from __future__ import annotations
@@ -11,21 +12,30 @@ import numpy as np
 
 from .. import _core
 from ..analysis.stability import step_settling_time
-from ..controllers import DEFAULT_GAINS, MODAL_GAIN, make_loop, nominal_observer_model
+from ..controllers import DEFAULT_GAINS, MODAL_GAIN
 from ..identification import fit_piezo, synthesize_piezo_step
+from ..robot import Robot
 from ..scenarios.scan import run_spiral, tracking_metrics
 
-__all__ = ["SCENARIOS", "identify_piezo", "robustness", "stability_point"]
+__all__ = ["SCENARIOS", "case_robot", "identify_piezo", "robustness", "stability_point"]
+
+
+def case_robot(case: Dict[str, Any]) -> Robot:
+    """The robot a case runs on: the file its ``robot`` names, else the fibre preset."""
+    path = case.get("robot") or "fiber"
+    return Robot.load(str(path))
 
 
 def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
     """Multi-start identification of the tube: a synthetic 200 V step (seed ``seed``, noise
     ``noise_um``) fitted from the start ``stiffness0``, ``damping0``, ``force_factor0``."""
+    robot = case_robot(case)
     record = synthesize_piezo_step(
-        seed=int(case.get("seed", 0)), noise_std=float(case.get("noise_um", 0.02)) * 1e-6)
-    start = _core.PiezoParams(stiffness=case["stiffness0"], damping=case["damping0"],
-                              force_factor=case["force_factor0"])
-    result = fit_piezo(record, initial=start)
+        seed=int(case.get("seed", 0)), noise_std=float(case.get("noise_um", 0.02)) * 1e-6,
+        robot=robot)
+    start = _core.PiezoParams(mass=robot.actuator.mass_kg, stiffness=case["stiffness0"],
+                              damping=case["damping0"], force_factor=case["force_factor0"])
+    result = fit_piezo(record, initial=start, robot=robot)
     metrics = {f"fit_{name}": value for name, value in result.parameters.items()}
     metrics.update({f"se_{name}": value for name, value in result.standard_errors.items()})
     metrics["nrmse"] = result.nrmse[record.source]
@@ -36,9 +46,9 @@ def identify_piezo(case: Dict[str, Any]) -> Dict[str, float]:
 def stability_point(case: Dict[str, Any]) -> Dict[str, float]:
     """One point of the (Kt, bt) gain map: the closed loop's largest real part, its frequency,
     the verdict, and the linear step response's 2 % settling time (inf when unstable)."""
-    loop = make_loop(float(case["kt"]), float(case["bt"]),
-                               elements=int(case.get("elements", 10)),
-                               feedback=str(case.get("feedback", "tip")))
+    loop = case_robot(case).make_loop(float(case["kt"]), float(case["bt"]),
+                                      elements=int(case.get("elements", 10)),
+                                      feedback=str(case.get("feedback", "tip")))
     report = loop.stability()
     settling = step_settling_time(loop) if report.stable else float("inf")
     return {"max_real_part": report.max_real_part,
@@ -54,22 +64,24 @@ def robustness(case: Dict[str, Any]) -> Dict[str, float]:
     and the feedforward when ``feedforward`` is 1, keep the nominal model; ``ease`` is the
     spiral's smooth start/end fraction (0: the thesis's timing). Returns the tracking metrics
     and whether the perturbed loop is stable."""
-    rod = _core.RodParams.fiber()
+    robot = case_robot(case)
+    rod = robot.rod_params()
     rod.youngs_modulus = rod.youngs_modulus * float(case.get("e_factor", 1.0))
     rod.length = rod.length * float(case.get("length_factor", 1.0))
     damping = float(case.get("damping_factor", 1.0))
     rod.Bse = np.asarray(rod.Bse) * damping
     rod.Bbt = np.asarray(rod.Bbt) * damping
-    piezo = _core.PiezoParams(stiffness=27.5713 * float(case.get("k_factor", 1.0)),
-                              damping=0.2821 * float(case.get("b_factor", 1.0)))
+    piezo = robot.piezo_params()
+    piezo.stiffness = robot.actuator.stiffness_n_per_m * float(case.get("k_factor", 1.0))
+    piezo.damping = robot.actuator.damping_n_s_per_m * float(case.get("b_factor", 1.0))
     gains = (float(case.get("kt", DEFAULT_GAINS[0])), float(case.get("bt", DEFAULT_GAINS[1])))
     feedback = str(case.get("feedback", "tip"))
     elements = int(case.get("elements", 10))
-    model = nominal_observer_model(elements) if feedback == "observer" else None
+    model = robot.observer_model(elements) if feedback == "observer" else None
     modal_gain = float(case.get("modal_gain", MODAL_GAIN))
-    report = make_loop(*gains, elements=elements, feedback=feedback, rod=rod,
-                                 piezo=piezo, controller_piezo=_core.PiezoParams.pt230_94(),
-                                 observer_model=model, modal_gain=modal_gain).stability()
+    report = robot.make_loop(*gains, elements=elements, feedback=feedback, plant_rod=rod,
+                             plant_piezo=piezo, observer_model=model,
+                             modal_gain=modal_gain).stability()
     result = {"stable": int(report.stable), "max_real_part": report.max_real_part}
     if not report.stable:
         return {**result, "max_error_fraction": float("inf"), "rms_error_fraction": float("inf")}
@@ -77,7 +89,8 @@ def robustness(case: Dict[str, Any]) -> Dict[str, float]:
                           feedback=feedback, elements=elements,
                           feedforward=bool(int(case.get("feedforward", 1))), plant_rod=rod,
                           plant_piezo=piezo, ease=float(case.get("ease", 0.0)),
-                          modal_gain=modal_gain if feedback == "observer" else None)
+                          modal_gain=modal_gain if feedback == "observer" else None,
+                          robot=robot)
     metrics = tracking_metrics(run)
     return {**result, "max_error_fraction": metrics["max_error_fraction"],
             "rms_error_fraction": metrics["rms_error_fraction"]}
