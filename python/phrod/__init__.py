@@ -22,8 +22,9 @@ from ._core import (
 )
 from .model.statics import solve_statics
 from .robot import Robot, RobotFileError
+from .version import VERSION
 
-__version__ = "0.1.0"
+__version__ = VERSION
 
 __all__ = [
     "BasePose",

@@ -4,23 +4,36 @@ A record has a time column ``t_s`` and one displacement column whose name carrie
 its last token (``_m``, ``_mm``, ``_um``, ``_nm``) and, optionally, the lateral axis as a token
 (``tip_x_um``, ``position_um``, ``tip_y_m``); a step record also has ``voltage_V``. Inside phrod
 everything is SI; the units exist only in the files.
+
+Every result file a command writes has its provenance beside it, ``<file>.provenance.json``
+(:func:`write_provenance`: the robot, the phrod version, the command line, the integrator
+settings, the UTC time, the Python and numpy versions); :func:`load` reads any CSV record
+with units in its column names back, SI, with that provenance, in the fields of
+python-control's ``TimeResponseData`` where they fit (time, inputs, outputs, states, with
+labels).
 """
 
 from __future__ import annotations
 
 import csv
+import datetime
 import io
+import json
 import math
+import platform
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 
 from .io import atomic_write_text
+from .version import VERSION
 
-__all__ = ["MIN_SAMPLES", "Record", "read_record", "trim_record", "write_record"]
+__all__ = ["MIN_SAMPLES", "PROVENANCE_SUFFIX", "Record", "RecordData", "load",
+           "provenance_of", "provenance_path", "read_provenance", "read_record", "trim_record",
+           "write_provenance", "write_record"]
 
 MIN_SAMPLES = 10
 _UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "nm": 1e-9}
@@ -165,3 +178,178 @@ def nrmse(measured: np.ndarray, simulated: np.ndarray) -> float:
     if span == 0.0 or not math.isfinite(span):
         raise ValueError("the measured signal is constant: NRMSE is undefined")
     return float(np.sqrt(np.mean((measured - simulated) ** 2)) / span)
+
+
+# ---------------------------------------------------------------------------------------------
+# Provenance and reading any record back.
+
+#: The provenance of ``FILE`` is ``FILE`` + this suffix (JSON).
+PROVENANCE_SUFFIX = ".provenance.json"
+
+#: A column's unit token (the last ``_``-separated one, or two for ``um_per_s``) to its SI
+#: scale; units not listed are taken as SI already (``V``, ``J``, ``N``, ``s``, ``Hz``).
+_COLUMN_SCALE = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "nm": 1e-9, "um_per_s": 1e-6,
+                 "m_per_s": 1.0, "uN": 1e-6, "un": 1e-6, "N": 1.0, "V": 1.0, "J": 1.0,
+                 "s": 1.0, "Hz": 1.0, "hz": 1.0}
+_TIME_COLUMNS = ("t_s", "time_s")
+_INPUT_PREFIXES = ("voltage", "target", "reference", "command", "u_", "desired", "force")
+_STATE_PREFIXES = ("actuator", "energy", "desired_energy", "state")
+
+
+def provenance_path(path) -> Path:
+    """Where the provenance of the result file ``path`` is: ``path`` + ``.provenance.json``."""
+    return Path(str(path) + PROVENANCE_SUFFIX)
+
+
+def provenance_of(*, robot: Optional[dict] = None, robot_source: str = "",
+                  argv: Optional[List[str]] = None, api_call: Optional[str] = None,
+                  outputs=(), integrator: Optional[dict] = None,
+                  extra: Optional[dict] = None) -> dict:
+    """The provenance of a result: the robot (``Robot.as_dict()``) and its source, the phrod
+    version, the command line (``argv``: the arguments after ``phrod``) or the API call, the
+    working folder, the result files written together, the integrator settings, the UTC time,
+    and the Python, numpy and platform versions."""
+    data = {
+        "phrod_version": VERSION,
+        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(
+            timespec="seconds"),
+        "command": (["phrod", *argv] if argv is not None else None),
+        "argv": list(argv) if argv is not None else None,
+        "api_call": api_call,
+        "cwd": str(Path.cwd()),
+        "outputs": [str(Path(path).resolve()) for path in outputs],
+        "robot_source": robot_source,
+        "robot": robot,
+        "integrator": integrator,
+        "host": {"python": platform.python_version(), "numpy": np.__version__,
+                 "platform": platform.platform()},
+    }
+    if extra:
+        data["extra"] = extra
+    return data
+
+
+def write_provenance(path, **fields) -> Path:
+    """Write the provenance (:func:`provenance_of` of ``fields``) of the result file ``path``
+    beside it, atomically; returns the sidecar's path."""
+    text = json.dumps(provenance_of(**fields), indent=2, allow_nan=False, default=str)
+    return atomic_write_text(provenance_path(path), text + "\n")
+
+
+def read_provenance(path) -> Optional[dict]:
+    """The provenance of the result file ``path``, or None when it has none; ValueError
+    naming the sidecar when it is not JSON."""
+    sidecar = provenance_path(path)
+    if not sidecar.is_file():
+        return None
+    try:
+        return json.loads(sidecar.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{sidecar}: cannot be read as JSON: {error}") from None
+
+
+def _column_unit(name: str):
+    """(quantity label, unit token, SI scale) of a column name such as ``tip_x_um``."""
+    for unit in sorted(_COLUMN_SCALE, key=len, reverse=True):
+        if name.endswith("_" + unit):
+            return name[: -len(unit) - 1], unit, _COLUMN_SCALE[unit]
+    return name, "", 1.0
+
+
+@dataclass
+class RecordData:
+    """A record read back (SI), in python-control's ``TimeResponseData`` terms where they fit.
+
+    Attributes:
+        time: s, shape (T,), or None for a table without a time column (a sweep's).
+        outputs, inputs, states: shape (n, T) (empty (0, T) when none), SI, with
+            ``output_labels``, ``input_labels``, ``state_labels`` (the column names without
+            their unit); inputs are the columns named voltage/target/reference/command/force,
+            states the tube's position, velocity and the energies, outputs the rest.
+        columns: every column as in the file (its units), by name; ``units``: name -> unit.
+        provenance: the sidecar's contents (None when the file has none).
+        source: the file.
+    """
+
+    time: Optional[np.ndarray]
+    outputs: np.ndarray
+    output_labels: List[str]
+    inputs: np.ndarray
+    input_labels: List[str]
+    states: np.ndarray
+    state_labels: List[str]
+    columns: Dict[str, np.ndarray] = field(default_factory=dict)
+    units: Dict[str, str] = field(default_factory=dict)
+    provenance: Optional[dict] = None
+    source: str = "<memory>"
+
+    def column_si(self, name: str) -> np.ndarray:
+        """The column ``name`` in SI units."""
+        if name not in self.columns:
+            raise ValueError(f"{self.source}: no column {name!r} (columns: "
+                             f"{', '.join(self.columns)})")
+        return self.columns[name] * _column_unit(name)[2]
+
+
+def _read_table(path: Path):
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+        raise ValueError(f"{source}: cannot be read: {reason}") from None
+    rows = [row for row in csv.reader(io.StringIO(text)) if row and not row[0].startswith("#")]
+    if not rows:
+        raise ValueError(f"{source}: the file is empty")
+    header = [name.strip() for name in rows[0]]
+    columns = {}
+    for index, name in enumerate(header):
+        values = []
+        for row in rows[1:]:
+            text_value = row[index].strip() if index < len(row) else ""
+            try:
+                values.append(float(text_value))
+            except ValueError:
+                values = None
+                break
+        if values is not None:
+            columns[name] = np.asarray(values, dtype=float)
+    return header, columns
+
+
+def load(path) -> RecordData:
+    """Read a CSV record (units in the column names: ``t_s``, ``tip_x_um``, ``voltage_x_V``)
+    back in SI with its provenance (``<path>.provenance.json``, None when absent). Columns
+    that are not numbers (a sweep's status text) are left out. Raises ValueError naming the
+    file."""
+    path = Path(path)
+    header, columns = _read_table(path)
+    time_name = next((name for name in _TIME_COLUMNS if name in columns), None)
+    groups = {"inputs": [], "states": [], "outputs": []}
+    for name in header:
+        if name == time_name or name not in columns:
+            continue
+        label = _column_unit(name)[0]
+        if label.startswith(_STATE_PREFIXES):
+            groups["states"].append(name)
+        elif label.startswith(_INPUT_PREFIXES):
+            groups["inputs"].append(name)
+        else:
+            groups["outputs"].append(name)
+    length = len(next(iter(columns.values()))) if columns else 0
+
+    def stack(names):
+        if not names:
+            return np.zeros((0, length))
+        return np.vstack([columns[name] * _column_unit(name)[2] for name in names])
+
+    return RecordData(
+        time=None if time_name is None else columns[time_name] * 1.0,
+        outputs=stack(groups["outputs"]),
+        output_labels=[_column_unit(name)[0] for name in groups["outputs"]],
+        inputs=stack(groups["inputs"]),
+        input_labels=[_column_unit(name)[0] for name in groups["inputs"]],
+        states=stack(groups["states"]),
+        state_labels=[_column_unit(name)[0] for name in groups["states"]],
+        columns=columns, units={name: _column_unit(name)[1] for name in columns},
+        provenance=read_provenance(path), source=str(path))

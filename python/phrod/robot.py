@@ -797,6 +797,13 @@ class Robot:
                                  model=(self.observer_model(elements)
                                         if controller_named(controller).has_observer else None))
 
+    def first_mode_band_hz(self) -> Tuple[float, float]:
+        """Where a loop on this robot has its first bending mode, Hz: the fibre's band, 10 to
+        100 Hz, scaled by this rod's first bending frequency over the fibre's (exactly
+        (10, 100) for the fibre)."""
+        ratio = _first_bending_hz(self) / _first_bending_hz(Robot.preset("fiber"))
+        return (10.0 * ratio, 100.0 * ratio)
+
     # -- derived quantities -------------------------------------------------------------------
 
     def derived(self) -> dict:
@@ -842,6 +849,12 @@ class Robot:
             "rod_mass_kg": rod.mass_per_length * rod.length,
             "bending_stiffness_n_m2": float(rod.Kbt[0, 0]),
         }
+
+
+def _first_bending_hz(robot: Robot) -> float:
+    """The lowest bending frequency of the robot's rod alone, Hz (its own damping)."""
+    return float(abs(bending_eigenvalues(robot.rod_params(), robot.rod.elements)[0])
+                 / (2 * math.pi))
 
 
 def bending_eigenvalues(rod: _core.RodParams, elements: int) -> np.ndarray:

@@ -18,7 +18,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[2] / "python" / "phrod"
 
 LAYERS = [
-    {"phrod._core", "phrod.io", "phrod.records"},
+    {"phrod._core", "phrod.io", "phrod.records", "phrod.version"},
     {"phrod.controllers", "phrod.robot"},
     {"phrod.model"},
     {"phrod.analysis"},

@@ -144,5 +144,7 @@ def test_resonant_command_writes_figure_csv_and_json(tmp_path, capsys):
     assert float(rows[-1][0]) == pytest.approx(0.2 + 0.2 + 5 / printed["frequency_hz"] + 0.3,
                                                abs=2e-3)
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # Atomic writers: no temporary file left next to the results.
-    assert sorted(path.name for path in tmp_path.iterdir()) == ["r.csv", "r.json", "r.png"]
+    # Atomic writers: no temporary file left next to the results (each result file has its
+    # provenance beside it, docs/model.md "Robot files").
+    assert sorted(path.name for path in tmp_path.iterdir()) == [
+        "r.csv", "r.csv.provenance.json", "r.json", "r.json.provenance.json", "r.png"]

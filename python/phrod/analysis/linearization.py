@@ -89,20 +89,22 @@ def tip_transfer_matrix(loop: _core.ClosedLoop, frequencies_hz: np.ndarray) -> n
     return np.einsum("is,fs,sj->fij", left, poles, right)
 
 
-def first_mode_eigenvalue(loop: _core.ClosedLoop) -> complex:
+def first_mode_eigenvalue(loop: _core.ClosedLoop, band_hz=(10.0, 100.0)) -> complex:
     """The least damped complex eigenvalue (1/s, Im > 0) of the linearised loop with
-    |lambda| / (2 pi) between 10 and 100 Hz: the first bending mode (axial, shear and torsional
-    waves are above 1 kHz)."""
+    |lambda| / (2 pi) in ``band_hz`` (default between 10 and 100 Hz: the fibre's first bending
+    mode; its axial, shear and torsional waves are above 1 kHz; another robot's band:
+    Robot.first_mode_band_hz)."""
+    low, high = band_hz
     values = np.asarray(loop.stability().eigenvalues)
-    band = values[(np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
+    band = values[(np.abs(values) > 2 * np.pi * low) & (np.abs(values) < 2 * np.pi * high) &
                   (values.imag > 0)]
     if band.size == 0:
-        raise RuntimeError("first_mode: no complex mode between 10 and 100 Hz")
+        raise RuntimeError(f"first_mode: no complex mode between {low:g} and {high:g} Hz")
     return complex(band[np.argmin(-band.real / np.abs(band))])
 
 
-def first_mode(loop: _core.ClosedLoop):
+def first_mode(loop: _core.ClosedLoop, band_hz=(10.0, 100.0)):
     """(natural frequency |lambda| / (2 pi) in Hz, damping ratio) of the first bending mode
     (first_mode_eigenvalue)."""
-    mode = first_mode_eigenvalue(loop)
+    mode = first_mode_eigenvalue(loop, band_hz)
     return float(abs(mode) / (2 * np.pi)), float(-mode.real / abs(mode))

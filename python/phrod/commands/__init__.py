@@ -15,4 +15,6 @@ COMMAND_MODULES = [
     "rig",
     "sweep",
     "release",
+    "robot",
+    "replay",
 ]

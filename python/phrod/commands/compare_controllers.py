@@ -6,6 +6,7 @@ import argparse
 import json
 
 from ..scenarios import comparison
+from .common import add_robot_arguments, load_robot
 
 
 def register(subparsers) -> None:
@@ -14,6 +15,7 @@ def register(subparsers) -> None:
         description="Run the thesis spiral (100 points, 3 turns, 10 µm) at several durations "
         "with every scanning variant (eq. 61 with tip or tube feedback, with or without "
         "reference shaping), each at its default stable gains.")
+    add_robot_arguments(parser)
     parser.add_argument("--durations", nargs="+", type=float, default=[1.0, 3.0, 10.0, 30.0],
                         help="spiral durations, s")
     parser.add_argument("--elements", type=int, default=10, help="rod elements (default 10)")
@@ -25,8 +27,9 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if any(not duration > 0 for duration in args.durations):
         raise ValueError(f"--durations = {args.durations} is invalid: every duration must be > 0")
+    robot = load_robot(args)
     rows = comparison.compare_controllers(args.durations, elements=args.elements,
-                                    progress=not args.json)
+                                          progress=not args.json, robot=robot)
     if args.plot:
         comparison.plot_comparison(rows, args.plot)
     if args.json:

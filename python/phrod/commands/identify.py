@@ -8,7 +8,9 @@ import math
 
 from .. import identification
 from ..identification.plots import plot_fit
+from ..io import atomic_write_text
 from ..records import read_record, trim_record
+from .common import add_robot_arguments, load_robot, record_outputs
 
 
 def register(subparsers) -> None:
@@ -30,6 +32,9 @@ def register(subparsers) -> None:
     piezo.add_argument("--free-mass", action="store_true",
                        help="fit the mass too (a step then determines only K/M, b/M and M * "
                        "force factor: expect it flagged)")
+    add_robot_arguments(piezo)
+    piezo.add_argument("--out", metavar="FILE", help="write the robot with the fitted "
+                       "parameters (a robot file; their standard errors in its top comment)")
     piezo.add_argument("--json", action="store_true", help="print one JSON object")
     piezo.add_argument("--plot", metavar="FILE", help="measured against fitted, and residuals")
     piezo.set_defaults(handler=run_piezo)
@@ -44,7 +49,11 @@ def register(subparsers) -> None:
     fiber.add_argument("--params", default=",".join(identification.FIBER_PARAMETERS),
                        help="comma-separated damping entries to fit (default all six: "
                        + ",".join(identification.FIBER_PARAMETERS) + ")")
-    fiber.add_argument("--elements", type=int, default=20, help="rod grid size n (default 20)")
+    fiber.add_argument("--elements", type=int, default=None,
+                       help="rod grid size n (default: the robot's, 20)")
+    add_robot_arguments(fiber)
+    fiber.add_argument("--out", metavar="FILE", help="write the robot with the fitted damping "
+                       "(a robot file; the standard errors in its top comment)")
     fiber.add_argument("--release-time", type=float, default=None, metavar="S",
                        help="drop the samples before this time, s (default: the record starts "
                        "at the release)")
@@ -58,26 +67,46 @@ def _finite_or_none(mapping):
 
 
 def run_piezo(args: argparse.Namespace) -> int:
+    robot = load_robot(args)
     record = read_record(args.data)
     held_out = [read_record(path) for path in args.validate]
-    result = identification.fit_piezo(record, free_mass=args.free_mass, validate=held_out)
-    return _report(args, result, record, held_out, "piezo", "PT230.94 step response fit")
+    result = identification.fit_piezo(record, free_mass=args.free_mass, validate=held_out,
+                                      robot=robot)
+    return _report(args, result, record, held_out, "piezo", "PT230.94 step response fit",
+                   robot)
 
 
 def run_fiber(args: argparse.Namespace) -> int:
     names = [name.strip() for name in args.params.split(",") if name.strip()]
+    robot = load_robot(args)
+    if args.elements is None:
+        args.elements = robot.rod.elements
     record = read_record(args.data)
     held_out = [read_record(path) for path in args.validate]
     result = identification.fit_fiber(record, params=names, elements=args.elements,
-                                      validate=held_out, release_time=args.release_time)
+                                      validate=held_out, release_time=args.release_time,
+                                      robot=robot)
     if args.release_time is not None:
         record = trim_record(record, args.release_time)
     return _report(args, result, record, held_out, "fiber",
-                   "Optical fibre free decay fit (thesis Figs. 20/21)")
+                   "Optical fibre free decay fit (thesis Figs. 20/21)", robot)
 
 
-def _report(args, result, record, held_out, target: str, title: str) -> int:
+def _write_fitted(args, result, robot, target: str) -> None:
+    fitted = identification.fitted_robot(robot, result)
+    title = (f"phrod identify {target}: {robot.name or robot.source} fitted to {args.data} "
+             f"(read it with --robot {args.out})")
+    atomic_write_text(args.out, identification.fit_comment(result, title) + "\n"
+                      + fitted.to_toml())
+    record_outputs(args, robot, [args.out], extra={"fit": _json_safe(result.summary())})
+
+
+def _report(args, result, record, held_out, target: str, title: str, robot) -> int:
+    if args.out:
+        _write_fitted(args, result, robot, target)
     summary = result.summary()
+    if args.out:
+        summary["out"] = args.out
     summary["standard_errors"] = _finite_or_none(summary["standard_errors"])
     summary["condition_number"] = (summary["condition_number"]
                                    if math.isfinite(summary["condition_number"]) else None)
@@ -99,6 +128,8 @@ def _report(args, result, record, held_out, target: str, title: str) -> int:
             print(f"  NRMSE {score:.3e}  {source}")
         print(f"  {result.simulations} simulations, {result.wall_time_s:.2f} s "
               f"({result.simulation_time_s:.2f} s simulating)")
+        if args.out:
+            print(f"  fitted robot -> {args.out}")
     return 0
 
 

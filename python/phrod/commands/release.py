@@ -15,9 +15,9 @@ import tempfile
 
 import numpy as np
 
-from .. import _core
 from ..analysis.signals import damping_ratio, first_frequency
 from ..model import cosserat_dynamics, phs_rod
+from .common import add_robot_arguments, load_robot, record_outputs
 
 MODELS = ("cosserat", "phs")
 INTEGRATORS = ("radau", "cvode", "ida", "midpoint")
@@ -32,8 +32,7 @@ def register(subparsers) -> None:
         "+z, is held at rest by a tip force (N), released at t = 0 and simulated for the given "
         "duration (s). Prints the first frequency and damping ratio of the tip signal.",
     )
-    parser.add_argument("--rod", choices=["steel", "fiber"], default="steel",
-                        help="parameter preset (thesis Tables 3/4 or 5/6)")
+    add_robot_arguments(parser, default="steel")
     parser.add_argument("--model", choices=MODELS, default="cosserat",
                         help="classic Cosserat (BDF-alpha + shooting) or port-Hamiltonian rod")
     parser.add_argument("--tip-force", nargs=3, type=float, metavar=("FX", "FY", "FZ"),
@@ -53,8 +52,8 @@ def register(subparsers) -> None:
                         help="cosserat: shooting segments along s: 0 automatic from dt (default), "
                         "1 single shooting, M > 1 multiple shooting (needed below dt ~0.5 ms on "
                         "the steel rod); in [0, points - 1]")
-    parser.add_argument("--elements", type=int, default=20,
-                        help="phs: staggered-grid elements (default 20)")
+    parser.add_argument("--elements", type=int, default=None,
+                        help="phs: staggered-grid elements (default: the robot's, 20)")
     parser.add_argument("--integrator", choices=INTEGRATORS, default="radau",
                         help="phs: time integrator (default radau: Radau IIA, order 5)")
     parser.add_argument("--damping", choices=DAMPING, default=None,
@@ -218,7 +217,10 @@ def _safe(function, *arguments):
 def run(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration = {args.duration} s is invalid: it must be finite and > 0")
-    rod = _core.RodParams.preset(args.rod)
+    robot = load_robot(args)
+    if args.elements is None:
+        args.elements = robot.rod.elements
+    rod = robot.rod_params()
     result = _simulate(args, rod)
     time = np.asarray(result.time)
     tip = np.asarray(result.tip_position)
@@ -247,6 +249,13 @@ def run(args: argparse.Namespace) -> int:
     if args.csv:
         _write_csv(args.csv, time, tip)
         summary["csv"] = args.csv
+        integrator = ({"model": "cosserat", "scheme": args.scheme, "dt_s": args.dt,
+                       "alpha": args.alpha, "points": args.points,
+                       "shooting_segments": args.shooting_segments}
+                      if args.model == "cosserat" else
+                      {"model": "phs", "integrator": args.integrator,
+                       "elements": args.elements, "damping": args.damping or "identified"})
+        record_outputs(args, robot, [args.csv], integrator=integrator)
     if args.plot:
         _plot(args.plot, result, f"Tip position: {label}")
         summary["plot"] = args.plot

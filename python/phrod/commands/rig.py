@@ -7,6 +7,7 @@ import json
 
 from ..controllers import CONTROLLERS, DEFAULT_GAINS, THESIS_RIG_GAINS
 from ..scenarios import rig
+from .common import add_robot_arguments, load_robot, record_outputs
 
 
 def register(subparsers) -> None:
@@ -22,8 +23,10 @@ def register(subparsers) -> None:
                        ("spiral", ("the x component of the thesis spiral (default 1 s), "
                                    "smooth end and reference shaping"))):
         sub = kinds.add_parser(name, help=text)
-        sub.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
-                         help="the embedded step's law (default gains: ida-pbc "
+        add_robot_arguments(sub)
+        sub.add_argument("--controller", choices=sorted(CONTROLLERS), default=None,
+                         help="the embedded step's law (default: the robot's, ida-pbc for the "
+                         "fibre; default gains: the robot's for its law, else ida-pbc "
                          f"{DEFAULT_GAINS[0]:g} {DEFAULT_GAINS[1]:g}; collocated, observer 50 1)")
         group = sub.add_mutually_exclusive_group()
         group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"),
@@ -31,8 +34,10 @@ def register(subparsers) -> None:
         group.add_argument("--thesis-gains", action="store_const", dest="gains",
                            const=list(THESIS_RIG_GAINS), help="§6.3: Kt = 500, bt = 1")
         sub.add_argument("--duration", type=float, default=None, help="s")
-        sub.add_argument("--elements", type=int, default=20)
-        sub.add_argument("--noise-um", type=float, default=0.02, help="sensor noise std, µm")
+        sub.add_argument("--elements", type=int, default=None,
+                         help="rod elements (default: the robot's, 20)")
+        sub.add_argument("--noise-um", type=float, default=None,
+                         help="sensor noise std, µm (default: the robot's, 0.02)")
         sub.add_argument("--target-um", type=float, default=None, help="setpoint, µm")
         if name == "push":
             sub.add_argument("--push-force-un", type=float, default=-0.6,
@@ -44,8 +49,8 @@ def register(subparsers) -> None:
             sub.add_argument("--ease", type=float, default=0.1,
                              help="smooth start/end fraction (0: the thesis's timing)")
             sub.add_argument("--no-feedforward", action="store_true")
-            sub.add_argument("--voltage-limit", type=float, default=200.0,
-                             help="tube and amplifier limit, +-V (default 200)")
+            sub.add_argument("--voltage-limit", type=float, default=None,
+                             help="tube and amplifier limit, +-V (default: the robot's, 200)")
         sub.add_argument("--log", metavar="FILE", help="keep the sample log (CSV)")
         sub.add_argument("--json", action="store_true")
         sub.add_argument("--plot", metavar="FILE")
@@ -53,6 +58,10 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    robot = load_robot(args)
+    args.controller = args.controller or robot.controller.law
+    if args.elements is None:
+        args.elements = robot.rod.elements
     extra = {}
     if args.kind == "push":
         extra["push_force_un"] = args.push_force_un
@@ -65,9 +74,13 @@ def run(args: argparse.Namespace) -> int:
                          gains=tuple(args.gains) if args.gains else None,
                          elements=args.elements, noise_um=args.noise_um,
                          target_um=args.target_um, log_path=args.log,
-                         controller=args.controller, **extra)
+                         controller=args.controller, robot=robot, **extra)
+    record_outputs(args, robot, [args.log],
+                   integrator={"integrator": "implicit midpoint between ticks",
+                               "sample_rate_hz": robot.sensors.sample_rate_hz,
+                               "elements": args.elements})
     metrics = rig.rig_metrics(result)
-    summary = {"scenario": args.kind, "controller": result.controller,
+    summary = {"robot": robot.name, "scenario": args.kind, "controller": result.controller,
                "gains": {"Kt": result.gains[0], "bt": result.gains[1]}, **metrics}
     if args.plot:
         rig.plot_rig(result, args.plot)

@@ -8,6 +8,7 @@ import json
 from ..controllers import CONTROLLERS
 from ..io import atomic_write_text
 from ..scenarios import resonant, scan
+from .common import add_robot_arguments, load_robot, record_outputs
 from .stability import add_gain_arguments, resolve_controller
 
 
@@ -56,11 +57,14 @@ def _register_resonant(kinds) -> None:
         description="Drive the tip along an outward spiral at the closed loop's first lateral "
         "mode (frequency from its eigenvalues), the reference shaped by inverting the 2 x 2 "
         "linearised tip transfer, then brake it to rest (phrod.scenarios.resonant).")
+    add_robot_arguments(resonant)
     resonant.add_argument("--controller", choices=sorted(CONTROLLERS), default="collocated",
                           help="closed-loop law (default collocated; observer damps the mode)")
     resonant.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None,
-                          help="Kt (N/m) and bt (N s/m); default: the controller's")
-    resonant.add_argument("--elements", type=int, default=20, help="rod elements n (default 20)")
+                          help="Kt (N/m) and bt (N s/m); default: the robot's for its law, "
+                          "else the controller's")
+    resonant.add_argument("--elements", type=int, default=None,
+                          help="rod elements n (default: the robot's, 20)")
     resonant.add_argument("--radius-um", type=float, default=10.0, help="R, µm (default 10)")
     resonant.add_argument("--scan-time", type=float, default=0.5,
                           help="time for r to ramp from 0 to R, s (default 0.5)")
@@ -93,10 +97,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--csv", metavar="FILE", help="write the time series (units in headers)")
 
 
-def _finish(args, run, metrics: dict, plot=None) -> int:
+def _finish(args, run, metrics: dict, robot, plot=None) -> int:
     """Write the CSV, the figure (``plot(path)``, default scan.plot_scan of ``run``) and the
-    JSON summary (atomically), and print the metrics."""
-    summary = {"kind": run.kind, "gains": {"Kt": run.gains[0], "bt": run.gains[1]},
+    JSON summary (atomically) with their provenance, and print the metrics."""
+    summary = {"robot": robot.name, "kind": run.kind,
+               "gains": {"Kt": run.gains[0], "bt": run.gains[1]},
                "feedback": run.feedback, "elements": run.elements, "steps": run.steps,
                "wall_time_s": run.wall_time_s, **metrics}
     summary = {key: (None if (isinstance(value, float) and value != value) or value == float("inf")
@@ -110,10 +115,14 @@ def _finish(args, run, metrics: dict, plot=None) -> int:
     text = json.dumps(summary)
     if args.summary:
         atomic_write_text(args.summary, text + "\n")
+    record_outputs(args, robot, [args.csv, args.summary],
+                   integrator={"integrator": args.integrator, "rtol": args.rtol,
+                               "elements": run.elements, "steps": run.steps})
     if args.json:
         print(text)
     else:
-        print(f"phrod scan {run.kind}: Kt = {run.gains[0]:g} N/m, bt = {run.gains[1]:g} N s/m, "
+        print(f"phrod scan {run.kind}: {robot.name}, Kt = {run.gains[0]:g} N/m, "
+              f"bt = {run.gains[1]:g} N s/m, "
               f"{run.feedback} feedback, n = {run.elements}")
         for key, value in metrics.items():
             text = f"{value:.4g}" if isinstance(value, float) else f"{value}"
@@ -126,32 +135,37 @@ def _finish(args, run, metrics: dict, plot=None) -> int:
 
 
 def run_setpoint(args: argparse.Namespace) -> int:
-    resolve_controller(args)
+    robot = resolve_controller(args)
     run = scan.run_setpoint([value * 1e-6 for value in args.target_um], args.duration,
                             gains=tuple(args.gains), feedback=args.feedback,
-                            elements=args.elements, integrator=args.integrator, rtol=args.rtol)
-    return _finish(args, run, scan.setpoint_metrics(run))
+                            elements=args.elements, integrator=args.integrator, rtol=args.rtol,
+                            robot=robot)
+    return _finish(args, run, scan.setpoint_metrics(run), robot)
 
 
 def run_spiral(args: argparse.Namespace) -> int:
-    resolve_controller(args)
+    robot = resolve_controller(args)
     run = scan.run_spiral([value * 1e-6 for value in args.final_um], points=args.points,
                           turns=args.turns, duration=args.duration, settle=args.settle,
                           timing=args.timing, interpolation=args.interpolation,
                           gains=tuple(args.gains), feedback=args.feedback,
                           elements=args.elements, integrator=args.integrator, rtol=args.rtol,
-                          feedforward=args.feedforward, ease=args.ease, shaper=args.shaper)
-    return _finish(args, run, scan.tracking_metrics(run))
+                          feedforward=args.feedforward, ease=args.ease, shaper=args.shaper,
+                          robot=robot)
+    return _finish(args, run, scan.tracking_metrics(run), robot)
 
 
 def run_resonant(args: argparse.Namespace) -> int:
+    robot = load_robot(args)
+    if args.elements is None:
+        args.elements = robot.rod.elements
     result = resonant.run_resonant(args.controller, radius=args.radius_um * 1e-6,
                                    scan_time=args.scan_time, brake_periods=args.brake_periods,
                                    lead_in=args.lead_in, settle=args.settle,
                                    elements=args.elements, gains=args.gains,
                                    integrator=args.integrator, rtol=args.rtol,
-                                   output_dt=args.output_dt)
+                                   output_dt=args.output_dt, robot=robot)
     metrics = resonant.resonant_metrics(result)
     metrics["controller"] = args.controller
-    return _finish(args, result.run, metrics,
+    return _finish(args, result.run, metrics, robot,
                    plot=lambda path: resonant.plot_resonant(result, path))

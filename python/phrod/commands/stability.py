@@ -8,33 +8,43 @@ import json
 import numpy as np
 
 from ..analysis import stability
-from ..controllers import CONTROLLERS, DEFAULT_GAINS, THESIS_GAINS, make_loop
+from ..controllers import CONTROLLERS, DEFAULT_GAINS, THESIS_GAINS
 from ..sweep.engine import parse_range
+from .common import add_robot_arguments, load_robot
 
 
 def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
-                        help="ida-pbc: eq. (61) as printed, tip feedback (default gains "
+    add_robot_arguments(parser)
+    parser.add_argument("--controller", choices=sorted(CONTROLLERS), default=None,
+                        help="default: the robot's law (ida-pbc for the fibre). "
+                        "ida-pbc: eq. (61) as printed, tip feedback (default gains "
                         f"{DEFAULT_GAINS[0]:g} {DEFAULT_GAINS[1]:g}); collocated: p -> p_pzt "
                         "(default gains 50 1); observer: collocated + active damping of the "
                         "first bending mode from a Kalman observer (default gains 50 1)")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None,
-                       help="Kt (N/m) and bt (N s/m) of eq. (61); default: the controller's, "
-                       "stable on this plant (docs/validation.md)")
+                       help="Kt (N/m) and bt (N s/m) of eq. (61); default: the robot's for its "
+                       "law, else the controller's, stable on the fibre (docs/validation.md)")
     group.add_argument("--thesis-gains", action="store_const", dest="gains",
                        const=list(THESIS_GAINS),
                        help="the thesis's §6.2 gains, Kt = 50, bt = 1 (unstable with tip feedback)")
     parser.add_argument("--feedback", choices=["tip", "actuator", "observer"], default=None,
                         help="override the controller's fed-back position")
-    parser.add_argument("--elements", type=int, default=20, help="rod elements n (default 20)")
+    parser.add_argument("--elements", type=int, default=None,
+                        help="rod elements n (default: the robot's rod.elements, 20)")
 
 
-def resolve_controller(args: argparse.Namespace) -> None:
-    """Fill args.feedback and args.gains from --controller where not given explicitly."""
+def resolve_controller(args: argparse.Namespace):
+    """The robot (--robot/--rod); fill args.controller, args.feedback, args.gains and
+    args.elements from it where not given explicitly. Returns the robot."""
+    robot = load_robot(args)
+    args.controller = args.controller or robot.controller.law
     controller = CONTROLLERS[args.controller]
     args.feedback = args.feedback or controller.feedback
-    args.gains = list(args.gains) if args.gains is not None else list(controller.gains)
+    args.gains = list(robot.gains_for(args.controller, args.gains))
+    if getattr(args, "elements", None) is None:
+        args.elements = robot.rod.elements
+    return robot
 
 
 def register(subparsers) -> None:
@@ -55,16 +65,18 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    resolve_controller(args)
+    robot = resolve_controller(args)
     kt, bt = args.gains
-    loop = make_loop(kt, bt, elements=args.elements, feedback=args.feedback)
+    loop = robot.make_loop(kt, bt, elements=args.elements, feedback=args.feedback,
+                           modal_gain=robot.controller.modal_gain_per_s)
     report = loop.stability()
     eigenvalues = np.asarray(report.eigenvalues)
     settling = stability.step_settling_time(loop) if report.stable else float("inf")
     slowest_bending = eigenvalues[(np.abs(eigenvalues.imag) > 2 * np.pi * 1.0) &
                                   (np.abs(eigenvalues.imag) < 2 * np.pi * 1e3)]
     summary = {
-        "gains": {"Kt": kt, "bt": bt}, "feedback": args.feedback, "elements": args.elements,
+        "robot": robot.name, "gains": {"Kt": kt, "bt": bt}, "feedback": args.feedback,
+        "elements": args.elements,
         "max_real_part": report.max_real_part,
         "dominant_frequency_hz": report.dominant_frequency_hz,
         "stable": bool(report.stable),
@@ -75,21 +87,22 @@ def run(args: argparse.Namespace) -> int:
     if args.map:
         result = stability.gain_map(stability_range(args.kt), stability_range(args.bt),
                                     elements=args.map_elements, feedback=args.feedback,
-                                    progress=not args.json)
+                                    progress=not args.json, robot=robot)
         stability.plot_gain_map(result, args.map, mark=[(kt, bt, "chosen"),
                                                         (*THESIS_GAINS, "thesis")])
         summary["map"] = args.map
         summary["map_stable_fraction"] = float(result.stable.mean())
     if args.margins:
         margins = stability.stability_margins(args.controller, (kt, bt),
-                                              elements=min(args.elements, 10))
+                                              elements=min(args.elements, 10), robot=robot)
         summary["margins"] = {key: (None if isinstance(value, float) and not np.isfinite(value)
                                     else value) for key, value in margins.items()}
     if args.json:
         print(json.dumps(summary))
     else:
         verdict = "STABLE" if report.stable else "UNSTABLE"
-        print(f"phrod stability: Kt = {kt:g} N/m, bt = {bt:g} N s/m, {args.feedback} feedback, "
+        print(f"phrod stability: {robot.name}, Kt = {kt:g} N/m, bt = {bt:g} N s/m, "
+              f"{args.feedback} feedback, "
               f"n = {args.elements}: {verdict}")
         print(f"  largest real part {report.max_real_part:+.4e} 1/s at "
               f"{report.dominant_frequency_hz:.4g} Hz")

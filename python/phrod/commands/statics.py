@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 
-from .. import _core
 from ..model.statics import plot_centreline, solve_statics
+from .common import add_robot_arguments, load_robot
 
 
 def register(subparsers) -> None:
@@ -19,8 +19,7 @@ def register(subparsers) -> None:
         "derivatives), solved by shooting with Newton's method. Loads in N, N m, m/s^2; the rod "
         "is clamped at the origin along +z.",
     )
-    parser.add_argument("--rod", choices=["steel", "fiber"], default="steel",
-                        help="parameter preset (thesis Tables 3/4 or 5/6)")
+    add_robot_arguments(parser, default="steel")
     parser.add_argument("--tip-force", nargs=3, type=float, metavar=("FX", "FY", "FZ"),
                         default=[0.0, 0.0, 0.0], help="tip force, N")
     parser.add_argument("--tip-moment", nargs=3, type=float, metavar=("MX", "MY", "MZ"),
@@ -35,7 +34,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    rod = _core.RodParams.preset(args.rod)
+    rod = load_robot(args).rod_params()
     solution = solve_statics(
         rod,
         tip_force=args.tip_force,

@@ -10,6 +10,7 @@ from .. import sweep
 from ..analysis import stability as stability_module
 from ..controllers import CONTROLLERS
 from ..sweep import scenarios
+from .common import add_robot_arguments, load_robot, record_outputs, robot_file_argument
 
 
 def register(subparsers) -> None:
@@ -44,7 +45,7 @@ def register(subparsers) -> None:
                               "and length and the tube's K and b each differ from the model by "
                               "up to +-spread (Latin hypercube), the controller and the "
                               "feedforward keeping the nominal model.")
-    robust.add_argument("--controller", choices=sorted(CONTROLLERS), default="ida-pbc",
+    robust.add_argument("--controller", choices=sorted(CONTROLLERS), default=None,
                         help="eq. (61) with tip (ida-pbc) or tube (collocated) feedback, or the "
                              "collocated law with observer-based damping of the first mode")
     robust.add_argument("--ease", type=float, default=0.0,
@@ -62,6 +63,7 @@ def register(subparsers) -> None:
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
+    add_robot_arguments(parser)
     parser.add_argument("--workers", type=int, default=None, help="local processes")
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="Dask scheduler address, e.g. tcp://host:8786")
@@ -75,13 +77,18 @@ def run_identify(args: argparse.Namespace) -> int:
     if not args.spread > 0:
         raise ValueError(f"--spread = {args.spread} is invalid: must be > 0")
     factor = 1.0 + args.spread
-    table = {"stiffness0": 27.5713, "damping0": 0.2821, "force_factor0": 0.7557e6}
+    robot = load_robot(args)
+    tube = robot.actuator
+    table = {"stiffness0": tube.stiffness_n_per_m, "damping0": tube.damping_n_s_per_m,
+             "force_factor0": tube.force_factor_v_per_n}
     bounds = {name: (value / factor, value * factor) for name, value in table.items()}
     cases = sweep.latin_hypercube_plan(bounds, args.starts, seed=args.seed, log=bounds)
     for case in cases:
         case["seed"] = args.seed
+    _robot_column(args, cases)
     rows = sweep.run_sweep(scenarios.identify_piezo, cases, args.out, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress)
+    record_outputs(args, robot, [args.out])
     ok = [row for row in rows if row["status"] == "ok"]
     print(f"phrod sweep identify: {len(ok)} of {len(rows)} cases succeeded -> {args.out}")
     if ok:
@@ -92,14 +99,26 @@ def run_identify(args: argparse.Namespace) -> int:
     return 0 if len(ok) == len(rows) else 1
 
 
+def _robot_column(args, cases) -> None:
+    # A case names its robot's file (workers load it) only when one was chosen: the default
+    # sweep's table keeps its columns.
+    path = robot_file_argument(args)
+    if path is not None:
+        for case in cases:
+            case["robot"] = path
+
+
 def run_stability(args: argparse.Namespace) -> int:
+    robot = load_robot(args)
     kt = sweep.parse_range(args.kt, log=args.log)
     bt = sweep.parse_range(args.bt, log=args.log)
     cases = sweep.grid_plan(kt=kt, bt=bt)
     for case in cases:
         case.update(elements=args.elements, feedback=args.feedback)
+    _robot_column(args, cases)
     rows = sweep.run_sweep(scenarios.stability_point, cases, args.out, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress)
+    record_outputs(args, robot, [args.out])
     ok = [row for row in rows if row["status"] == "ok"]
     print(f"phrod sweep stability: {len(ok)} of {len(rows)} points, "
           f"{sum(int(row['stable']) for row in ok)} stable -> {args.out}")
@@ -127,14 +146,18 @@ def run_robustness(args: argparse.Namespace) -> int:
     cases = sweep.latin_hypercube_plan(bounds, args.samples, seed=args.seed)
     if not 0.0 <= args.ease < 0.5:
         raise ValueError(f"--ease = {args.ease} is invalid: must lie in [0, 0.5)")
+    robot = load_robot(args)
+    args.controller = args.controller or robot.controller.law
     feedback = CONTROLLERS[args.controller].feedback
-    gains = args.gains or list(CONTROLLERS[args.controller].gains)
+    gains = list(robot.gains_for(args.controller, args.gains))
     for case in cases:
         case.update(feedback=feedback, kt=gains[0], bt=gains[1], elements=args.elements,
                     duration=args.duration, feedforward=0 if args.no_feedforward else 1,
                     ease=args.ease)
+    _robot_column(args, cases)
     rows = sweep.run_sweep(scenarios.robustness, cases, args.out, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress)
+    record_outputs(args, robot, [args.out])
     ok = [row for row in rows if row["status"] == "ok"]
     stable = [row for row in ok if int(row["stable"]) == 1]
     print(f"phrod sweep robustness: {args.controller}, Kt = {gains[0]:g}, bt = {gains[1]:g}, "

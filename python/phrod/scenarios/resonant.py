@@ -76,11 +76,12 @@ class ResonantScan:
     start: float             # t0, s (lead-in before the scan)
 
 
-def first_lateral_mode(loop: _core.ClosedLoop):
+def first_lateral_mode(loop: _core.ClosedLoop, band_hz=(10.0, 100.0)):
     """(damped frequency Im(lambda) / (2 pi) in Hz, damping ratio -Re(lambda) / |lambda|) of the
     least damped complex eigenvalue of the linearised loop with |lambda| / (2 pi) between 10 and
-    100 Hz (the first bending mode; axial, shear and torsional waves are above 1 kHz)."""
-    mode = first_mode_eigenvalue(loop)
+    100 Hz (the fibre's first bending mode; axial, shear and torsional waves are above 1 kHz;
+    ``band_hz``: another robot's, Robot.first_mode_band_hz)."""
+    mode = first_mode_eigenvalue(loop, band_hz)
     return float(mode.imag / (2 * np.pi)), float(-mode.real / abs(mode))
 
 
@@ -129,7 +130,7 @@ def run_resonant(controller: str = "collocated", *, radius: float = 10e-6,
     robot = robot_or_preset(robot)
     gains = robot.gains_for(controller, gains)
     linear = robot.make_loop(gains[0], gains[1], elements=elements, feedback=feedback)
-    mode_hz, damping = first_lateral_mode(linear)
+    mode_hz, damping = first_lateral_mode(linear, robot.first_mode_band_hz())
     if frequency_hz is None:
         frequency_hz = mode_hz
     elif not frequency_hz > 0:

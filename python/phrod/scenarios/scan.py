@@ -184,9 +184,11 @@ def _run_input_shaped(final_point, shape: dict, *, settle, ease, shaper, inversi
                       **common) -> ScanRun:
     duration = shape["duration"]
     spiral = _core.Trajectory.spiral(spiral_options(final_point, **shape))
-    frequency, damping = first_mode(robot_or_preset(common["robot"]).make_loop(
+    robot = robot_or_preset(common["robot"])
+    frequency, damping = first_mode(robot.make_loop(
         common["gains"][0], common["gains"][1], elements=inversion_elements,
-        feedback=common["feedback"], modal_gain=common["modal_gain"]))
+        feedback=common["feedback"], modal_gain=common["modal_gain"]),
+        robot.first_mode_band_hz())
     impulses = input_shaper(frequency, damping, shaper)
     delay = float(np.dot(*impulses))
     total = duration + settle + impulses[0][-1]
