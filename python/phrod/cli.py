@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
 import sys
 from typing import Optional, Sequence
@@ -40,6 +41,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # Bad input and solver failures carry their own full sentence; show it without a trace.
         print(f"phrod {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader went away (phrod robot show | head): not an error of phrod's.
+        # (Python's advice: point stdout at devnull so that the exit's flush does not fail.)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print(f"phrod {args.command}: interrupted", file=sys.stderr)
         return 130

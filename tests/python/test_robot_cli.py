@@ -254,12 +254,16 @@ def test_the_custom_robot_runs_the_rig_sweep_and_comparison(capsys, custom, tmp_
     assert rig["robot"] == "custom" and rig != fibre
     assert records.load(tmp_path / "rig.csv").provenance["robot"]["name"] == "custom"
     out = tmp_path / "sweep.csv"
-    assert main(["sweep", "stability", "--robot", str(custom), "--kt", "1:10:2", "--bt",
-                 "0.1:1:2", "--elements", "4", "--workers", "1", "--out", str(out),
+    assert main(["sweep", "stability", "--robot", str(custom), "--kt", "1:1000:2", "--bt",
+                 "0.01:1:2", "--elements", "4", "--workers", "1", "--out", str(out),
                  "--no-progress"]) == 0
     table = records.load(out)
     assert table.time is None and len(table.columns["max_real_part"]) == 4
     assert table.provenance["robot"]["rod"]["length_m"] == LENGTH
+    # Kt = 1000 N/m destabilises the tip feedback: settling times inf, replay agrees on them.
+    assert list(table.columns["stable"]) == [1, 1, 0, 0]
+    assert (table.columns["settling_time_s"][2:] == math.inf).all()
+    assert main(["replay", str(out)]) == 0
     rows = run_json(capsys, ["compare-controllers", "--robot", str(custom), "--durations",
                              "0.2", "--elements", "4", "--json"])
     assert len(rows) >= 3 and all(row["duration_s"] == 0.2 for row in rows)
@@ -284,6 +288,7 @@ def test_identify_piezo_writes_a_fitted_robot(capsys, custom, tmp_path):
     assert "identifiable" in text and text.startswith("# phrod identify piezo")
     assert records.read_provenance(fitted)["extra"]["fit"]["parameters"]["stiffness"] == \
         result["parameters"]["stiffness"]
+    assert main(["replay", str(fitted)]) == 0
     # Ready for the scans.
     scanned = run_json(capsys, ["scan", "setpoint", "--robot", str(fitted), "--duration", "0.1",
                                 "--json"])

@@ -103,13 +103,15 @@ def _compare(recorded: Path, replayed: Path, tolerance: float) -> list:
                          "relative": None, "agrees": False})
             continue
         a, b = old[name], new[name]
-        both_nan = np.isnan(a) & np.isnan(b)
-        difference = np.where(both_nan, 0.0, np.abs(a - b))
+        # Equal values (infinities too: an unstable case's settling time) and NaN against NaN
+        # agree.
+        same = (a == b) | (np.isnan(a) & np.isnan(b))
+        with np.errstate(invalid="ignore"):
+            difference = np.where(same, 0.0, np.abs(a - b))
+        difference = np.where(np.isnan(difference), math.inf, difference)
         largest = float(np.max(difference)) if difference.size else 0.0
-        if not math.isfinite(largest):
-            largest = math.inf
-        scale = float(np.nanmax(np.abs(a))) if difference.size and np.any(np.isfinite(a)) \
-            else 0.0
+        finite = np.abs(a[np.isfinite(a)])
+        scale = float(np.max(finite)) if finite.size else 0.0
         relative = largest / scale if scale > 0 else (0.0 if largest == 0 else math.inf)
         rows.append({"file": recorded.name, "column": name, "max_difference": largest,
                      "relative": relative, "agrees": relative <= tolerance})
