@@ -761,7 +761,8 @@ class Robot:
         """phrod.controllers.make_loop on this robot: the plant is the robot's rod on its tube
         unless ``plant_rod``/``plant_piezo`` say the true plant differs; the controller
         believes in the robot's tube and, with the observer law, in the reduced model of the
-        robot's rod on its tube. ``elements``: default the robot's ``rod.elements``."""
+        robot's rod on its tube. ``elements``: default the robot's ``rod.elements``;
+        ``modal_gain``: default the robot's ``controller.modal_gain_per_s``."""
         elements = self.rod.elements if elements is None else elements
         overridden = plant_rod is not None or plant_piezo is not None
         if feedback == "observer" and observer_model is None and overridden:
@@ -771,7 +772,8 @@ class Robot:
                          piezo=plant_piezo or self.piezo_params(),
                          controller_piezo=self.piezo_params() if plant_piezo is not None
                          else None,
-                         modal_gain=modal_gain, observer_model=observer_model,
+                         modal_gain=(self.controller.modal_gain_per_s if modal_gain is None
+                                     else modal_gain), observer_model=observer_model,
                          observer_noise=observer_noise)
 
     def observer_model(self, elements: Optional[int] = None) -> _core.ReducedModel:

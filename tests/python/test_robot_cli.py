@@ -393,3 +393,18 @@ def test_the_library_default_robot_is_the_fibre_preset_exactly(custom):
     mine, _ = stability.sampled_data_eigenvalues("observer", elements=4,
                                                  robot=Robot.load(custom))
     assert mine.shape == values.shape and not (abs(mine - values) < 1e-12).all()
+
+
+def test_the_robot_s_modal_gain_reaches_the_observer_law():
+    from phrod import controllers
+
+    fibre = Robot.preset("fiber")
+    faster = fibre.updated({"controller": {"modal_gain_per_s": 80.0}})
+
+    def spectrum(loop):
+        return sorted(loop.stability().eigenvalues, key=lambda value: (value.real, value.imag))
+
+    ours = spectrum(faster.make_loop(50.0, 1.0, elements=4, feedback="observer"))
+    assert ours == spectrum(controllers.make_loop(50.0, 1.0, elements=4, feedback="observer",
+                                                  modal_gain=80.0))
+    assert ours != spectrum(fibre.make_loop(50.0, 1.0, elements=4, feedback="observer"))

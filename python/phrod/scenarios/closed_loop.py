@@ -67,9 +67,9 @@ def run_closed_loop(kind: str, trajectory: _core.Trajectory, duration: float, *,
                     modal_gain: Optional[float] = None,
                     robot: Optional[Robot] = None) -> ScanRun:
     """Runs the loop (gains (Kt, bt), ``feedback``, the observer law's ``modal_gain``, default
-    MODAL_GAIN) on ``trajectory`` for ``duration`` s and returns its outputs every
-    ``output_dt`` s. ``desired``: the path the tip is judged against when the loop is given a
-    shaped reference; ``plant_rod``/``plant_piezo``: a plant that differs from the model;
+    the robot's, MODAL_GAIN for the fibre) on ``trajectory`` for ``duration`` s and returns its
+    outputs every ``output_dt`` s. ``desired``: the path the tip is judged against when the loop
+    is given a shaped reference; ``plant_rod``/``plant_piezo``: a plant that differs from the model;
     ``robot``: the plant and the model the controller believes in (default: the fibre)."""
     kt, bt = gains
     # The controller always believes in the robot's tube and, with the observer, in the
@@ -79,7 +79,8 @@ def run_closed_loop(kind: str, trajectory: _core.Trajectory, duration: float, *,
     loop = make_loop(kt, bt, elements=elements, feedback=feedback,
                      rod=plant_rod or robot.rod_params(), piezo=plant_piezo or robot.piezo_params(),
                      controller_piezo=robot.piezo_params(), observer_model=model,
-                     modal_gain=modal_gain)
+                     modal_gain=(robot.controller.modal_gain_per_s if modal_gain is None
+                                 else modal_gain))
     # Radau's filtered error estimate lets it step over the lightly excited first bending mode
     # (30 Hz) of a scan and damp it numerically (3 s eased spiral: 0.099 µm tracking error
     # against 0.0031 µm converged, measured): its step is capped at 1/6 of that mode's period.
