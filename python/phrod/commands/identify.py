@@ -98,7 +98,10 @@ def _write_fitted(args, result, robot, target: str) -> None:
              f"(read it with --robot {args.out})")
     atomic_write_text(args.out, identification.fit_comment(result, title) + "\n"
                       + fitted.to_toml())
-    record_outputs(args, robot, [args.out], extra={"fit": _json_safe(result.summary())})
+    integrator = ({"model": "phs", "integrator": "midpoint", "elements": args.elements}
+                  if target == "fiber" else {"model": "tube, exact step response"})
+    record_outputs(args, robot, [args.out], integrator=integrator,
+                   extra={"fit": _json_safe(result.summary())})
 
 
 def _report(args, result, record, held_out, target: str, title: str, robot) -> int:
