@@ -132,7 +132,7 @@ def test_as_control_carries_the_names():
 @pytest.mark.parametrize("form", ["npz", "mat", "json"])
 def test_export_model_command_writes_the_matrices(tmp_path, capsys, form):
     out = tmp_path / f"model.{form}"
-    assert main(["export-model", "--robot", "fiber", "--elements", "4", "--closed-loop",
+    assert main(["export-model", "--rod", "fiber", "--elements", "4", "--closed-loop",
                  "--controller", "collocated", "--sampled", "--out", str(out)]) == 0
     expected = state_space.linearize(Robot.preset("fiber"), closed_loop=True,
                                      controller="collocated", elements=4, sampled=True)

@@ -22,7 +22,7 @@ import numpy as np
 from scipy import linalg, signal
 
 from .. import _core
-from ..controllers import controller_named, make_loop, nominal_observer_model
+from ..controllers import controller_named
 from ..robot import Robot
 from .linearization import output_and_input_maps
 
@@ -327,14 +327,12 @@ def linearize(robot: Optional[Robot] = None, *, closed_loop: bool = False,
     robot's) of output delay. The rod has ``elements`` elements (default: the robot's)."""
     robot = robot if robot is not None else Robot.preset("fiber")
     law = controller_named(controller or robot.controller.law)
-    kt, bt = gains if gains is not None else (
-        robot.controller_gains() if controller in (None, robot.controller.law) else law.gains)
+    kt, bt = robot.gains_for(law.name, gains)
     elements = int(elements if elements is not None else robot.rod.elements)
-    rod, piezo = robot.rod_params(), robot.piezo_params()
-    observer = nominal_observer_model(elements, rod=rod, piezo=piezo) \
-        if law.has_observer else None
-    loop = make_loop(kt, bt, elements=elements, feedback=law.feedback, rod=rod, piezo=piezo,
-                     modal_gain=robot.controller.modal_gain_per_s, observer_model=observer)
+    observer = robot.observer_model(elements) if law.has_observer else None
+    loop = robot.make_loop(kt, bt, elements=elements, feedback=law.feedback,
+                           observer_model=observer)
+    piezo = robot.piezo_params()
     model = closed_loop_model(loop) if closed_loop else plant_model(loop, piezo.force_factor)
     model = model.select(inputs=inputs, outputs=outputs)
     if sampled:

@@ -15,5 +15,7 @@ COMMAND_MODULES = [
     "rig",
     "sweep",
     "release",
+    "robot",
+    "replay",
     "export-model",
 ]

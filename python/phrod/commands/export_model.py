@@ -10,14 +10,13 @@ import numpy as np
 from ..analysis import state_space
 from ..controllers import CONTROLLERS
 from ..io import atomic_write, atomic_write_text, save_figure
-from ..robot import Robot
+from .common import add_robot_arguments, load_robot, record_outputs
 
 FORMATS = ("npz", "mat", "json")
 
 
 def _model_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--robot", metavar="FILE", default="fiber",
-                        help="robot file, or a preset name (default: fiber)")
+    add_robot_arguments(parser)
     parser.add_argument("--closed-loop", action="store_true",
                         help="the closed loop from the setpoint (default: the open-loop plant "
                         "from the tube voltages)")
@@ -58,10 +57,11 @@ def register(subparsers) -> None:
     bode.set_defaults(handler=run_bode)
 
 
-def _model(args: argparse.Namespace) -> state_space.LinearModel:
-    return state_space.linearize(Robot.load(args.robot), closed_loop=args.closed_loop,
-                                 controller=args.controller, gains=args.gains,
-                                 elements=args.elements, sampled=args.sampled)
+def _model(args: argparse.Namespace):
+    robot = load_robot(args)
+    return robot, state_space.linearize(robot, closed_loop=args.closed_loop,
+                                        controller=args.controller, gains=args.gains,
+                                        elements=args.elements, sampled=args.sampled)
 
 
 def write_model(model: state_space.LinearModel, path: str, form: str) -> None:
@@ -87,8 +87,9 @@ def run_export(args: argparse.Namespace) -> int:
     if form not in FORMATS:
         raise ValueError(f"--format = {form!r} is invalid (from --out's suffix when not given): "
                          f"use one of {list(FORMATS)}")
-    model = _model(args)
+    robot, model = _model(args)
     write_model(model, args.out, form)
+    record_outputs(args, robot, [args.out])
     print(f"phrod export-model: {model.description}: {model.A.shape[0]} states, inputs "
           f"{model.input_names}, outputs {model.output_names}"
           + (f", dt = {model.dt:g} s" if model.dt else "") + f" -> {args.out}")
@@ -100,7 +101,7 @@ def run_bode(args: argparse.Namespace) -> int:
     if not (0 < low < high and np.isfinite(high) and count >= 2):
         raise ValueError(f"--frequencies = {args.frequencies} is invalid: need 0 < LOW < HIGH "
                          "(finite) and COUNT >= 2")
-    model = _model(args)
+    robot, model = _model(args)
     channel = model.select(inputs=[args.input or model.input_names[0]], outputs=[args.output])
     frequencies = np.geomspace(low, high, int(count))
     response = channel.frequency_response(frequencies)[:, 0, 0]
@@ -118,6 +119,7 @@ def run_bode(args: argparse.Namespace) -> int:
     if args.plot:
         plot_bode(frequencies, response, reduced_response, args.plot, summary,
                   unit=f"{channel.output_units[0]}/{channel.input_units[0]}")
+        record_outputs(args, robot, [args.plot])
         summary["plot"] = args.plot
     if args.json:
         print(json.dumps(summary))
