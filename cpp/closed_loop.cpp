@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "phrod/control_law.hpp"
 #include "phrod/reduced_model.hpp"
 #include "phrod/validation.hpp"
 
@@ -182,15 +183,14 @@ Eigen::Vector2d ClosedLoop::actuator_force(const Eigen::Ref<const Eigen::VectorX
                                            const Eigen::Vector2d& target) const {
   if (options_.feedback == Feedback::kObserver) {
     // Collocated energy shaping with the estimated velocity, and the damping injection
-    // -bt (q^ - g delta^): beta = Kt (p* - p) + K p + b q^ - bt (q^ - g delta^).
-    const PiezoParams& believed = options_.believed_piezo();
+    // -bt (q^ - g delta^) (control_law.hpp).
     const Eigen::Vector2d position = actuator_position(state);
     Eigen::Vector2d force;
     for (int axis = 0; axis < 2; ++axis) {
       const Eigen::Vector4d z = state.segment<4>(plant_state_size() + 4 * axis);
-      force[axis] = options_.gains.Kt[axis] * (target[axis] - position[axis]) +
-                    believed.stiffness * position[axis] + believed.damping * z[1] -
-                    options_.gains.bt[axis] * (z[1] - options_.observer.modal_gain * z[2]);
+      force[axis] = observer_damping_force(controller_.axis_gains(axis),
+                                           options_.observer.modal_gain, target[axis],
+                                           position[axis], z[1], z[2]);
     }
     return force;
   }
@@ -354,7 +354,6 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
   const int n_rod = rod_.state_size();
   const double mass = options_.piezo.mass;
   const ControllerParams& gains = options_.gains;
-  const PiezoParams& believed = options_.believed_piezo();
   if (options_.feedback == Feedback::kObserver) {
     const double g = options_.observer.modal_gain;
     const Eigen::Matrix<double, 2, 4> C = ReducedModel::C();
@@ -362,9 +361,11 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
       const int row = n_rod + 2 + axis;
       const int offset = plant_state_size() + 4 * axis;
       // d beta / d p_pzt = K - Kt; d beta / d z^ = [0, b - bt, bt g, 0].
-      const double d_position = believed.stiffness - gains.Kt[axis];
-      const Eigen::RowVector4d d_estimate(0.0, believed.damping - gains.bt[axis],
-                                          gains.bt[axis] * g, 0.0);
+      const ObserverLawPartials partials =
+          observer_damping_partials(controller_.axis_gains(axis), g);
+      const double d_position = partials.d_actuator_position;
+      const Eigen::RowVector4d d_estimate(partials.d_estimate[0], partials.d_estimate[1],
+                                          partials.d_estimate[2], partials.d_estimate[3]);
       jacobian.coeffRef(row, n_rod + axis) += d_position;
       for (int i = 0; i < 4; ++i) jacobian.coeffRef(row, offset + i) += d_estimate[i];
       // The observer's rows: A - L C + B d beta / d z^; d / d p_pzt = B (K - Kt) + L (1, 1)'
@@ -393,8 +394,10 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
   // with the base in both feedbacks), d beta / d m_pzt = (b - bt) / M.
   for (int axis = 0; axis < 2; ++axis) {
     const int row = n_rod + 2 + axis;
-    jacobian.coeffRef(row, n_rod + axis) += believed.stiffness - gains.Kt[axis];
-    jacobian.coeffRef(row, n_rod + 2 + axis) += (believed.damping - gains.bt[axis]) / mass;
+    const IdaPbcPartials partials = ida_pbc_partials(controller_.axis_gains(axis));
+    jacobian.coeffRef(row, n_rod + axis) +=
+        partials.d_actuator_position + partials.d_fed_back_position;
+    jacobian.coeffRef(row, n_rod + 2 + axis) += partials.d_actuator_velocity / mass;
   }
   // -Kt d p_tip / d x_rod through the strains (non-collocated feedback only).
   if (options_.feedback == Feedback::kTip) {

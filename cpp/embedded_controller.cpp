@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include "phrod/control_law.hpp"
+
 namespace phrod {
 
 namespace {
@@ -147,22 +149,17 @@ DiscreteReducedModel EmbeddedController::discrete_model() const noexcept {
 }
 
 double EmbeddedController::law(double tip, double actuator) const noexcept {
+  const LawGains gains{config_.Kt, config_.bt, config_.stiffness, config_.damping};
   switch (config_.law) {
     case EmbeddedLaw::kCollocated:  // eq. (61) with p -> p_pzt
-      return config_.Kt * (target_ - actuator) + config_.stiffness * actuator +
-             (config_.damping - config_.bt) * velocity_;
-    case EmbeddedLaw::kObserver: {
+      return collocated_force(gains, target_, actuator, velocity_);
+    case EmbeddedLaw::kObserver:
       // Collocated shaping with the estimated velocity and the modal damping injection.
-      const double q = estimate_[1];
-      const double deflection = estimate_[2];
-      return config_.Kt * (target_ - actuator) + config_.stiffness * actuator +
-             config_.damping * q - config_.bt * (q - config_.modal_gain * deflection);
-    }
+      return observer_damping_force(gains, config_.modal_gain, target_, actuator, estimate_[1],
+                                    estimate_[2]);
     case EmbeddedLaw::kIdaPbc:
     default:
-      // Eq. (61): beta = Kt (p* - p) + K p_pzt + (b - bt) q_pzt.
-      return config_.Kt * (target_ - tip) + config_.stiffness * actuator +
-             (config_.damping - config_.bt) * velocity_;
+      return ida_pbc_force(gains, target_, tip, actuator, velocity_);  // Eq. (61)
   }
 }
 

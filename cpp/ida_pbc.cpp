@@ -1,5 +1,7 @@
 #include "phrod/ida_pbc.hpp"
 
+#include "phrod/control_law.hpp"
+
 namespace phrod {
 
 IdaPbcController::IdaPbcController(const PiezoParams& piezo, const ControllerParams& gains)
@@ -17,9 +19,13 @@ Eigen::Vector2d IdaPbcController::force(const Eigen::Vector2d& tip_position,
                                         const Eigen::Vector2d& target,
                                         const Eigen::Vector2d& actuator_position,
                                         const Eigen::Vector2d& actuator_velocity) const {
-  // Eq. (61), per axis.
-  return gains_.Kt.cwiseProduct(target - tip_position) + piezo_.stiffness * actuator_position +
-         (Eigen::Vector2d::Constant(piezo_.damping) - gains_.bt).cwiseProduct(actuator_velocity);
+  Eigen::Vector2d force;
+  for (int axis = 0; axis < 2; ++axis) {
+    force[axis] = ida_pbc_force(axis_gains(axis), target[axis], tip_position[axis],
+                                actuator_position[axis],
+                                actuator_velocity[axis]);  // Eq. (61)
+  }
+  return force;
 }
 
 Eigen::Vector2d IdaPbcController::voltage(const Eigen::Vector2d& tip_position,

@@ -15,6 +15,7 @@
 
 #include <Eigen/Dense>
 
+#include "phrod/control_law.hpp"
 #include "phrod/params.hpp"
 
 namespace phrod {
@@ -39,12 +40,21 @@ class IdaPbcController {
                           const Eigen::Vector2d& actuator_velocity) const;
   /// The partial derivatives of beta per axis (diagonal): d beta / d p = -Kt,
   /// d beta / d p_pzt = K, d beta / d q_pzt = b - bt. For analytic closed-loop Jacobians.
-  Eigen::Vector2d d_force_d_tip() const { return -gains_.Kt; }
+  Eigen::Vector2d d_force_d_tip() const {
+    return {ida_pbc_partials(axis_gains(0)).d_fed_back_position,
+            ida_pbc_partials(axis_gains(1)).d_fed_back_position};
+  }
   Eigen::Vector2d d_force_d_actuator_position() const {
-    return Eigen::Vector2d::Constant(piezo_.stiffness);
+    return {ida_pbc_partials(axis_gains(0)).d_actuator_position,
+            ida_pbc_partials(axis_gains(1)).d_actuator_position};
   }
   Eigen::Vector2d d_force_d_actuator_velocity() const {
-    return Eigen::Vector2d::Constant(piezo_.damping) - gains_.bt;
+    return {ida_pbc_partials(axis_gains(0)).d_actuator_velocity,
+            ida_pbc_partials(axis_gains(1)).d_actuator_velocity};
+  }
+  /// The law's gains of one axis (0 = x, 1 = y) in control_law.hpp's form.
+  LawGains axis_gains(int axis) const {
+    return LawGains{gains_.Kt[axis], gains_.bt[axis], piezo_.stiffness, piezo_.damping};
   }
 
   /// Eq. (58): H_d, J, given the rod's energy (J), the tube's momentum and the tip position.
