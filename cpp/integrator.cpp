@@ -85,6 +85,58 @@ void store_error_message(int, const char* module, const char* function, char* me
 
 }  // namespace
 
+namespace {
+
+/// The implicit midpoint rule x+ = x + dt f(t + dt/2, (x + x+)/2) with a modified Newton
+/// iteration on the equilibrated matrix W (I - dt/2 J) W^-1 (W the error weights), at fixed
+/// substeps of at most IntegratorOptions::midpoint_step between the output times; its
+/// quadratures by the midpoint rule (an exact discrete energy balance). Its state is kept
+/// across integrate() calls: a caller that steps tick by tick (a simulated rig) reuses the
+/// factorisation and the predictor instead of redoing them per call.
+class ImplicitMidpoint {
+ public:
+  /// `jac`: the system's compressed Jacobian pattern, filled by the system on each factor().
+  ImplicitMidpoint(OdeSystem& system, const IntegratorOptions& options,
+                   Eigen::SparseMatrix<double>& jac)
+      : system_(system), options_(options), jac_(jac), size_(system.size()),
+        quad_size_(system.quadrature_size()), newton_matrix_(jac) {
+    newton_matrix_.makeCompressed();
+    // The Newton matrix's LU (banded or KLU, options.linear_solver).
+    lu_ = std::make_unique<internal::NewtonLu<double>>(newton_matrix_, options_.linear_solver);
+    scaling_ = Eigen::VectorXd::Ones(size_);
+    increment_ = Eigen::VectorXd::Zero(size_);
+  }
+
+  /// Integrates from (t0, x0) through output_times[first..] (after the caller's checks), the
+  /// observer called at each; returns the final state.
+  Eigen::VectorXd integrate(double t0, const Eigen::VectorXd& x0,
+                            const std::vector<double>& output_times, size_t first,
+                            const IntegratorObserver& observer, IntegratorStats& stats);
+
+ private:
+  /// Factorises W (I - dt/2 J(t_mid, mid_)) W^-1 with W = weights_.
+  void factor(double t_mid, double dt, IntegratorStats& stats);
+  /// One step of size dt from (t, state) to next_, weights_ set by the caller; throws
+  /// std::runtime_error when Newton does not converge with a fresh Jacobian.
+  void step(double t, double dt, const Eigen::VectorXd& state, IntegratorStats& stats);
+
+  OdeSystem& system_;
+  const IntegratorOptions& options_;
+  Eigen::SparseMatrix<double>& jac_;
+  int size_, quad_size_;
+  Eigen::SparseMatrix<double> newton_matrix_;
+  std::unique_ptr<internal::NewtonLu<double>> lu_;
+  bool factored_ = false;
+  double factored_step_ = 0.0;
+  Eigen::VectorXd scaling_, increment_, end_state_;
+  bool have_increment_ = false;
+  double last_dt_ = 1.0;
+  double end_time_ = 0.0;
+  Eigen::VectorXd next_, mid_, residual_, delta_, weights_;
+};
+
+}  // namespace
+
 struct Integrator::Impl {
   OdeSystem& system;
   const IntegratorOptions& options;
@@ -105,18 +157,8 @@ struct Integrator::Impl {
   sunindextype upper = 0, lower = 0;
   Eigen::Index nnz = 0;
   int aug_size = 0;
-  // Implicit midpoint state kept across integrate() calls: a caller that steps tick by tick (a
-  // simulated rig) reuses the factorisation and the predictor instead of redoing them per call.
-  bool midpoint_ready = false;
-  Eigen::SparseMatrix<double> midpoint_matrix;
-  // The Newton matrix's LU (banded or KLU, options.linear_solver), built on the first call.
-  std::unique_ptr<internal::NewtonLu<double>> midpoint_lu;
-  bool midpoint_factored = false;
-  double midpoint_factored_step = 0.0;
-  Eigen::VectorXd midpoint_scaling, midpoint_increment, midpoint_end_state;
-  bool midpoint_have_increment = false;
-  double midpoint_last_dt = 1.0;
-  double midpoint_end_time = 0.0;
+  // Created on the first midpoint call, kept across calls (ImplicitMidpoint).
+  std::unique_ptr<ImplicitMidpoint> midpoint;
   std::unique_ptr<RadauIIA> radau;  // created on the first Radau call, kept across calls
 
   Impl(OdeSystem& s, const IntegratorOptions& o) : system(s), options(o) {
@@ -407,6 +449,155 @@ struct Integrator::Impl {
   }
 };
 
+namespace {
+
+void ImplicitMidpoint::factor(double t_mid, double dt, IntegratorStats& stats) {
+  system_.jacobian(t_mid, mid_, jac_);
+  ++stats.jacobian_evaluations;
+  // Equilibrate with the error weights W: factor W (I - dt/2 J) W^-1, whose entries are
+  // dimensionless; the states span many orders of magnitude (strains against momenta).
+  scaling_ = weights_;
+  const double* values = jac_.valuePtr();
+  double* target = newton_matrix_.valuePtr();
+  const int* outer = newton_matrix_.outerIndexPtr();
+  const int* inner = newton_matrix_.innerIndexPtr();
+  for (int c = 0; c < size_; ++c) {
+    for (int p = outer[c]; p < outer[c + 1]; ++p) {
+      const int r = inner[p];
+      target[p] = (r == c ? 1.0 : 0.0) - 0.5 * dt * values[p] * scaling_[r] / scaling_[c];
+    }
+  }
+  const bool factorised = lu_->factor(newton_matrix_);
+  ++stats.linear_setups;
+  if (!factorised) {
+    std::ostringstream message;
+    message << "implicit midpoint: the Newton matrix is singular at t = " << stats.time_reached
+            << " s (step " << dt << " s)";
+    throw std::runtime_error(message.str());
+  }
+  factored_ = true;
+  factored_step_ = dt;
+}
+
+void ImplicitMidpoint::step(double t, double dt, const Eigen::VectorXd& state,
+                            IntegratorStats& stats) {
+  const double t_mid = t + 0.5 * dt;
+  if (!factored_ || std::abs(dt - factored_step_) > 0.05 * factored_step_) {
+    mid_ = state;
+    factor(t_mid, dt, stats);
+  }
+  bool converged = false;
+  bool fresh = false;
+  int iterations = 0;
+  double last_norm = 0.0;
+  for (int attempt = 0; attempt < 2 && !converged; ++attempt) {
+    // Predictor: the previous step's increment (the explicit Euler step would be useless
+    // on the stiff waves, where dt |lambda| >> 1).
+    next_ = state;
+    if (have_increment_) next_ += (dt / last_dt_) * increment_;
+    last_norm = 0.0;
+    for (iterations = 1; iterations <= options_.newton_max_iterations; ++iterations) {
+      mid_ = 0.5 * (state + next_);
+      system_.rhs(t_mid, mid_, residual_);
+      ++stats.rhs_evaluations;
+      ++stats.nonlinear_iterations;
+      residual_ = next_ - state - dt * residual_;
+      residual_.array() *= scaling_.array();
+      delta_ = residual_;
+      lu_->solve(delta_.data());
+      delta_.array() /= scaling_.array();
+      next_ -= delta_;
+      const double norm = std::sqrt((delta_.array() * weights_.array()).square().mean());
+      if (!std::isfinite(norm)) break;
+      if (norm <= options_.newton_tolerance) {
+        converged = true;
+        break;
+      }
+      if (iterations > 1 && norm > 0.9 * last_norm) break;  // not contracting
+      last_norm = norm;
+    }
+    if (!converged) {
+      ++stats.nonlinear_convergence_failures;
+      if (fresh) break;
+      mid_ = 0.5 * (state + next_);
+      if (!next_.allFinite()) mid_ = state;
+      factor(t_mid, dt, stats);
+      fresh = true;
+    }
+  }
+  if (!converged) {
+    std::ostringstream message;
+    message << "implicit midpoint: Newton did not converge at t = " << t << " s (step " << dt
+            << " s) after " << iterations << " iterations with a fresh Jacobian; last "
+            << "weighted increment " << last_norm << " (tolerance "
+            << options_.newton_tolerance << ")";
+    throw std::runtime_error(message.str());
+  }
+  // A step that needed many iterations asks for a fresh Jacobian next time.
+  if (iterations > 4) factored_ = false;
+}
+
+Eigen::VectorXd ImplicitMidpoint::integrate(double t0, const Eigen::VectorXd& x0,
+                                            const std::vector<double>& output_times,
+                                            size_t first, const IntegratorObserver& observer,
+                                            IntegratorStats& stats) {
+  Eigen::VectorXd state = x0;
+  Eigen::VectorXd quad = Eigen::VectorXd::Zero(quad_size_);
+  next_.resize(size_);
+  mid_.resize(size_);
+  residual_.resize(size_);
+  delta_.resize(size_);
+  weights_.resize(size_);
+  Eigen::VectorXd qdot(quad_size_);
+  // The predictor carries over only when this call continues the last one.
+  have_increment_ = have_increment_ && t0 == end_time_ && end_state_.size() == size_ &&
+                    x0 == end_state_;
+  const Eigen::VectorXd atol = options_.atol.size() == size_
+                                   ? options_.atol
+                                   : Eigen::VectorXd::Constant(size_, options_.atol_scalar);
+  double t = t0;
+  for (size_t i = first; i < output_times.size(); ++i) {
+    const double target_time = output_times[i];
+    const long substeps =
+        std::max(1L, static_cast<long>(std::ceil((target_time - t) / options_.midpoint_step -
+                                                 1e-9)));
+    const double start = t;
+    for (long m = 1; m <= substeps; ++m) {
+      const double t_next = m == substeps ? target_time
+                                          : start + (target_time - start) * m / substeps;
+      const double dt = t_next - t;
+      weights_ = 1.0 / (options_.rtol * state.array().abs() + atol.array());
+      step(t, dt, state, stats);
+      mid_ = 0.5 * (state + next_);
+      if (quad_size_ > 0) {
+        system_.quadrature(t + 0.5 * dt, mid_, qdot);
+        quad += dt * qdot;  // midpoint rule: exact discrete energy balance
+      }
+      increment_ = next_ - state;
+      last_dt_ = dt;
+      have_increment_ = true;
+      state = next_;
+      t = t_next;
+      ++stats.steps;
+      stats.last_step = dt;
+      stats.last_order = 2;
+      stats.time_reached = t;
+      if (stats.steps > options_.max_steps) {
+        std::ostringstream message;
+        message << "implicit midpoint: the step budget max_steps = " << options_.max_steps
+                << " is exhausted at t = " << t << " s (step " << dt << " s)";
+        throw std::runtime_error(message.str());
+      }
+    }
+    if (observer) observer(target_time, state, quad);
+  }
+  end_time_ = t;
+  end_state_ = state;
+  return state;
+}
+
+}  // namespace
+
 Integrator::Integrator(OdeSystem& system, const IntegratorOptions& options)
     : system_(system), options_(options) {
   options_.validate(system.size());
@@ -486,152 +677,10 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
   }
 
   // ---- Implicit midpoint with modified Newton ---------------------------------------------------
-  Eigen::SparseMatrix<double>& jac = impl.jac;
-  if (!impl.midpoint_ready) {
-    impl.midpoint_matrix = jac;
-    impl.midpoint_matrix.makeCompressed();
-    impl.midpoint_lu =
-        std::make_unique<internal::NewtonLu<double>>(impl.midpoint_matrix, options_.linear_solver);
-    impl.midpoint_scaling = Eigen::VectorXd::Ones(size);
-    impl.midpoint_increment = Eigen::VectorXd::Zero(size);
-    impl.midpoint_ready = true;
+  if (!impl.midpoint) {
+    impl.midpoint = std::make_unique<ImplicitMidpoint>(system_, options_, impl.jac);
   }
-  Eigen::SparseMatrix<double>& newton_matrix = impl.midpoint_matrix;
-  internal::NewtonLu<double>& lu = *impl.midpoint_lu;
-  bool& factored = impl.midpoint_factored;
-  double& factored_step = impl.midpoint_factored_step;
-  Eigen::VectorXd next(size), mid(size), residual(size), delta(size), weights(size);
-  Eigen::VectorXd& scaling = impl.midpoint_scaling;
-  Eigen::VectorXd qdot(quad_size);
-  Eigen::VectorXd& increment = impl.midpoint_increment;
-  // The predictor carries over only when this call continues the last one.
-  bool& have_increment = impl.midpoint_have_increment;
-  have_increment = have_increment && t0 == impl.midpoint_end_time &&
-                   impl.midpoint_end_state.size() == size && x0 == impl.midpoint_end_state;
-  double& last_dt = impl.midpoint_last_dt;
-  const Eigen::VectorXd atol = options_.atol.size() == size
-                                   ? options_.atol
-                                   : Eigen::VectorXd::Constant(size, options_.atol_scalar);
-  auto factor = [&](double t_mid, double dt) {
-    system_.jacobian(t_mid, mid, jac);
-    ++stats_.jacobian_evaluations;
-    // Equilibrate with the error weights W: factor W (I - dt/2 J) W^-1, whose entries are
-    // dimensionless; the states span many orders of magnitude (strains against momenta).
-    scaling = weights;
-    const double* values = jac.valuePtr();
-    double* target = newton_matrix.valuePtr();
-    const int* outer = newton_matrix.outerIndexPtr();
-    const int* inner = newton_matrix.innerIndexPtr();
-    for (int c = 0; c < size; ++c) {
-      for (int p = outer[c]; p < outer[c + 1]; ++p) {
-        const int r = inner[p];
-        target[p] = (r == c ? 1.0 : 0.0) - 0.5 * dt * values[p] * scaling[r] / scaling[c];
-      }
-    }
-    const bool factorised = lu.factor(newton_matrix);
-    ++stats_.linear_setups;
-    if (!factorised) {
-      std::ostringstream message;
-      message << "implicit midpoint: the Newton matrix is singular at t = " << stats_.time_reached
-              << " s (step " << dt << " s)";
-      throw std::runtime_error(message.str());
-    }
-    factored = true;
-    factored_step = dt;
-  };
-
-  double t = t0;
-  for (size_t i = first; i < output_times.size(); ++i) {
-    const double target_time = output_times[i];
-    const long substeps =
-        std::max(1L, static_cast<long>(std::ceil((target_time - t) / options_.midpoint_step -
-                                                 1e-9)));
-    const double start = t;
-    for (long m = 1; m <= substeps; ++m) {
-      const double t_next = m == substeps ? target_time
-                                          : start + (target_time - start) * m / substeps;
-      const double dt = t_next - t;
-      const double t_mid = t + 0.5 * dt;
-      weights = 1.0 / (options_.rtol * state.array().abs() + atol.array());
-      if (!factored || std::abs(dt - factored_step) > 0.05 * factored_step) {
-        mid = state;
-        factor(t_mid, dt);
-      }
-      bool converged = false;
-      bool fresh = false;
-      int iterations = 0;
-      double last_norm = 0.0;
-      for (int attempt = 0; attempt < 2 && !converged; ++attempt) {
-        // Predictor: the previous step's increment (the explicit Euler step would be useless
-        // on the stiff waves, where dt |lambda| >> 1).
-        next = state;
-        if (have_increment) next += (dt / last_dt) * increment;
-        last_norm = 0.0;
-        for (iterations = 1; iterations <= options_.newton_max_iterations; ++iterations) {
-          mid = 0.5 * (state + next);
-          system_.rhs(t_mid, mid, residual);
-          ++stats_.rhs_evaluations;
-          ++stats_.nonlinear_iterations;
-          residual = next - state - dt * residual;
-          residual.array() *= scaling.array();
-          delta = residual;
-          lu.solve(delta.data());
-          delta.array() /= scaling.array();
-          next -= delta;
-          const double norm = std::sqrt((delta.array() * weights.array()).square().mean());
-          if (!std::isfinite(norm)) break;
-          if (norm <= options_.newton_tolerance) {
-            converged = true;
-            break;
-          }
-          if (iterations > 1 && norm > 0.9 * last_norm) break;  // not contracting
-          last_norm = norm;
-        }
-        if (!converged) {
-          ++stats_.nonlinear_convergence_failures;
-          if (fresh) break;
-          mid = 0.5 * (state + next);
-          if (!next.allFinite()) mid = state;
-          factor(t_mid, dt);
-          fresh = true;
-        }
-      }
-      if (!converged) {
-        std::ostringstream message;
-        message << "implicit midpoint: Newton did not converge at t = " << t << " s (step " << dt
-                << " s) after " << iterations << " iterations with a fresh Jacobian; last "
-                << "weighted increment " << last_norm << " (tolerance "
-                << options_.newton_tolerance << ")";
-        throw std::runtime_error(message.str());
-      }
-      // A step that needed many iterations asks for a fresh Jacobian next time.
-      if (iterations > 4) factored = false;
-      mid = 0.5 * (state + next);
-      if (quad_size > 0) {
-        system_.quadrature(t_mid, mid, qdot);
-        quad += dt * qdot;  // midpoint rule: exact discrete energy balance
-      }
-      increment = next - state;
-      last_dt = dt;
-      have_increment = true;
-      state = next;
-      t = t_next;
-      ++stats_.steps;
-      stats_.last_step = dt;
-      stats_.last_order = 2;
-      stats_.time_reached = t;
-      if (stats_.steps > options_.max_steps) {
-        std::ostringstream message;
-        message << "implicit midpoint: the step budget max_steps = " << options_.max_steps
-                << " is exhausted at t = " << t << " s (step " << dt << " s)";
-        throw std::runtime_error(message.str());
-      }
-    }
-    if (observer) observer(target_time, state, quad);
-  }
-  impl.midpoint_end_time = t;
-  impl.midpoint_end_state = state;
-  return state;
+  return impl.midpoint->integrate(t0, x0, output_times, first, observer, stats_);
 }
 
 IntegrationResult Integrator::integrate_store(double t0, const Eigen::VectorXd& x0,

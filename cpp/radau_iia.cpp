@@ -239,6 +239,182 @@ struct RadauIIA::Impl {
     ++stats.jacobian_evaluations;
   }
 
+  // The start of an integrate() call: f0, the error scale and the first step (the previous
+  // call's next step when `continuing`, else options.initial_step or a scale-free guess), and
+  // the Jacobian and factorisations unless the previous call's are still valid.
+  double start(double t, const Eigen::VectorXd& x, double span, double max_step,
+               bool continuing, bool& jacobian_fresh, IntegratorStats& stats) {
+    double h;
+    update_scale(x);
+    rhs(t, x, f0, stats);
+    if (continuing) {
+      h = next_step;
+    } else {
+      faccon = 1.0;
+      h_accepted = 0.0;
+      error_accepted = 1e-2;
+      factored = false;
+      if (options.initial_step > 0.0) {
+        h = options.initial_step;
+      } else {
+        // Scale-free first guess (the implicit method tolerates a large one; the error test
+        // corrects it): 1 % of the time the state needs to change by its own size.
+        const double d0 = std::sqrt((x.array() / scale.array()).square().mean());
+        const double d1 = std::sqrt((f0.array() / scale.array()).square().mean());
+        h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+      }
+    }
+    h = std::min({h, max_step, span});
+    if (!factored || !continuing) {
+      jacobian(t, x, stats);
+      jacobian_fresh = true;
+      if (!factor(h, stats)) fail("singular Newton matrix", t, h);
+    }
+    return h;
+  }
+
+  // Starting values of the stages: zero on the first step, else the previous step's
+  // collocation polynomial extrapolated to this step; W = T^-1 Z.
+  void predict_stages(double h, bool first) {
+    const Tableau& tab = tableau();
+    if (first) {
+      Z.setZero();
+    } else {
+      Eigen::Matrix3d extrapolation;
+      for (int i = 0; i < 3; ++i) {
+        extrapolation.row(i) =
+            tab.interpolation_weights(1.0 + tab.c[i] * h / h_previous).transpose();
+        extrapolation(i, 2) -= 1.0;
+      }
+      combine_stages(Z_previous, extrapolation, Z);
+    }
+    combine_stages(Z, tab.T_inverse, W);
+  }
+
+  enum class NewtonOutcome {
+    kConverged,
+    kDiverged,  // an unexpected failure: the caller halves the step
+    kTooSlow,   // would not converge within the budget: h already reduced, same J
+  };
+
+  // The simplified Newton iteration of the collocation equations in the W coordinates (both
+  // Newton systems solved at once); `iterations` counts its iterations, `theta` its contraction.
+  NewtonOutcome solve_collocation(double t, const Eigen::VectorXd& x, double& h,
+                                  double newton_tolerance, int& iterations, double& theta,
+                                  IntegratorStats& stats) {
+    const Tableau& tab = tableau();
+    const double eps = std::numeric_limits<double>::epsilon();
+    faccon = std::pow(std::max(faccon, eps), 0.8);
+    theta = std::abs(kReuseJacobianTheta);
+    double previous_norm = 1.0, previous_ratio = 1.0;
+    iterations = 0;
+    while (true) {
+      if (iterations >= kNewtonMaxIterations) return NewtonOutcome::kDiverged;
+      for (int i = 0; i < 3; ++i) {
+        stage_state = x + Z.col(i);
+        rhs(t + tab.c[i] * h, stage_state, F.col(i), stats);
+      }
+      ++iterations;
+      ++stats.nonlinear_iterations;
+      if (!F.allFinite()) return NewtonOutcome::kDiverged;
+      combine_stages(F, tab.T_inverse, G);
+      // Residuals: (T^-1 F) - Lambda W / h.
+      G.col(0) -= (tab.gamma / h) * W.col(0);
+      G.col(1) -= (tab.alpha * W.col(1) - tab.beta * W.col(2)) / h;
+      G.col(2) -= (tab.beta * W.col(1) + tab.alpha * W.col(2)) / h;
+      complex_rhs.real() = G.col(1).cwiseProduct(equilibration);
+      complex_rhs.imag() = G.col(2).cwiseProduct(equilibration);
+      // Both Newton systems at once (two independent substitution chains on the band).
+      work = G.col(0).cwiseProduct(equilibration);
+      internal::solve_pair(*lu1, work.data(), *lu2, complex_rhs.data());
+      dW.col(0) = work.cwiseQuotient(equilibration);
+      dW.col(1) = complex_rhs.real().cwiseQuotient(equilibration);
+      dW.col(2) = complex_rhs.imag().cwiseQuotient(equilibration);
+      const double norm = weighted_rms(dW);
+      if (!std::isfinite(norm)) return NewtonOutcome::kDiverged;
+      if (iterations > 1 && iterations < kNewtonMaxIterations) {
+        const double ratio = norm / previous_norm;
+        theta = iterations == 2 ? ratio : std::sqrt(ratio * previous_ratio);
+        previous_ratio = ratio;
+        if (theta < 0.99) {
+          faccon = theta / (1.0 - theta);
+          const double predicted =
+              faccon * norm * std::pow(theta, kNewtonMaxIterations - 1 - iterations) /
+              newton_tolerance;
+          if (predicted >= 1.0) {
+            // It will not converge within the iteration budget: a smaller step, same J.
+            const double q_newton = std::max(1e-4, std::min(20.0, predicted));
+            h *= 0.8 * std::pow(q_newton, -1.0 / (4.0 + kNewtonMaxIterations - 1 - iterations));
+            return NewtonOutcome::kTooSlow;
+          }
+        } else {
+          return NewtonOutcome::kDiverged;
+        }
+      }
+      previous_norm = std::max(norm, eps);
+      W += dW;
+      combine_stages(W, tab.T, Z);
+      if (faccon * norm <= newton_tolerance) return NewtonOutcome::kConverged;
+    }
+  }
+
+  // The embedded error estimate, filtered by (gamma/h I - J)^-1, with a second, sharper
+  // estimate on the first or a rejected step (as RADAU5 does). Returns the scaled RMS error.
+  double estimate_error(double t, const Eigen::VectorXd& x, double h, bool sharpen,
+                        IntegratorStats& stats) {
+    const Tableau& tab = tableau();
+    for (int i = 0; i < n; ++i) {
+      scale[i] = atol[i] + rtol * std::max(std::abs(x[i]), std::abs(x[i] + Z(i, 2)));
+    }
+    stage_state.noalias() = Z * (tab.error_weights / h);
+    work = f0 + stage_state;
+    solve_real(work, error);
+    double err = std::max(std::sqrt((error.array() / scale.array()).square().mean()), 1e-10);
+    if (err >= 1.0 && sharpen) {
+      output_state = x + error;
+      rhs(t, output_state, work, stats);
+      work += stage_state;
+      solve_real(work, error);
+      err = std::max(std::sqrt((error.array() / scale.array()).square().mean()), 1e-10);
+    }
+    return err;
+  }
+
+  // The quadrature's stage increments of an accepted step: quad_stages = h Qdot A'.
+  void integrate_quadrature(double t, const Eigen::VectorXd& x, double h) {
+    if (quad_size == 0) return;
+    const Tableau& tab = tableau();
+    for (int i = 0; i < 3; ++i) {
+      stage_state = x + Z.col(i);
+      system.quadrature(t + tab.c[i] * h, stage_state, qdot);
+      quad_rates.col(i) = qdot;
+    }
+    quad_stages.noalias() = h * quad_rates * tab.A.transpose();
+  }
+
+  // The outputs inside (t_previous, t] of an accepted step of size h, from its collocation
+  // polynomial (x_previous, q_previous: the step's start).
+  void emit_outputs(double t_previous, double t, double h, const Eigen::VectorXd& x,
+                    const Eigen::VectorXd& q, const std::vector<double>& output_times,
+                    size_t& next_output, const IntegratorObserver& observer) {
+    const Tableau& tab = tableau();
+    while (next_output < output_times.size() && output_times[next_output] <= t) {
+      const double t_out = output_times[next_output];
+      if (observer) {
+        if (t_out == t) {
+          observer(t_out, x, q);
+        } else {
+          const Eigen::Vector3d w = tab.interpolation_weights((t_out - t_previous) / h);
+          output_state.noalias() = x_previous + Z * w;
+          output_quadrature = q;
+          if (quad_size > 0) output_quadrature.noalias() = q_previous + quad_stages * w;
+          observer(t_out, output_state, output_quadrature);
+        }
+      }
+      ++next_output;
+    }
+  }
+
   [[noreturn]] void fail(const std::string& cause, double t, double h) const {
     std::ostringstream message;
     message.precision(10);
@@ -256,7 +432,6 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
                                     const std::vector<double>& output_times,
                                     const IntegratorObserver& observer, IntegratorStats& stats) {
   Impl& s = *impl_;
-  const Tableau& tab = tableau();
   const IntegratorOptions& options = s.options;
   const int n = s.n;
   const double t_end = output_times.back();
@@ -278,33 +453,8 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
   const bool continuing = s.have_history && t0 == s.end_time && s.end_state.size() == n &&
                           x0 == s.end_state;
   bool first = !continuing;
-  double h;
-  s.update_scale(x);
-  s.rhs(t, x, s.f0, stats);
   bool jacobian_fresh = false;
-  if (continuing) {
-    h = s.next_step;
-  } else {
-    s.faccon = 1.0;
-    s.h_accepted = 0.0;
-    s.error_accepted = 1e-2;
-    s.factored = false;
-    if (options.initial_step > 0.0) {
-      h = options.initial_step;
-    } else {
-      // Scale-free first guess (the implicit method tolerates a large one; the error test
-      // corrects it): 1 % of the time the state needs to change by its own size.
-      const double d0 = std::sqrt((x.array() / s.scale.array()).square().mean());
-      const double d1 = std::sqrt((s.f0.array() / s.scale.array()).square().mean());
-      h = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    }
-  }
-  h = std::min({h, max_step, t_end - t0});
-  if (!s.factored || !continuing) {
-    s.jacobian(t, x, stats);
-    jacobian_fresh = true;
-    if (!s.factor(h, stats)) s.fail("singular Newton matrix", t, h);
-  }
+  double h = s.start(t, x, t_end - t0, max_step, continuing, jacobian_fresh, stats);
 
   bool reject = false;
   bool last = false;
@@ -332,91 +482,13 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
         continue;
       }
     }
-    // Starting values: the previous step's collocation polynomial, extrapolated.
-    if (first) {
-      s.Z.setZero();
-    } else {
-      Eigen::Matrix3d extrapolation;
-      for (int i = 0; i < 3; ++i) {
-        extrapolation.row(i) =
-            tab.interpolation_weights(1.0 + tab.c[i] * h / s.h_previous).transpose();
-        extrapolation(i, 2) -= 1.0;
-      }
-      combine_stages(s.Z_previous, extrapolation, s.Z);
-    }
-    combine_stages(s.Z, tab.T_inverse, s.W);
-
-    // Simplified Newton iteration in the W coordinates.
-    s.faccon = std::pow(std::max(s.faccon, eps), 0.8);
-    theta = std::abs(kReuseJacobianTheta);
-    bool converged = false;
-    bool diverged = false;
-    double previous_norm = 1.0, previous_ratio = 1.0;
+    s.predict_stages(h, first);
     int newton = 0;
-    while (true) {
-      if (newton >= kNewtonMaxIterations) {
-        diverged = true;
-        break;
-      }
-      for (int i = 0; i < 3; ++i) {
-        s.stage_state = x + s.Z.col(i);
-        s.rhs(t + tab.c[i] * h, s.stage_state, s.F.col(i), stats);
-      }
-      ++newton;
-      ++stats.nonlinear_iterations;
-      if (!s.F.allFinite()) {
-        diverged = true;
-        break;
-      }
-      combine_stages(s.F, tab.T_inverse, s.G);
-      // Residuals: (T^-1 F) - Lambda W / h.
-      s.G.col(0) -= (tab.gamma / h) * s.W.col(0);
-      s.G.col(1) -= (tab.alpha * s.W.col(1) - tab.beta * s.W.col(2)) / h;
-      s.G.col(2) -= (tab.beta * s.W.col(1) + tab.alpha * s.W.col(2)) / h;
-      s.complex_rhs.real() = s.G.col(1).cwiseProduct(s.equilibration);
-      s.complex_rhs.imag() = s.G.col(2).cwiseProduct(s.equilibration);
-      // Both Newton systems at once (two independent substitution chains on the band).
-      s.work = s.G.col(0).cwiseProduct(s.equilibration);
-      internal::solve_pair(*s.lu1, s.work.data(), *s.lu2, s.complex_rhs.data());
-      s.dW.col(0) = s.work.cwiseQuotient(s.equilibration);
-      s.dW.col(1) = s.complex_rhs.real().cwiseQuotient(s.equilibration);
-      s.dW.col(2) = s.complex_rhs.imag().cwiseQuotient(s.equilibration);
-      const double norm = s.weighted_rms(s.dW);
-      if (!std::isfinite(norm)) {
-        diverged = true;
-        break;
-      }
-      if (newton > 1 && newton < kNewtonMaxIterations) {
-        const double ratio = norm / previous_norm;
-        theta = newton == 2 ? ratio : std::sqrt(ratio * previous_ratio);
-        previous_ratio = ratio;
-        if (theta < 0.99) {
-          s.faccon = theta / (1.0 - theta);
-          const double predicted =
-              s.faccon * norm * std::pow(theta, kNewtonMaxIterations - 1 - newton) /
-              newton_tolerance;
-          if (predicted >= 1.0) {
-            // It will not converge within the iteration budget: a smaller step, same J.
-            const double q_newton = std::max(1e-4, std::min(20.0, predicted));
-            h *= 0.8 * std::pow(q_newton, -1.0 / (4.0 + kNewtonMaxIterations - 1 - newton));
-            break;
-          }
-        } else {
-          diverged = true;
-          break;
-        }
-      }
-      previous_norm = std::max(norm, eps);
-      s.W += s.dW;
-      combine_stages(s.W, tab.T, s.Z);
-      if (s.faccon * norm <= newton_tolerance) {
-        converged = true;
-        break;
-      }
-    }
-    if (!converged) {
+    const Impl::NewtonOutcome outcome =
+        s.solve_collocation(t, x, h, newton_tolerance, newton, theta, stats);
+    if (outcome != Impl::NewtonOutcome::kConverged) {
       ++stats.nonlinear_convergence_failures;
-      if (diverged) h *= 0.5;  // an unexpected failure: halve the step
+      if (outcome == Impl::NewtonOutcome::kDiverged) h *= 0.5;  // unexpected: halve the step
       reject = true;
       last = false;
       if (!jacobian_fresh) {
@@ -428,23 +500,7 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       continue;
     }
 
-    // Embedded error estimate, filtered by (gamma/h I - J)^-1.
-    for (int i = 0; i < n; ++i) {
-      s.scale[i] = s.atol[i] + s.rtol * std::max(std::abs(x[i]), std::abs(x[i] + s.Z(i, 2)));
-    }
-    s.stage_state.noalias() = s.Z * (tab.error_weights / h);
-    s.work = s.f0 + s.stage_state;
-    s.solve_real(s.work, s.error);
-    double err = std::max(std::sqrt((s.error.array() / s.scale.array()).square().mean()), 1e-10);
-    if (err >= 1.0 && (first || reject)) {
-      // A second, sharper estimate on the first or a rejected step (as RADAU5 does).
-      s.output_state = x + s.error;
-      s.rhs(t, s.output_state, s.work, stats);
-      s.work += s.stage_state;
-      s.solve_real(s.work, s.error);
-      err = std::max(std::sqrt((s.error.array() / s.scale.array()).square().mean()), 1e-10);
-    }
-
+    const double err = s.estimate_error(t, x, h, first || reject, stats);
     const double fac = std::min(kSafety, cfac / (newton + 2 * kNewtonMaxIterations));
     double quot = std::max(1.0 / kMaxIncrease, std::min(kMaxDecrease, std::pow(err, 0.25) / fac));
     double h_new = h / quot;
@@ -462,14 +518,7 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       s.h_accepted = h;
       s.error_accepted = std::max(1e-2, err);
       first = false;
-      if (s.quad_size > 0) {
-        for (int i = 0; i < 3; ++i) {
-          s.stage_state = x + s.Z.col(i);
-          s.system.quadrature(t + tab.c[i] * h, s.stage_state, s.qdot);
-          s.quad_rates.col(i) = s.qdot;
-        }
-        s.quad_stages.noalias() = h * s.quad_rates * tab.A.transpose();
-      }
+      s.integrate_quadrature(t, x, h);
       s.x_previous = x;
       s.q_previous = q;
       const double t_previous = t;
@@ -483,22 +532,7 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       stats.time_reached = t;
       s.Z_previous = s.Z;
       s.h_previous = h;
-      // Outputs inside (t_previous, t] from the collocation polynomial.
-      while (next_output < output_times.size() && output_times[next_output] <= t) {
-        const double t_out = output_times[next_output];
-        if (observer) {
-          if (t_out == t) {
-            observer(t_out, x, q);
-          } else {
-            const Eigen::Vector3d w = tab.interpolation_weights((t_out - t_previous) / h);
-            s.output_state.noalias() = s.x_previous + s.Z * w;
-            s.output_quadrature = q;
-            if (s.quad_size > 0) s.output_quadrature.noalias() = s.q_previous + s.quad_stages * w;
-            observer(t_out, s.output_state, s.output_quadrature);
-          }
-        }
-        ++next_output;
-      }
+      s.emit_outputs(t_previous, t, h, x, q, output_times, next_output, observer);
       if (stats.steps > options.max_steps) {
         s.fail("the step budget max_steps = " + std::to_string(options.max_steps) +
                    " is exhausted",
