@@ -5,6 +5,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "cosserat_ode.hpp"
 #include "phrod/so3.hpp"
 #include "phrod/validation.hpp"
 
@@ -37,33 +38,16 @@ void CosseratDynamicsOptions::validate() const {
 
 namespace {
 
-/// A point of the shooting integration: p, R, n, m (global), q, w (local) of eq. (17).
-struct State {
-  Eigen::Vector3d p, n, m, q, w;
-  Eigen::Matrix3d R;
-};
-
-/// Derivative of a State along `Cols` directions (variational equations): the six base-wrench
-/// directions of single shooting and of the first segment, or the 15 start-state directions
-/// (theta, n, m, q, w) of an interior segment in multiple shooting.
+// Eq. (17) and its variational equations: cosserat_ode.hpp.
+using State = internal::CosseratPoint;
 template <int Cols>
-struct TangentOf {
-  Eigen::Matrix<double, 3, Cols> dp, dn, dm, dq, dw;
-  Eigen::Matrix3d dR[Cols];
-};
+using TangentOf = internal::CosseratTangent<Cols>;
 using Tangent = TangentOf<6>;
 /// Unknowns of an interior segment's start in multiple shooting: theta, n, m, q, w.
 constexpr int kInterfaceSize = 15;
 using InterfaceTangent = TangentOf<kInterfaceSize>;
-
-/// Constant data of one integration pass.
-struct Constants {
-  Eigen::Matrix3d se_solve, bt_solve;  // (Kse + c0 Bse)^-1, (Kbt + c0 Bbt)^-1
-  Eigen::Matrix3d Bse, Bbt, C, rhoJ;
-  Eigen::Vector3d Kse_vstar, Kbt_ustar, rhoA_g;
-  double rhoA, c0;
-  bool has_drag;
-};
+using Constants = internal::CosseratOdeConstants;
+using internal::mul_hat;
 
 /// The constants of one shot from the solver's fields (c0 = 0 and the static solves at rest).
 Constants shot_constants(const CosseratDynamicsOptions& options, const Eigen::Matrix3d& se_solve,
@@ -79,122 +63,14 @@ Constants shot_constants(const CosseratDynamicsOptions& options, const Eigen::Ma
   k.rhoJ = rhoJ;
   k.Kse_vstar = Kse_vstar;
   k.Kbt_ustar = Kbt_ustar;
-  k.rhoA_g = rhoA * options.gravity;
+  k.f = rhoA * options.gravity;
+  k.l.setZero();
+  k.v_star.setZero();  // the dynamic form carries v*, u* in the stage constants
+  k.u_star.setZero();
   k.rhoA = rhoA;
   k.c0 = c0;
   k.has_drag = has_drag;
   return k;
-}
-
-// The small helpers of the stage loop must be inlined (GCC kept them out of line at -O3).
-#if defined(__GNUC__)
-#define PHROD_INLINE inline __attribute__((always_inline))
-#else
-#define PHROD_INLINE inline
-#endif
-
-/// A x for a 3x3 A, written out so that the compiler inlines it in the stage loop.
-PHROD_INLINE Eigen::Vector3d mul(const Eigen::Matrix3d& a, const Eigen::Vector3d& x) {
-  return Eigen::Vector3d(a(0, 0) * x[0] + a(0, 1) * x[1] + a(0, 2) * x[2],
-                         a(1, 0) * x[0] + a(1, 1) * x[1] + a(1, 2) * x[2],
-                         a(2, 0) * x[0] + a(2, 1) * x[1] + a(2, 2) * x[2]);
-}
-
-/// A' x for a 3x3 A.
-PHROD_INLINE Eigen::Vector3d mul_transposed(const Eigen::Matrix3d& a, const Eigen::Vector3d& x) {
-  return Eigen::Vector3d(a(0, 0) * x[0] + a(1, 0) * x[1] + a(2, 0) * x[2],
-                         a(0, 1) * x[0] + a(1, 1) * x[1] + a(2, 1) * x[2],
-                         a(0, 2) * x[0] + a(1, 2) * x[1] + a(2, 2) * x[2]);
-}
-
-/// R hat(u) column by column: R (u x e_j), 18 products instead of a 3x3 product.
-PHROD_INLINE void mul_hat(const Eigen::Matrix3d& r, const Eigen::Vector3d& u,
-                          Eigen::Matrix3d& out) {
-  out.col(0) = u[2] * r.col(1) - u[1] * r.col(2);
-  out.col(1) = u[0] * r.col(2) - u[2] * r.col(0);
-  out.col(2) = u[1] * r.col(0) - u[0] * r.col(1);
-}
-
-/// Eq. (17) without the variational equations (the residual-only shots, the cost that matters):
-/// the same arithmetic as `evaluate`, written with the inlined 3x3 helpers.
-template <class Values, class StageConstants>
-PHROD_INLINE void evaluate_fast(const Constants& k, const Values& history,
-                                const StageConstants& constants, const State& y, State& ys,
-                                Values& out) {
-  const Eigen::Vector3d local_n = mul_transposed(y.R, y.n);
-  const Eigen::Vector3d local_m = mul_transposed(y.R, y.m);
-  const Eigen::Vector3d v = mul(k.se_solve, local_n + constants.se);
-  const Eigen::Vector3d u = mul(k.bt_solve, local_m + constants.bt);
-  const Eigen::Vector3d vt = k.c0 * v + history.v;
-  const Eigen::Vector3d ut = k.c0 * u + history.u;
-  const Eigen::Vector3d qt = k.c0 * y.q + history.q;
-  const Eigen::Vector3d wt = k.c0 * y.w + history.w;
-  const Eigen::Vector3d Jw = mul(k.rhoJ, y.w);
-  Eigen::Vector3d linear = k.rhoA * (y.w.cross(y.q) + qt);
-  if (k.has_drag) linear += mul(k.C, y.q.cwiseProduct(y.q.cwiseAbs()));
-  const Eigen::Vector3d angular = y.w.cross(Jw) + mul(k.rhoJ, wt);
-  ys.p = mul(y.R, v);                              // Eq. (17): p_s = R v
-  mul_hat(y.R, u, ys.R);                           // Eq. (17): R_s = R u^
-  ys.n = mul(y.R, linear) - k.rhoA_g;              // Eq. (17): n_s, f = rho A g - R C (q o |q|)
-  ys.m = mul(y.R, angular) - ys.p.cross(y.n);      // Eq. (17): m_s (l = 0)
-  ys.q = vt - u.cross(y.q) + y.w.cross(v);         // Eq. (17): q_s
-  ys.w = ut - u.cross(y.w);                        // Eq. (17): w_s
-  out.v = v;
-  out.u = u;
-  out.q = y.q;
-  out.w = y.w;
-}
-
-/// The nearest rotation to R (polar factor) by one Newton-Schulz step, R (3 I - R'R) / 2. The
-/// RK4 interval leaves R'R - I at the ~1e-13 level, so one step brings it to round-off (the
-/// error of the step is quadratic in R'R - I); it replaces two 3x3 inverses per interval.
-PHROD_INLINE void project_rotation(Eigen::Matrix3d& r) {
-  const Eigen::Matrix3d gram = r.transpose() * r;
-  const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
-  r = (r * correction).eval();
-}
-
-/// Eq. (17) (evaluate_fast) and its variational equations along the tangents `dy` -> `dys`:
-/// the Jacobian shots. The intermediates of Eq. (17) the tangents need are recomputed here.
-template <class Values, class StageConstants, int Cols>
-void evaluate(const Constants& k, const Values& history, const StageConstants& constants,
-              const State& y, State& ys, Values& out, const TangentOf<Cols>* dy,
-              TangentOf<Cols>* dys) {
-  evaluate_fast(k, history, constants, y, ys, out);
-  const Eigen::Matrix3d Rt = y.R.transpose();
-  const Eigen::Vector3d& v = out.v;
-  const Eigen::Vector3d& u = out.u;
-  const Eigen::Vector3d qt = k.c0 * y.q + history.q;
-  const Eigen::Vector3d wt = k.c0 * y.w + history.w;
-  const Eigen::Matrix3d u_hat = hat(u);
-  const Eigen::Vector3d drag = k.has_drag ? Eigen::Vector3d(k.C * y.q.cwiseProduct(y.q.cwiseAbs()))
-                                           : Eigen::Vector3d::Zero();
-  const Eigen::Vector3d Jw = k.rhoJ * y.w;
-  const Eigen::Vector3d linear = y.w.cross(y.q) + qt;
-  const Eigen::Vector3d angular = y.w.cross(Jw) + k.rhoJ * wt;
-  const Eigen::Matrix<double, 3, Cols> Rt_dn = Rt * dy->dn;
-  const Eigen::Matrix<double, 3, Cols> Rt_dm = Rt * dy->dm;
-  const Eigen::Vector3d two_abs_q = 2.0 * y.q.cwiseAbs();
-  for (int j = 0; j < Cols; ++j) {
-    const Eigen::Matrix3d& dR = dy->dR[j];
-    const Eigen::Vector3d dq = dy->dq.col(j);
-    const Eigen::Vector3d dw = dy->dw.col(j);
-    const Eigen::Vector3d dn = dy->dn.col(j);
-    const Eigen::Vector3d dv = k.se_solve * (dR.transpose() * y.n + Rt_dn.col(j));
-    const Eigen::Vector3d du = k.bt_solve * (dR.transpose() * y.m + Rt_dm.col(j));
-    const Eigen::Vector3d dps = dR * v + y.R * dv;
-    dys->dp.col(j) = dps;
-    dys->dR[j] = dR * u_hat + y.R * hat(du);
-    const Eigen::Vector3d ddrag =
-        k.has_drag ? Eigen::Vector3d(k.C * two_abs_q.cwiseProduct(dq)) : Eigen::Vector3d::Zero();
-    const Eigen::Vector3d dlinear = dw.cross(y.q) + y.w.cross(dq) + k.c0 * dq;
-    dys->dn.col(j) = dR * (k.rhoA * linear + drag) + y.R * (k.rhoA * dlinear + ddrag);
-    const Eigen::Vector3d dJw = k.rhoJ * dw;
-    const Eigen::Vector3d dangular = dw.cross(Jw) + y.w.cross(dJw) + k.c0 * dJw;
-    dys->dm.col(j) = dR * angular + y.R * dangular - dps.cross(y.n) - ys.p.cross(dn);
-    dys->dq.col(j) = k.c0 * dv - du.cross(y.q) - u.cross(dq) + dw.cross(v) + y.w.cross(dv);
-    dys->dw.col(j) = k.c0 * du - du.cross(y.w) - u.cross(dw);
-  }
 }
 
 void axpy(const State& y, double step, const State& k, State& out) {
@@ -271,9 +147,10 @@ PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, doub
                          const State& state, State& derivative, Values& out,
                          const TangentType* dstate, TangentType* dderivative) {
     if (dderivative) {
-      evaluate(k, history, constants, state, derivative, out, dstate, dderivative);
+      internal::cosserat_rhs_variation(k, history, constants, state, derivative, out, dstate,
+                                       dderivative);
     } else {
-      evaluate_fast(k, history, constants, state, derivative, out);
+      internal::cosserat_rhs(k, history, constants, state, derivative, out);
     }
   };
   const Values& rest_history = arrays.rest_history;
@@ -337,8 +214,9 @@ PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, doub
         tangent->dw += weight * (dk1.dw + 2.0 * dk2.dw + 2.0 * dk3.dw + dk4.dw);
       }
     }
-    // As StaticsSolver: project R back onto SO(3) so the grid matches the statics exactly.
-    project_rotation(y.R);
+    // As StaticsSolver: project R back onto SO(3) (so3.hpp); the RK4 interval leaves R'R - I at
+    // the ~1e-13 level, so one Newton-Schulz step brings it to round-off.
+    orthonormalize(y.R);
     record(interval + 1);
   }
 }
@@ -390,6 +268,77 @@ constexpr int kMaxContinuationSubsteps = 64;
 
 /// Ridge of the linear predictor's normal equations, relative to their mean diagonal.
 constexpr double kPredictorRidge = 1e-12;
+
+/// The one Newton iteration of the shooting BVP (single and multiple shooting): each iteration
+/// solves with the current (exact or Broyden-updated) Jacobian, stops when the scaled
+/// correction is within the tolerance, re-linearises when a Broyden step increased the
+/// residual, backtracks (backtrack_along_step) when an exact step did (or, `damped`, when it
+/// did not decrease it enough), and re-linearises after a slow contraction (kSlowContraction),
+/// otherwise updates the Jacobian by Broyden's rank-one formula. `Problem` supplies, for its
+/// unknowns `Vector` (storage owned by the caller: no allocation here):
+///   double shoot(const Vector& x, bool with_jacobian)  the residual norm at x;
+///   void relinearize()              take the Jacobian of the last variational shot;
+///   void save_residual()            keep the residual of the current iterate (Broyden's y);
+///   void newton_step(Vector& step)  step = -J^-1 r at the current iterate;
+///   double correction_norm(const Vector& step), double tolerance(const Vector& x);
+///   void accept(Vector& x)          after an accepted iterate (retractions);
+///   void broyden(Vector& step, double fraction)  the rank-one update along fraction * step;
+///   double final_correction_norm()  |J^-1 r| after the last iteration.
+/// `residual_norm` holds the residual norm at x on entry (the caller's first shot).
+template <class Problem, class Vector>
+bool shooting_newton(Problem& problem, Vector& x, Vector& trial, Vector& step, bool fresh,
+                     bool damped, int max_iterations, int& iterations, long& total_iterations,
+                     double& residual_norm, double& correction_norm) {
+  for (int iteration = 0; iteration < max_iterations; ++iteration) {
+    if (!std::isfinite(residual_norm)) return false;
+    problem.save_residual();
+    const double old_norm = residual_norm;
+    problem.newton_step(step);
+    if (!step.allFinite()) return false;
+    correction_norm = problem.correction_norm(step);
+    if (correction_norm <= problem.tolerance(x)) return true;
+    ++iterations;
+    ++total_iterations;
+    double fraction = 1.0;
+    trial = x + step;
+    residual_norm = problem.shoot(trial, false);
+    const bool increased = !(std::isfinite(residual_norm) && residual_norm < old_norm);
+    if (increased && !fresh) {
+      // The Broyden-updated Jacobian misled the step: re-linearise at the current iterate.
+      residual_norm = problem.shoot(x, true);
+      if (!std::isfinite(residual_norm)) return false;
+      problem.relinearize();
+      fresh = true;
+      continue;
+    }
+    if (increased || (damped && residual_norm > (1.0 - 1e-4) * old_norm)) {
+      // Backtracking on |residual| along the exact Newton direction.
+      const auto shoot_at = [&](double taken) {
+        trial = x + taken * step;
+        return problem.shoot(trial, false);
+      };
+      if (!backtrack_along_step(shoot_at, old_norm, fraction, residual_norm)) {
+        // No decrease along the Newton direction: restore the state of `x` and stop.
+        residual_norm = problem.shoot(x, false);
+        return false;
+      }
+    }
+    x = trial;
+    problem.accept(x);
+    if (residual_norm > kSlowContraction * old_norm) {
+      // Slow contraction: re-linearise at the new iterate.
+      residual_norm = problem.shoot(x, true);
+      if (!std::isfinite(residual_norm)) return false;
+      problem.relinearize();
+      fresh = true;
+    } else {
+      problem.broyden(step, fraction);
+      fresh = false;
+    }
+  }
+  correction_norm = problem.final_correction_norm();
+  return correction_norm <= problem.tolerance(x);
+}
 
 }  // namespace
 
@@ -570,87 +519,67 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
   return trial_residual_.norm();
 }
 
-bool CosseratDynamics::newton(Vector6d& wrench, bool at_rest, bool fresh_jacobian, bool damped,
-                              int& iterations, double& residual_norm,
-                              double& correction_norm) {
+bool CosseratDynamics::newton(Vector6d& wrench, const SolveMode& mode, int& iterations,
+                              double& residual_norm, double& correction_norm) {
   const double base_tolerance = options_.tolerance * force_scale_;
-  const bool want_jacobian = fresh_jacobian || !has_jacobian_;
-  residual_norm = shoot(wrench, want_jacobian, at_rest);
+  const bool want_jacobian = mode.fresh_jacobian || !has_jacobian_;
+  residual_norm = shoot(wrench, want_jacobian, mode.at_rest);
   if (want_jacobian && std::isfinite(residual_norm)) {
     jacobian_ = trial_jacobian_;
     jacobian_lu_.compute(jacobian_);
     has_jacobian_ = true;
   }
-  const double L = rod_.length;
-  auto scaled_norm = [L](const Vector6d& correction) {
-    return std::sqrt(correction.head<3>().squaredNorm() +
-                     correction.tail<3>().squaredNorm() / (L * L));
-  };
-  // The tolerance of a time step: options.tolerance * force scale, or, with
-  // time_error_fraction > 0, that fraction of the step's local time-discretisation error when
-  // larger. The error is estimated, as in predictor-corrector integrators, by the distance of
-  // the iterate from the quadratic extrapolation of the last three wrenches (O(dt^3)).
-  auto tolerance_at = [&](const Vector6d& iterate) {
-    if (!time_error_tolerance_) return base_tolerance;
-    Vector6d scaled = iterate;
-    scaled.tail<3>() /= L;
-    return std::max(base_tolerance,
-                    options_.time_error_fraction * (scaled - extrapolation_).norm());
-  };
-  bool fresh = want_jacobian;  // the stored Jacobian is the exact one at `wrench`
-  for (int iteration = 0; iteration < options_.max_iterations; ++iteration) {
-    if (!std::isfinite(residual_norm)) return false;
-    const Vector6d old_residual = trial_residual_;
-    const double old_norm = residual_norm;
-    const Vector6d step = -jacobian_lu_.solve(old_residual);
-    if (!step.allFinite()) return false;
-    correction_norm = scaled_norm(step);
-    if (correction_norm <= tolerance_at(wrench)) return true;
-    ++iterations;
-    ++stats_.newton_iterations;
-    double fraction = 1.0;
-    Vector6d trial = wrench + step;
-    residual_norm = shoot(trial, false, at_rest);
-    const bool increased = !(std::isfinite(residual_norm) && residual_norm < old_norm);
-    if (increased && !fresh) {
-      // The Broyden-updated Jacobian misled the step: re-linearise at the current iterate.
-      residual_norm = shoot(wrench, true, at_rest);
-      if (!std::isfinite(residual_norm)) return false;
-      jacobian_ = trial_jacobian_;
-      jacobian_lu_.compute(jacobian_);
-      fresh = true;
-      continue;
+  // The single-shooting problem of shooting_newton: the unknowns are the base wrench, the
+  // Jacobian a 6 x 6 matrix refactorised after every update.
+  struct Problem {
+    CosseratDynamics& self;
+    bool at_rest;
+    double base_tolerance;
+    Vector6d old_residual;
+    double shoot(const Vector6d& x, bool with_jacobian) {
+      return self.shoot(x, with_jacobian, at_rest);
     }
-    if (increased || (damped && residual_norm > (1.0 - 1e-4) * old_norm)) {
-      // Backtracking on |residual| along the exact Newton direction.
-      const auto shoot_at = [&](double taken) {
-        trial = wrench + taken * step;
-        return shoot(trial, false, at_rest);
-      };
-      if (!backtrack_along_step(shoot_at, old_norm, fraction, residual_norm)) {
-        // No decrease along the Newton direction: restore the state of `wrench` and stop.
-        residual_norm = shoot(wrench, false, at_rest);
-        return false;
-      }
+    void relinearize() {
+      self.jacobian_ = self.trial_jacobian_;
+      self.jacobian_lu_.compute(self.jacobian_);
     }
-    wrench = trial;
-    if (residual_norm > kSlowContraction * old_norm) {
-      // Slow contraction: re-linearise at the new iterate.
-      residual_norm = shoot(wrench, true, at_rest);
-      if (!std::isfinite(residual_norm)) return false;
-      jacobian_ = trial_jacobian_;
-      fresh = true;
-    } else {
+    void save_residual() { old_residual = self.trial_residual_; }
+    void newton_step(Vector6d& step) const { step = -self.jacobian_lu_.solve(old_residual); }
+    double correction_norm(const Vector6d& correction) const {
+      const double L = self.rod_.length;
+      return std::sqrt(correction.head<3>().squaredNorm() +
+                       correction.tail<3>().squaredNorm() / (L * L));
+    }
+    // The tolerance of a time step: options.tolerance * force scale, or, with
+    // time_error_fraction > 0, that fraction of the step's local time-discretisation error
+    // when larger. The error is estimated, as in predictor-corrector integrators, by the
+    // distance of the iterate from the quadratic extrapolation of the last three wrenches
+    // (O(dt^3)).
+    double tolerance(const Vector6d& iterate) const {
+      if (!self.time_error_tolerance_) return base_tolerance;
+      Vector6d scaled = iterate;
+      scaled.tail<3>() /= self.rod_.length;
+      return std::max(base_tolerance,
+                      self.options_.time_error_fraction * (scaled - self.extrapolation_).norm());
+    }
+    void accept(Vector6d& /*x*/) const {}
+    void broyden(const Vector6d& step, double fraction) {
       // Broyden's rank-one update along the step taken.
       const Vector6d taken = fraction * step;
-      jacobian_ += (trial_residual_ - old_residual - jacobian_ * taken) * taken.transpose() /
-                   taken.squaredNorm();
-      fresh = false;
+      self.jacobian_ += (self.trial_residual_ - old_residual - self.jacobian_ * taken) *
+                        taken.transpose() / taken.squaredNorm();
+      self.jacobian_lu_.compute(self.jacobian_);
     }
-    jacobian_lu_.compute(jacobian_);
-  }
-  correction_norm = scaled_norm(jacobian_lu_.solve(trial_residual_));
-  return correction_norm <= tolerance_at(wrench);
+    double final_correction_norm() const {
+      return correction_norm(self.jacobian_lu_.solve(self.trial_residual_));
+    }
+  };
+  Problem problem{*this, mode.at_rest, base_tolerance, Vector6d::Zero()};
+  Vector6d trial, step;
+  // fresh: the stored Jacobian is the exact one at `wrench`.
+  return shooting_newton(problem, wrench, trial, step, want_jacobian, mode.damped,
+                         options_.max_iterations, iterations, stats_.newton_iterations,
+                         residual_norm, correction_norm);
 }
 
 void CosseratDynamics::start_interfaces_from_accepted(Eigen::VectorXd& unknowns,
@@ -695,7 +624,7 @@ void CosseratDynamics::retract_interfaces(Eigen::VectorXd& unknowns) {
     const Eigen::Index column = 6 + kInterfaceSize * (segment - 1);
     Eigen::Matrix3d& reference = interface_rotation_[static_cast<std::size_t>(segment)];
     reference = (reference * exp_so3(unknowns.segment<3>(column))).eval();
-    project_rotation(reference);
+    orthonormalize(reference);
     unknowns.segment<3>(column).setZero();
   }
 }
@@ -857,110 +786,87 @@ double CosseratDynamics::shoot_segments(const Eigen::VectorXd& unknowns, bool wi
   return segment_residual_.norm();
 }
 
-bool CosseratDynamics::newton_segments(Eigen::VectorXd& unknowns, bool fresh_jacobian,
-                                       bool damped, int& iterations, double& residual_norm,
+bool CosseratDynamics::newton_segments(Eigen::VectorXd& unknowns, const SolveMode& mode,
+                                       int& iterations, double& residual_norm,
                                        double& correction_norm) {
-  // newton() in the space of all segment unknowns: the same line search, Broyden updates and
-  // refresh rule, the interface rotations retracted after every accepted iterate. Broyden's
-  // update is applied to the inverse (Sherman-Morrison, O(N^2)): refactorising the N x N
-  // matrix after every update cost more than the shots (N = 111 at M = 8).
+  // newton() in the space of all segment unknowns: the same driver (shooting_newton), the
+  // interface rotations retracted after every accepted iterate. Broyden's update is applied to
+  // the inverse (Sherman-Morrison, O(N^2)): refactorising the N x N matrix after every update
+  // cost more than the shots (N = 111 at M = 8).
   const double base_tolerance = options_.tolerance * force_scale_;
   auto refresh_inverse = [this]() {
     segment_jacobian_lu_.compute(segment_trial_jacobian_);
     segment_inverse_ = segment_jacobian_lu_.inverse();
   };
-  const bool want_jacobian = fresh_jacobian || !has_segment_jacobian_;
+  const bool want_jacobian = mode.fresh_jacobian || !has_segment_jacobian_;
   residual_norm = shoot_segments(unknowns, want_jacobian);
   if (want_jacobian && std::isfinite(residual_norm)) {
     refresh_inverse();
     has_segment_jacobian_ = true;
   }
-  const double L = rod_.length;
-  auto tolerance_at = [&](const Eigen::VectorXd& iterate) {
-    if (!time_error_tolerance_) return base_tolerance;
-    Vector6d scaled = iterate.head<6>();
-    scaled.tail<3>() /= L;
-    return std::max(base_tolerance,
-                    options_.time_error_fraction * (scaled - extrapolation_).norm());
-  };
-  bool fresh = want_jacobian;
-  for (int iteration = 0; iteration < options_.max_iterations; ++iteration) {
-    if (!std::isfinite(residual_norm)) return false;
-    segment_old_residual_ = segment_residual_;
-    const double old_norm = residual_norm;
-    segment_step_.noalias() = -segment_inverse_ * segment_old_residual_;
-    if (!segment_step_.allFinite()) return false;
-    correction_norm = segments_correction_norm(segment_step_);
-    if (correction_norm <= tolerance_at(unknowns)) return true;
-    ++iterations;
-    ++stats_.newton_iterations;
-    double fraction = 1.0;
-    segment_trial_ = unknowns + segment_step_;
-    residual_norm = shoot_segments(segment_trial_, false);
-    const bool increased = !(std::isfinite(residual_norm) && residual_norm < old_norm);
-    if (increased && !fresh) {
-      // The Broyden-updated Jacobian misled the step: re-linearise at the current iterate.
-      residual_norm = shoot_segments(unknowns, true);
-      if (!std::isfinite(residual_norm)) return false;
-      refresh_inverse();
-      fresh = true;
-      continue;
+  // The multiple-shooting problem of shooting_newton, in the members' storage (no allocation).
+  struct Problem {
+    CosseratDynamics& self;
+    double base_tolerance;
+    double shoot(const Eigen::VectorXd& x, bool with_jacobian) {
+      return self.shoot_segments(x, with_jacobian);
     }
-    if (increased || (damped && residual_norm > (1.0 - 1e-4) * old_norm)) {
-      // Backtracking on |residual| along the exact Newton direction.
-      const auto shoot_at = [&](double taken) {
-        segment_trial_ = unknowns + taken * segment_step_;
-        return shoot_segments(segment_trial_, false);
-      };
-      if (!backtrack_along_step(shoot_at, old_norm, fraction, residual_norm)) {
-        // No decrease along the Newton direction: restore the state of `unknowns` and stop.
-        residual_norm = shoot_segments(unknowns, false);
-        return false;
-      }
+    void relinearize() {
+      self.segment_jacobian_lu_.compute(self.segment_trial_jacobian_);
+      self.segment_inverse_ = self.segment_jacobian_lu_.inverse();
     }
-    unknowns = segment_trial_;
-    retract_interfaces(unknowns);
-    if (residual_norm > kSlowContraction * old_norm) {
-      // Slow contraction: re-linearise at the new iterate.
-      residual_norm = shoot_segments(unknowns, true);
-      if (!std::isfinite(residual_norm)) return false;
-      refresh_inverse();
-      fresh = true;
-    } else {
+    void save_residual() { self.segment_old_residual_ = self.segment_residual_; }
+    void newton_step(Eigen::VectorXd& step) const {
+      step.noalias() = -self.segment_inverse_ * self.segment_old_residual_;
+    }
+    double correction_norm(const Eigen::VectorXd& correction) const {
+      return self.segments_correction_norm(correction);
+    }
+    double tolerance(const Eigen::VectorXd& iterate) const {
+      if (!self.time_error_tolerance_) return base_tolerance;
+      Vector6d scaled = iterate.head<6>();
+      scaled.tail<3>() /= self.rod_.length;
+      return std::max(base_tolerance,
+                      self.options_.time_error_fraction * (scaled - self.extrapolation_).norm());
+    }
+    void accept(Eigen::VectorXd& x) { self.retract_interfaces(x); }
+    void broyden(Eigen::VectorXd& step, double fraction) {
       // Broyden's rank-one update along the step taken s, y the change of the residual:
       // H += (s - H y) s' H / (s' H y). The retraction changes the chart of the rotations by
       // O(theta), which the following updates absorb.
-      segment_step_ *= fraction;
-      segment_old_residual_ = segment_residual_ - segment_old_residual_;  // y
-      segment_trial_.noalias() = segment_inverse_ * segment_old_residual_;  // H y
-      const double denominator = segment_step_.dot(segment_trial_);
+      step *= fraction;
+      self.segment_old_residual_ = self.segment_residual_ - self.segment_old_residual_;  // y
+      Eigen::VectorXd& scratch = self.segment_trial_;
+      scratch.noalias() = self.segment_inverse_ * self.segment_old_residual_;  // H y
+      const double denominator = step.dot(scratch);
       if (std::isfinite(denominator) && std::abs(denominator) > 0.0) {
-        segment_trial_ = (segment_step_ - segment_trial_) / denominator;
-        segment_row_.noalias() = segment_step_.transpose() * segment_inverse_;  // s' H
-        segment_inverse_.noalias() += segment_trial_ * segment_row_;
+        scratch = (step - scratch) / denominator;
+        self.segment_row_.noalias() = step.transpose() * self.segment_inverse_;  // s' H
+        self.segment_inverse_.noalias() += scratch * self.segment_row_;
       }
-      fresh = false;
     }
-  }
-  segment_step_.noalias() = segment_inverse_ * segment_residual_;
-  correction_norm = segments_correction_norm(segment_step_);
-  return correction_norm <= tolerance_at(unknowns);
+    double final_correction_norm() {
+      self.segment_step_.noalias() = self.segment_inverse_ * self.segment_residual_;
+      return self.segments_correction_norm(self.segment_step_);
+    }
+  };
+  Problem problem{*this, base_tolerance};
+  return shooting_newton(problem, unknowns, segment_trial_, segment_step_, want_jacobian,
+                         mode.damped, options_.max_iterations, iterations,
+                         stats_.newton_iterations, residual_norm, correction_norm);
 }
 
-bool CosseratDynamics::solve_step(Vector6d& wrench, bool warm_interfaces, bool extrapolate,
-                                  bool fresh_jacobian, bool damped, int& iterations,
+bool CosseratDynamics::solve_step(Vector6d& wrench, const SolveMode& mode, int& iterations,
                                   double& residual, double& correction) {
   // Newton's method on this step's BVP: single shooting (exactly the earlier code) or multiple
-  // shooting from the predicted base wrench and the interface states (when warm_interfaces,
-  // the accepted ones, extrapolated in time when `extrapolate`; else those of the last solve:
-  // the continuation's substeps).
-  if (segments_ == 1) {
-    return newton(wrench, false, fresh_jacobian, damped, iterations, residual, correction);
-  }
-  if (warm_interfaces) start_interfaces_from_accepted(segment_unknowns_, extrapolate);
+  // shooting from the predicted base wrench and the interface states (when
+  // mode.warm_interfaces, the accepted ones, extrapolated in time when mode.extrapolate; else
+  // those of the last solve: the continuation's substeps).
+  if (segments_ == 1) return newton(wrench, mode, iterations, residual, correction);
+  if (mode.warm_interfaces) start_interfaces_from_accepted(segment_unknowns_, mode.extrapolate);
   segment_unknowns_.head<6>() = wrench;
-  const bool converged = newton_segments(segment_unknowns_, fresh_jacobian, damped, iterations,
-                                         residual, correction);
+  const bool converged =
+      newton_segments(segment_unknowns_, mode, iterations, residual, correction);
   wrench = segment_unknowns_.head<6>();
   return converged;
 }
@@ -1050,7 +956,11 @@ void CosseratDynamics::initialize_static(const Eigen::Vector3d& tip_force,
   int iterations = 0;
   double residual = 0.0;
   double correction = 0.0;
-  if (!newton(wrench, true, true, true, iterations, residual, correction)) {
+  SolveMode mode;
+  mode.at_rest = true;
+  mode.fresh_jacobian = true;
+  mode.damped = true;
+  if (!newton(wrench, mode, iterations, residual, correction)) {
     std::ostringstream message;
     message << "CosseratDynamics: the initial static equilibrium did not converge: base wrench "
                "correction "
@@ -1133,7 +1043,11 @@ bool CosseratDynamics::continuation(Vector6d& wrench, int& iterations, double& r
     bool ok = true;
     for (int k = 1; k <= substeps && ok; ++k) {
       blend_problem(static_cast<double>(k) / substeps, target, boundary);
-      ok = solve_step(x, k == 1, false, true, true, iterations, residual, correction);
+      SolveMode mode;
+      mode.warm_interfaces = k == 1;
+      mode.fresh_jacobian = true;
+      mode.damped = true;
+      ok = solve_step(x, mode, iterations, residual, correction);
     }
     if (ok) {
       wrench = x;
@@ -1256,8 +1170,10 @@ void CosseratDynamics::step() {
   double residual = 0.0;
   double correction = 0.0;
   time_error_tolerance_ = options_.time_error_fraction > 0.0 && wrench_count_ >= 3;
-  bool converged =
-      solve_step(wrench, true, true, false, false, iterations, residual, correction);
+  SolveMode mode;  // the Broyden Jacobian carried over, undamped
+  mode.warm_interfaces = true;
+  mode.extrapolate = true;
+  bool converged = solve_step(wrench, mode, iterations, residual, correction);
   time_error_tolerance_ = false;
   if (!converged) {
     // Fallback: continuation from the last step's problem (whose solution is known) to this one.

@@ -465,9 +465,8 @@ void PhsRod::integrate_centreline(const Eigen::Ref<const Eigen::VectorXd>& x, co
     const Vector3d theta = length * c;
     p += R * se3_translation_integral(theta) * (length * v);  // p_s = R v (eq. 17)
     R = R * exp_so3(theta);                                   // R_s = R u^ (eq. 17)
-    // Back onto SO(3) by one Newton-Schulz step R (3 I - R'R) / 2: the product of exact
-    // rotations drifts by ~1e-16 per cell, and the step's error is quadratic in R'R - I.
-    R = (R * (1.5 * Matrix3d::Identity() - 0.5 * (R.transpose() * R))).eval();
+    // Back onto SO(3) (so3.hpp): the product of exact rotations drifts by ~1e-16 per cell.
+    orthonormalize(R);
     sink(k, tip ? rod_.length : k * h_, p, R);
   }
 }

@@ -24,12 +24,4 @@ Eigen::Vector3d log_so3(const Eigen::Matrix3d& rotation) {
   return angle_axis.angle() * angle_axis.axis();
 }
 
-Eigen::Matrix3d orthonormalize(const Eigen::Matrix3d& nearly_rotation) {
-  Eigen::Matrix3d rotation = nearly_rotation;
-  for (int iteration = 0; iteration < 2; ++iteration) {
-    rotation = 0.5 * (rotation + rotation.inverse().transpose());
-  }
-  return rotation;
-}
-
 }  // namespace phrod

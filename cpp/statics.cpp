@@ -4,6 +4,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "cosserat_ode.hpp"
 #include "phrod/so3.hpp"
 #include "phrod/validation.hpp"
 
@@ -11,7 +12,6 @@ namespace phrod {
 
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
-using Matrix36d = Eigen::Matrix<double, 3, 6>;
 
 void StaticsLoads::validate() const {
   require_finite("tip_force", tip_force, "N");
@@ -43,61 +43,33 @@ void StaticsOptions::validate() const {
 
 namespace {
 
-/// A point of the shooting integration: p, R, n, m of eq. (17).
-struct RodState {
-  Eigen::Vector3d p;
-  Eigen::Matrix3d R;
-  Eigen::Vector3d n;
-  Eigen::Vector3d m;
-};
+// Eq. (17) with zero time derivatives (q = w = 0) and its variational equations along the six
+// base-wrench directions: cosserat_ode.hpp. Only p, R, n, m (and dp, dR, dn, dm) are used.
+using RodState = internal::CosseratPoint;
+using RodTangent = internal::CosseratTangent<6>;
+using ShootingData = internal::CosseratOdeConstants;
+constexpr auto kStatic = internal::CosseratOdeForm::kStatic;
 
-/// The derivative of a RodState along the six base-wrench directions (variational equations).
-struct RodTangent {
-  Matrix36d dp;
-  Eigen::Matrix3d dR[6];
-  Matrix36d dn;
-  Matrix36d dm;
+/// The stage values v, u of a point (the statics have neither history nor stage constants).
+struct PointValues {
+  Eigen::Vector3d v, u;
 };
+struct NoStageData {};
 
-/// Constant data of one integration pass.
-struct ShootingData {
-  Eigen::Matrix3d Kse_inverse;
-  Eigen::Matrix3d Kbt_inverse;
-  Eigen::Vector3d v_star;
-  Eigen::Vector3d u_star;
-  Eigen::Vector3d f;  // total distributed force, N/m
-  Eigen::Vector3d l;  // distributed moment, N m/m
-};
-
-/// Right-hand side of eq. (17) with zero time derivatives, and of its linearisation.
-/// `strain`/`curvature` receive v and u at the point when given.
+/// Right-hand side of eq. (17) with zero time derivatives, and of its linearisation when `dy`
+/// is given. `strain`/`curvature` receive v and u at the point when given.
 void derivative(const ShootingData& data, const RodState& y, const RodTangent* dy, RodState& ys,
                 RodTangent* dys, Eigen::Vector3d* strain = nullptr,
                 Eigen::Vector3d* curvature = nullptr) {
-  const Eigen::Matrix3d Rt = y.R.transpose();
-  const Eigen::Vector3d v = data.Kse_inverse * (Rt * y.n) + data.v_star;  // Eq. (13)
-  const Eigen::Vector3d u = data.Kbt_inverse * (Rt * y.m) + data.u_star;  // Eq. (14)
-  const Eigen::Matrix3d u_hat = hat(u);
-  ys.p = y.R * v;                                // p_s = R v
-  ys.R = y.R * u_hat;                            // R_s = R u^
-  ys.n = -data.f;                                // n_s = -f
-  ys.m = -ys.p.cross(y.n) - data.l;              // m_s = -p_s x n - l
-  if (strain) *strain = v;
-  if (curvature) *curvature = u;
-  if (!dy) return;
-  // Variations: dv = Kse^-1 (dR' n + R' dn), du = Kbt^-1 (dR' m + R' dm).
-  const Matrix36d Rt_dn = Rt * dy->dn;
-  const Matrix36d Rt_dm = Rt * dy->dm;
-  for (int j = 0; j < 6; ++j) {
-    const Eigen::Matrix3d& dR = dy->dR[j];
-    const Eigen::Vector3d dv = data.Kse_inverse * (dR.transpose() * y.n + Rt_dn.col(j));
-    const Eigen::Vector3d du = data.Kbt_inverse * (dR.transpose() * y.m + Rt_dm.col(j));
-    const Eigen::Vector3d dps = dR * v + y.R * dv;
-    dys->dp.col(j) = dps;
-    dys->dR[j] = dR * u_hat + y.R * hat(du);
-    dys->dn.col(j).setZero();
-    dys->dm.col(j) = -(dps.cross(y.n) + ys.p.cross(dy->dn.col(j)));
+  PointValues values;
+  const NoStageData none;
+  if (dy) {
+    internal::cosserat_rhs_variation<kStatic>(data, none, none, y, ys, values, dy, dys);
+  } else {
+    internal::cosserat_rhs<kStatic>(data, none, none, y, ys, values);
   }
+  if (strain) *strain = values.v;
+  if (curvature) *curvature = values.u;
 }
 
 void axpy(const RodState& y, double step, const RodState& k, RodState& out) {
@@ -139,11 +111,21 @@ Vector6d StaticsSolver::shoot(const StaticsLoads& loads, const BasePose& base,
   const int points = options_.points;
   const double L = rod_.length;
   const double h = L / (points - 1);
-  ShootingData data{Kse_inverse_, Kbt_inverse_, rod_.v_star, rod_.u_star,
-                    loads.distributed_force + rod_.mass_per_length() * loads.gravity,
-                    loads.distributed_moment};
+  ShootingData data;
+  data.se_solve = Kse_inverse_;
+  data.bt_solve = Kbt_inverse_;
+  data.v_star = rod_.v_star;
+  data.u_star = rod_.u_star;
+  data.f = loads.distributed_force + rod_.mass_per_length() * loads.gravity;
+  data.l = loads.distributed_moment;
 
-  RodState y{base.position, base.rotation, base_wrench.head<3>(), base_wrench.tail<3>()};
+  RodState y;
+  y.p = base.position;
+  y.R = base.rotation;
+  y.n = base_wrench.head<3>();
+  y.m = base_wrench.tail<3>();
+  y.q.setZero();  // unused by the static form
+  y.w.setZero();
   RodTangent dy;
   RodTangent* tangent = nullptr;
   if (jacobian) {
@@ -201,7 +183,7 @@ Vector6d StaticsSolver::shoot(const StaticsLoads& loads, const BasePose& base,
     y.n += w * (k1.n + 2.0 * k2.n + 2.0 * k3.n + k4.n);
     y.m += w * (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m);
     // RK4 keeps R'R = I only to O(h^4); project back so R stays a rotation to round-off.
-    y.R = orthonormalize(y.R);
+    orthonormalize(y.R);
     if (tangent) {
       dy.dp += w * (dk1.dp + 2.0 * dk2.dp + 2.0 * dk3.dp + dk4.dp);
       for (int j = 0; j < 6; ++j) {

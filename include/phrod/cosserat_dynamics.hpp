@@ -223,10 +223,17 @@ class CosseratDynamics {
   struct StageConstants {
     Eigen::Vector3d se, bt;
   };
+  /// How one Newton solve of a step's boundary-value problem starts and iterates.
+  struct SolveMode {
+    bool at_rest = false;         ///< The static problem (c0 = 0, no history): the initial state.
+    bool fresh_jacobian = false;  ///< Linearise at the start (else reuse the Broyden Jacobian).
+    bool damped = false;          ///< Backtrack on any insufficient decrease, not only on a rise.
+    bool warm_interfaces = false;  ///< Multiple shooting: interfaces from the accepted level,
+    bool extrapolate = false;      ///< extrapolated in time (else those of the last solve).
+  };
   double shoot(const Eigen::Matrix<double, 6, 1>& wrench, bool with_jacobian, bool at_rest);
-  bool newton(Eigen::Matrix<double, 6, 1>& wrench, bool at_rest, bool fresh_jacobian,
-              bool damped, int& iterations, double& residual_norm,
-              double& correction_norm);
+  bool newton(Eigen::Matrix<double, 6, 1>& wrench, const SolveMode& mode, int& iterations,
+              double& residual_norm, double& correction_norm);
   /// Boundary data of one time level.
   struct Boundary {
     Eigen::Vector3d tip_force, tip_moment, base_position;
@@ -244,14 +251,13 @@ class CosseratDynamics {
   // interface_rotation_), its Newton iteration, the interface warm start from the accepted
   // grid state, and the retraction theta -> interface_rotation_.
   double shoot_segments(const Eigen::VectorXd& unknowns, bool with_jacobian);
-  bool newton_segments(Eigen::VectorXd& unknowns, bool fresh_jacobian, bool damped,
-                       int& iterations, double& residual_norm, double& correction_norm);
+  bool newton_segments(Eigen::VectorXd& unknowns, const SolveMode& mode, int& iterations,
+                       double& residual_norm, double& correction_norm);
   void start_interfaces_from_accepted(Eigen::VectorXd& unknowns, bool extrapolate);
   void retract_interfaces(Eigen::VectorXd& unknowns);
   double segments_correction_norm(const Eigen::VectorXd& correction) const;
-  bool solve_step(Eigen::Matrix<double, 6, 1>& wrench, bool warm_interfaces, bool extrapolate,
-                  bool fresh_jacobian, bool damped, int& iterations, double& residual,
-                  double& correction);
+  bool solve_step(Eigen::Matrix<double, 6, 1>& wrench, const SolveMode& mode, int& iterations,
+                  double& residual, double& correction);
   double compute_energy() const;
   double compute_dissipation() const;
 

@@ -1,7 +1,7 @@
 #pragma once
 /// @file so3.hpp
 /// The rotation-group helpers used by every rod model: the hat map of thesis Table 2, its
-/// inverse, the exponential map and the re-orthonormalisation of a rotation matrix.
+/// inverse, the exponential and logarithm maps and the re-orthonormalisation of a rotation matrix.
 
 #include <Eigen/Dense>
 
@@ -27,9 +27,16 @@ Eigen::Matrix3d exp_so3(const Eigen::Vector3d& theta);
 /// |theta| <= pi.
 Eigen::Vector3d log_so3(const Eigen::Matrix3d& rotation);
 
-/// Nearest rotation to a nearly orthonormal matrix (two Newton steps of the polar
-/// decomposition, R <- (R + R^-T)/2): restores orthonormality to round-off after a step of a
-/// Runge-Kutta scheme, which preserves it only to the scheme's order.
-Eigen::Matrix3d orthonormalize(const Eigen::Matrix3d& nearly_rotation);
+/// Projects a nearly orthonormal matrix back onto SO(3), in place: one Newton-Schulz step of
+/// the polar decomposition, R <- R (3 I - R'R) / 2, whose error is quadratic in R'R - I. The one
+/// re-orthonormalisation of phrod: after each interval of the explicit schemes along s (statics,
+/// classic dynamics), after the discrete-gradient rotation update of the port-Hamiltonian rod,
+/// and after each retraction of a multiple-shooting interface rotation. Header-inline: it runs in
+/// the shooting's stage loop.
+inline void orthonormalize(Eigen::Matrix3d& rotation) {
+  const Eigen::Matrix3d gram = rotation.transpose() * rotation;
+  const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
+  rotation = (rotation * correction).eval();
+}
 
 }  // namespace phrod
