@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "phrod/cosserat_dynamics.hpp"
+#include "phrod/cosserat_release.hpp"
 
 namespace {
 

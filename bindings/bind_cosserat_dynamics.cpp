@@ -6,6 +6,7 @@
 
 #include "bindings.hpp"
 #include "phrod/cosserat_dynamics.hpp"
+#include "phrod/cosserat_release.hpp"
 
 namespace py = pybind11;
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "phrod/cosserat_dynamics.hpp"
+#include "phrod/cosserat_release.hpp"
 #include "phrod/statics.hpp"
 
 namespace {
