@@ -182,8 +182,9 @@ Vector6d StaticsSolver::shoot(const StaticsLoads& loads, const BasePose& base,
     y.R += w * (k1.R + 2.0 * k2.R + 2.0 * k3.R + k4.R);
     y.n += w * (k1.n + 2.0 * k2.n + 2.0 * k3.n + k4.n);
     y.m += w * (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m);
-    // RK4 keeps R'R = I only to O(h^4); project back so R stays a rotation to round-off.
-    orthonormalize(y.R);
+    // RK4 keeps R'R = I only to O(h^4); project back so R stays a rotation to round-off (two
+    // steps: on a coarse grid with a large deflection one leaves R'R - I above round-off).
+    orthonormalize(y.R, 2);
     if (tangent) {
       dy.dp += w * (dk1.dp + 2.0 * dk2.dp + 2.0 * dk3.dp + dk4.dp);
       for (int j = 0; j < 6; ++j) {

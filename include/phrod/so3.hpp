@@ -27,16 +27,18 @@ Eigen::Matrix3d exp_so3(const Eigen::Vector3d& theta);
 /// |theta| <= pi.
 Eigen::Vector3d log_so3(const Eigen::Matrix3d& rotation);
 
-/// Projects a nearly orthonormal matrix back onto SO(3), in place: one Newton-Schulz step of
-/// the polar decomposition, R <- R (3 I - R'R) / 2, whose error is quadratic in R'R - I. The one
-/// re-orthonormalisation of phrod: after each interval of the explicit schemes along s (statics,
-/// classic dynamics), after the discrete-gradient rotation update of the port-Hamiltonian rod,
-/// and after each retraction of a multiple-shooting interface rotation. Header-inline: it runs in
-/// the shooting's stage loop.
-inline void orthonormalize(Eigen::Matrix3d& rotation) {
-  const Eigen::Matrix3d gram = rotation.transpose() * rotation;
-  const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
-  rotation = (rotation * correction).eval();
+/// Projects a nearly orthonormal matrix back onto SO(3), in place, by `steps` Newton-Schulz
+/// steps of the polar decomposition, R <- R (3 I - R'R) / 2, each squaring the error R'R - I.
+/// The one re-orthonormalisation of phrod: after each interval of the explicit schemes along s
+/// (statics, classic dynamics), after the rotation update of the port-Hamiltonian rod, and after
+/// each retraction of a multiple-shooting interface rotation. Header-inline: it runs in the
+/// shooting's stage loop.
+inline void orthonormalize(Eigen::Matrix3d& rotation, int steps = 1) {
+  for (int step = 0; step < steps; ++step) {
+    const Eigen::Matrix3d gram = rotation.transpose() * rotation;
+    const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
+    rotation = (rotation * correction).eval();
+  }
 }
 
 }  // namespace phrod
