@@ -93,68 +93,69 @@ PHROD_INLINE void mul_hat(const Eigen::Matrix3d& r, const Eigen::Vector3d& u,
 
 /// Eq. (17): the derivative `ys` along s at the point `y`, given the stage's BDF-alpha history
 /// (`history.v, u, q, w`: y_h) and constants (`constants.se, bt`: Kse v* - Bse v_h,
-/// Kbt u* - Bbt u_h); the stage values v, u, q, w go to `out`, the terms the variational
-/// equations reuse to `terms`. kStatic ignores history, constants, q and w.
+/// Kbt u* - Bbt u_h); the stage values v, u, q, w go to `out` and, when `terms` is given, the
+/// terms the variational equations reuse to `terms`. kStatic ignores history, constants, q and
+/// w. The residual-only shots (terms = nullptr, the cost that matters) keep every intermediate
+/// in registers.
 template <CosseratOdeForm Form = CosseratOdeForm::kDynamic, class History, class StageConstants,
           class Values>
 PHROD_INLINE void cosserat_rhs(const CosseratOdeConstants& k, const History& history,
                                const StageConstants& constants, const CosseratPoint& y,
-                               CosseratPoint& ys, Values& out, CosseratTerms& terms) {
-  const Eigen::Vector3d local_n = mul_transposed(y.R, y.n);
-  const Eigen::Vector3d local_m = mul_transposed(y.R, y.m);
+                               CosseratPoint& ys, Values& out, CosseratTerms* terms = nullptr) {
   if constexpr (Form == CosseratOdeForm::kStatic) {
     static_cast<void>(history);  // no time derivatives
     static_cast<void>(constants);
-    terms.v = mul(k.se_solve, local_n) + k.v_star;  // Eq. (13) at rest
-    terms.u = mul(k.bt_solve, local_m) + k.u_star;  // Eq. (14) at rest
-    const Eigen::Vector3d& v = terms.v;
-    const Eigen::Vector3d& u = terms.u;
-    ys.p = mul(y.R, v);                     // Eq. (17): p_s = R v
-    mul_hat(y.R, u, ys.R);                  // Eq. (17): R_s = R u^
+    // The statics' arithmetic (Eigen's products), bit for bit that of the former statics.
+    const Eigen::Matrix3d Rt = y.R.transpose();
+    const Eigen::Vector3d v = k.se_solve * (Rt * y.n) + k.v_star;  // Eq. (13) at rest
+    const Eigen::Vector3d u = k.bt_solve * (Rt * y.m) + k.u_star;  // Eq. (14) at rest
+    ys.p = y.R * v;                         // Eq. (17): p_s = R v
+    ys.R = y.R * hat(u);                    // Eq. (17): R_s = R u^
     ys.n = -k.f;                            // Eq. (17): n_s = -f
     ys.m = -ys.p.cross(y.n) - k.l;          // Eq. (17): m_s = -p_s x n - l
     out.v = v;
     out.u = u;
+    if (terms) {
+      terms->v = v;
+      terms->u = u;
+    }
   } else {
-    terms.v = mul(k.se_solve, local_n + constants.se);  // Eq. (13) with v_t = c0 v + v_h
-    terms.u = mul(k.bt_solve, local_m + constants.bt);  // Eq. (14) with u_t = c0 u + u_h
-    const Eigen::Vector3d& v = terms.v;
-    const Eigen::Vector3d& u = terms.u;
+    const Eigen::Vector3d local_n = mul_transposed(y.R, y.n);
+    const Eigen::Vector3d local_m = mul_transposed(y.R, y.m);
+    const Eigen::Vector3d v = mul(k.se_solve, local_n + constants.se);  // Eq. (13), v_t = c0 v + v_h
+    const Eigen::Vector3d u = mul(k.bt_solve, local_m + constants.bt);  // Eq. (14), u_t = c0 u + u_h
     const Eigen::Vector3d vt = k.c0 * v + history.v;
     const Eigen::Vector3d ut = k.c0 * u + history.u;
     const Eigen::Vector3d qt = k.c0 * y.q + history.q;
     const Eigen::Vector3d wt = k.c0 * y.w + history.w;
-    terms.Jw = mul(k.rhoJ, y.w);
-    terms.linear = y.w.cross(y.q) + qt;
-    Eigen::Vector3d linear = k.rhoA * terms.linear;
+    const Eigen::Vector3d Jw = mul(k.rhoJ, y.w);
+    const Eigen::Vector3d inertial = y.w.cross(y.q) + qt;
+    Eigen::Vector3d linear = k.rhoA * inertial;
+    Eigen::Vector3d drag = Eigen::Vector3d::Zero();
     if (k.has_drag) {
-      terms.drag = mul(k.C, y.q.cwiseProduct(y.q.cwiseAbs()));
-      linear += terms.drag;
-    } else {
-      terms.drag.setZero();
+      drag = mul(k.C, y.q.cwiseProduct(y.q.cwiseAbs()));
+      linear += drag;
     }
-    terms.angular = y.w.cross(terms.Jw) + mul(k.rhoJ, wt);
+    const Eigen::Vector3d angular = y.w.cross(Jw) + mul(k.rhoJ, wt);
     ys.p = mul(y.R, v);                              // Eq. (17): p_s = R v
     mul_hat(y.R, u, ys.R);                           // Eq. (17): R_s = R u^
     ys.n = mul(y.R, linear) - k.f;                   // Eq. (17): n_s, f = rho A g - R C (q o |q|)
-    ys.m = mul(y.R, terms.angular) - ys.p.cross(y.n);  // Eq. (17): m_s (l = 0)
+    ys.m = mul(y.R, angular) - ys.p.cross(y.n);      // Eq. (17): m_s (l = 0)
     ys.q = vt - u.cross(y.q) + y.w.cross(v);         // Eq. (17): q_s
     ys.w = ut - u.cross(y.w);                        // Eq. (17): w_s
     out.v = v;
     out.u = u;
     out.q = y.q;
     out.w = y.w;
+    if (terms) {
+      terms->v = v;
+      terms->u = u;
+      terms->Jw = Jw;
+      terms->linear = inertial;
+      terms->drag = drag;
+      terms->angular = angular;
+    }
   }
-}
-
-/// Eq. (17) without the variational equations (the residual-only shots, the cost that matters).
-template <CosseratOdeForm Form = CosseratOdeForm::kDynamic, class History, class StageConstants,
-          class Values>
-PHROD_INLINE void cosserat_rhs(const CosseratOdeConstants& k, const History& history,
-                               const StageConstants& constants, const CosseratPoint& y,
-                               CosseratPoint& ys, Values& out) {
-  CosseratTerms unused;
-  cosserat_rhs<Form>(k, history, constants, y, ys, out, unused);
 }
 
 /// Eq. (17) and its variational equations along the tangents `dy` -> `dys` (the Jacobian
@@ -166,7 +167,7 @@ void cosserat_rhs_variation(const CosseratOdeConstants& k, const History& histor
                             CosseratPoint& ys, Values& out, const CosseratTangent<Cols>* dy,
                             CosseratTangent<Cols>* dys) {
   CosseratTerms terms;
-  cosserat_rhs<Form>(k, history, constants, y, ys, out, terms);
+  cosserat_rhs<Form>(k, history, constants, y, ys, out, &terms);
   const Eigen::Matrix3d Rt = y.R.transpose();
   const Eigen::Vector3d& v = terms.v;
   const Eigen::Vector3d& u = terms.u;

@@ -184,7 +184,7 @@ Vector6d StaticsSolver::shoot(const StaticsLoads& loads, const BasePose& base,
     y.m += w * (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m);
     // RK4 keeps R'R = I only to O(h^4); project back so R stays a rotation to round-off (two
     // steps: on a coarse grid with a large deflection one leaves R'R - I above round-off).
-    orthonormalize(y.R, 2);
+    orthonormalize(y.R, PolarIteration::kNewton, 2);
     if (tangent) {
       dy.dp += w * (dk1.dp + 2.0 * dk2.dp + 2.0 * dk3.dp + dk4.dp);
       for (int j = 0; j < 6; ++j) {

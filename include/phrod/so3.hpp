@@ -27,17 +27,36 @@ Eigen::Matrix3d exp_so3(const Eigen::Vector3d& theta);
 /// |theta| <= pi.
 Eigen::Vector3d log_so3(const Eigen::Matrix3d& rotation);
 
-/// Projects a nearly orthonormal matrix back onto SO(3), in place, by `steps` Newton-Schulz
-/// steps of the polar decomposition, R <- R (3 I - R'R) / 2, each squaring the error R'R - I.
-/// The one re-orthonormalisation of phrod: after each interval of the explicit schemes along s
-/// (statics, classic dynamics), after the rotation update of the port-Hamiltonian rod, and after
-/// each retraction of a multiple-shooting interface rotation. Header-inline: it runs in the
-/// shooting's stage loop.
-inline void orthonormalize(Eigen::Matrix3d& rotation, int steps = 1) {
+/// The iteration of the polar decomposition that orthonormalize runs.
+enum class PolarIteration {
+  kNewtonSchulz,  ///< R <- R (3 I - R'R) / 2: products only, the error R'R - I squared.
+  kNewton,        ///< R <- (R + R^-T) / 2: a 3x3 inverse per step, quadratic as well.
+};
+
+// orthonormalize runs in the shooting's stage loop: it must be inlined (GCC kept it out of line).
+#if defined(__GNUC__)
+#define PHROD_SO3_INLINE inline __attribute__((always_inline))
+#else
+#define PHROD_SO3_INLINE inline
+#endif
+
+/// Projects a nearly orthonormal matrix back onto SO(3), in place (its polar factor), by `steps`
+/// steps of `iteration`. The one re-orthonormalisation of phrod: one Newton-Schulz step after
+/// each interval of the classic dynamics along s, after the rotation update of the
+/// port-Hamiltonian rod and after each retraction of a multiple-shooting interface rotation;
+/// two Newton steps after each RK4 interval of the statics (whose results, and those of the
+/// models started from them, stay bit for bit those of before this function was shared).
+PHROD_SO3_INLINE void orthonormalize(Eigen::Matrix3d& rotation,
+                                     PolarIteration iteration = PolarIteration::kNewtonSchulz,
+                                     int steps = 1) {
   for (int step = 0; step < steps; ++step) {
-    const Eigen::Matrix3d gram = rotation.transpose() * rotation;
-    const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
-    rotation = (rotation * correction).eval();
+    if (iteration == PolarIteration::kNewton) {
+      rotation = 0.5 * (rotation + rotation.inverse().transpose());
+    } else {
+      const Eigen::Matrix3d gram = rotation.transpose() * rotation;
+      const Eigen::Matrix3d correction = 1.5 * Eigen::Matrix3d::Identity() - 0.5 * gram;
+      rotation = (rotation * correction).eval();
+    }
   }
 }
 
