@@ -99,7 +99,7 @@ file(GLOB PHROD_EMBEDDED_SOURCES CONFIGURE_DEPENDS
 list(APPEND PHROD_EMBEDDED_SOURCES ${_phrod_src}/rig/hardware_shim.cpp)
 file(GLOB PHROD_CORE_SOURCES CONFIGURE_DEPENDS
   ${_phrod_src}/rod/*.cpp ${_phrod_src}/integrators/*.cpp ${_phrod_src}/actuator/*.cpp
-  ${_phrod_src}/loop/*.cpp ${_phrod_src}/rig/*.cpp)
+  ${_phrod_src}/loop/*.cpp ${_phrod_src}/rig/*.cpp ${_phrod_src}/scenarios/*.cpp)
 list(REMOVE_ITEM PHROD_CORE_SOURCES ${_phrod_src}/rig/hardware_shim.cpp)
 file(GLOB_RECURSE _phrod_all_sources CONFIGURE_DEPENDS ${_phrod_src}/*.cpp)
 list(REMOVE_ITEM _phrod_all_sources ${PHROD_EMBEDDED_SOURCES} ${PHROD_CORE_SOURCES})

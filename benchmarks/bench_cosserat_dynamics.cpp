@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "phrod/rod/cosserat_dynamics.hpp"
+#include "phrod/scenarios/cosserat_release.hpp"
 
 namespace {
 

@@ -6,6 +6,7 @@
 
 #include "bindings.hpp"
 #include "phrod/rod/cosserat_dynamics.hpp"
+#include "phrod/scenarios/cosserat_release.hpp"
 
 namespace py = pybind11;
 

@@ -12,6 +12,7 @@
 
 #include "phrod/rod/cosserat_dynamics.hpp"
 #include "phrod/rod/statics.hpp"
+#include "phrod/scenarios/cosserat_release.hpp"
 
 namespace {
 

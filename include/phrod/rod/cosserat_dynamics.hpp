@@ -223,10 +223,17 @@ class CosseratDynamics {
   struct StageConstants {
     Eigen::Vector3d se, bt;
   };
+  /// How one Newton solve of a step's boundary-value problem starts and iterates.
+  struct SolveMode {
+    bool at_rest = false;         ///< The static problem (c0 = 0, no history): the initial state.
+    bool fresh_jacobian = false;  ///< Linearise at the start (else reuse the Broyden Jacobian).
+    bool damped = false;          ///< Backtrack on any insufficient decrease, not only on a rise.
+    bool warm_interfaces = false;  ///< Multiple shooting: interfaces from the accepted level,
+    bool extrapolate = false;      ///< extrapolated in time (else those of the last solve).
+  };
   double shoot(const Eigen::Matrix<double, 6, 1>& wrench, bool with_jacobian, bool at_rest);
-  bool newton(Eigen::Matrix<double, 6, 1>& wrench, bool at_rest, bool fresh_jacobian,
-              bool damped, int& iterations, double& residual_norm,
-              double& correction_norm);
+  bool newton(Eigen::Matrix<double, 6, 1>& wrench, const SolveMode& mode, int& iterations,
+              double& residual_norm, double& correction_norm);
   /// Boundary data of one time level.
   struct Boundary {
     Eigen::Vector3d tip_force, tip_moment, base_position;
@@ -244,14 +251,13 @@ class CosseratDynamics {
   // interface_rotation_), its Newton iteration, the interface warm start from the accepted
   // grid state, and the retraction theta -> interface_rotation_.
   double shoot_segments(const Eigen::VectorXd& unknowns, bool with_jacobian);
-  bool newton_segments(Eigen::VectorXd& unknowns, bool fresh_jacobian, bool damped,
-                       int& iterations, double& residual_norm, double& correction_norm);
+  bool newton_segments(Eigen::VectorXd& unknowns, const SolveMode& mode, int& iterations,
+                       double& residual_norm, double& correction_norm);
   void start_interfaces_from_accepted(Eigen::VectorXd& unknowns, bool extrapolate);
   void retract_interfaces(Eigen::VectorXd& unknowns);
   double segments_correction_norm(const Eigen::VectorXd& correction) const;
-  bool solve_step(Eigen::Matrix<double, 6, 1>& wrench, bool warm_interfaces, bool extrapolate,
-                  bool fresh_jacobian, bool damped, int& iterations, double& residual,
-                  double& correction);
+  bool solve_step(Eigen::Matrix<double, 6, 1>& wrench, const SolveMode& mode, int& iterations,
+                  double& residual, double& correction);
   double compute_energy() const;
   double compute_dissipation() const;
 
@@ -341,33 +347,5 @@ class CosseratDynamics {
   Eigen::VectorXd previous_interface_values_;
   bool has_previous_interfaces_ = false;
 };
-
-/// Result of simulate_cosserat_release. Row k of the time series is t_k = k dt, k = 0..steps.
-struct CosseratReleaseResult {
-  Eigen::VectorXd time;                                   ///< s, shape (T).
-  Eigen::Matrix<double, Eigen::Dynamic, 3> tip_position;  ///< m, shape (T, 3).
-  std::vector<Eigen::Matrix3d> tip_rotation;              ///< T rotations.
-  Eigen::VectorXd energy;                                 ///< J, shape (T).
-  /// max_k |H_k - H_0 + D_k| / H_0, D_k the dissipated energy (trapezoidal rule on the
-  /// dissipation rate). Not a solver-tolerance quantity: it contains the BDF-alpha numerical
-  /// dissipation (zero only for alpha = -0.5 on a linear rod).
-  double energy_balance_residual = 0.0;
-  Eigen::VectorXd frame_times;                                    ///< s, shape (F).
-  std::vector<Eigen::Matrix<double, Eigen::Dynamic, 3>> frames;  ///< F centrelines (N, 3), m.
-  long steps = 0;
-  double wall_time_s = 0.0;  ///< Wall time of the stepping loop, s.
-  CosseratDynamicsStats stats;
-  int shooting_segments = 0;  ///< Shooting segments used (the automatic choice resolved).
-};
-
-/// The release test of thesis §2.5: the rod at rest under `hold_force` (N, global) with the
-/// options' gravity, the force removed at t = 0, simulated for `duration` s
-/// (ceil(duration/dt) steps). `frame_count` centreline frames are stored at evenly spaced steps
-/// (0 for none). Throws std::invalid_argument for bad input, std::runtime_error when a step
-/// fails.
-CosseratReleaseResult simulate_cosserat_release(const RodParams& rod,
-                                                const CosseratDynamicsOptions& options,
-                                                const Eigen::Vector3d& hold_force,
-                                                double duration, int frame_count = 0);
 
 }  // namespace phrod
