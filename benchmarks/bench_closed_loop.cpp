@@ -75,8 +75,7 @@ int main(int argc, char** argv) {
     std::printf("  observer law, %-6s model reduction + CARE %.3f s; 1.3 s simulated in %.3f s "
                 "(real-time factor %.1f), %ld steps\n",
                 phrod::integrator_method_name(method).c_str(), build_seconds,
-                observer_run.wall_time_s, 1.3 / observer_run.wall_time_s,
-                observer_run.stats.steps);
+                observer_run.wall_time_s, 1.3 / observer_run.wall_time_s, observer_run.stats.steps);
   }
   return 0;
 }

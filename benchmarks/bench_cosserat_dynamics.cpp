@@ -77,8 +77,8 @@ int main(int argc, char** argv) {
         {"rk4, tolerance 1e-9 only, quadratic extrapolation (last session's Newton)",
          phrod::SpatialScheme::kRk4, 0.0, false},
         {"rk4, tolerance 1e-9 only, linear prediction", phrod::SpatialScheme::kRk4, 0.0, true},
-        {"rk4, default (linear prediction, time_error_fraction 1e-4)",
-         phrod::SpatialScheme::kRk4, 1e-4, true},
+        {"rk4, default (linear prediction, time_error_fraction 1e-4)", phrod::SpatialScheme::kRk4,
+         1e-4, true},
         {"rk4, time_error_fraction 1e-3", phrod::SpatialScheme::kRk4, 1e-3, true},
         {"midpoint, default Newton", phrod::SpatialScheme::kMidpoint, 1e-4, true},
         {"euler (the published examples' scheme), default Newton", phrod::SpatialScheme::kEuler,
@@ -115,8 +115,8 @@ int main(int argc, char** argv) {
       std::printf("  %s\n", c.name);
       std::printf("    real-time factor          %.1f x best, %.1f x median\n",
                   duration / best_wall, duration / median_wall);
-      std::printf("    microseconds per step     %.1f best, %.1f median\n",
-                  1e6 * best_wall / steps, 1e6 * median_wall / steps);
+      std::printf("    microseconds per step     %.1f best, %.1f median\n", 1e6 * best_wall / steps,
+                  1e6 * median_wall / steps);
       std::printf("    Newton iterations         %.3f per step\n",
                   static_cast<double>(result.stats.newton_iterations) / steps);
       std::printf("    shots (residuals)         %.3f per step\n",

@@ -40,7 +40,8 @@ int main(int argc, char** argv) {
     const auto start = Clock::now();
     phrod_controller_step(controller, tip, actuator, &out);
     const auto stop = Clock::now();
-    latency_ns[static_cast<size_t>(k)] = std::chrono::duration<double, std::nano>(stop - start).count();
+    latency_ns[static_cast<size_t>(k)] =
+        std::chrono::duration<double, std::nano>(stop - start).count();
     checksum += out.voltage;
   }
   const auto batch_start = Clock::now();

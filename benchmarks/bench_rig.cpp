@@ -23,7 +23,8 @@ int main(int argc, char** argv) {
   const auto start = std::chrono::steady_clock::now();
   const phrod::LoopStatistics stats = phrod::run_simulated_rig(
       plant, phrod::Trajectory::setpoint(Eigen::Vector2d(4e-6, 0.0)), options);
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf("bench_rig: fibre n = %d, 10 kHz, %.2f s simulated\n", elements, options.duration);
   std::printf("  wall %.3f s: real-time factor %.2f (aim >= 1), %.1f us per tick\n", wall,
               options.duration / wall, 1e6 * wall / stats.ticks);

@@ -51,10 +51,8 @@ int main(int argc, char** argv) {
   std::printf("bench_statics: steel rod, 5 N tip force, 100 points, %d repeats\n", repeats);
   std::printf("  tip x                 %.9f m\n", tip_x);
   std::printf("  cold start  median %8.3f ms  min %8.3f ms  (%d Newton iterations)\n",
-              median(cold_ms), *std::min_element(cold_ms.begin(), cold_ms.end()),
-              cold_iterations);
+              median(cold_ms), *std::min_element(cold_ms.begin(), cold_ms.end()), cold_iterations);
   std::printf("  warm start  median %8.3f ms  min %8.3f ms  (%d Newton iterations)\n",
-              median(warm_ms), *std::min_element(warm_ms.begin(), warm_ms.end()),
-              warm_iterations);
+              median(warm_ms), *std::min_element(warm_ms.begin(), warm_ms.end()), warm_iterations);
   return 0;
 }

@@ -19,17 +19,16 @@ void bind_closed_loop(py::module_& module) {
 
   py::class_<ObserverOptions> observer(module, "ObserverOptions");
   const ObserverOptions observer_defaults;
-  observer.def(py::init([](double modal_gain, const ObserverNoise& noise,
-                           std::optional<ReducedModel> model_x,
-                           std::optional<ReducedModel> model_y) {
-                 ObserverOptions options{modal_gain, noise, model_x, model_y};
-                 options.validate();
-                 return options;
-               }),
-               py::kw_only(), py::arg("modal_gain") = observer_defaults.modal_gain,
-               py::arg("noise") = observer_defaults.noise,
-               py::arg("model_x") = observer_defaults.model_x,
-               py::arg("model_y") = observer_defaults.model_y);
+  observer.def(
+      py::init([](double modal_gain, const ObserverNoise& noise,
+                  std::optional<ReducedModel> model_x, std::optional<ReducedModel> model_y) {
+        ObserverOptions options{modal_gain, noise, model_x, model_y};
+        options.validate();
+        return options;
+      }),
+      py::kw_only(), py::arg("modal_gain") = observer_defaults.modal_gain,
+      py::arg("noise") = observer_defaults.noise, py::arg("model_x") = observer_defaults.model_x,
+      py::arg("model_y") = observer_defaults.model_y);
   ValidatedFields<ObserverOptions>(observer)
       .field("modal_gain", &ObserverOptions::modal_gain, "g, 1/s.")
       .field("noise", &ObserverOptions::noise)
@@ -89,9 +88,12 @@ void bind_closed_loop(py::module_& module) {
       .def_property_readonly("rod_state_size", &ClosedLoop::rod_state_size)
       .def_property_readonly("plant_state_size", &ClosedLoop::plant_state_size)
       .def("observer_model", &ClosedLoop::observer_model, py::arg("axis") = 0)
-      .def("observer_gain", [](const ClosedLoop& self, int axis) {
-             return Eigen::MatrixXd(self.observer_gain(axis));
-           }, py::arg("axis") = 0)
+      .def(
+          "observer_gain",
+          [](const ClosedLoop& self, int axis) {
+            return Eigen::MatrixXd(self.observer_gain(axis));
+          },
+          py::arg("axis") = 0)
       .def("plant_linearization", &ClosedLoop::plant_linearization,
            py::call_guard<py::gil_scoped_release>())
       .def_property_readonly("options", &ClosedLoop::options)

@@ -16,8 +16,8 @@ namespace {
 
 /// Stacks N 3x3 matrices into an (N, 3, 3) array.
 py::array_t<double> stack_rotations(const std::vector<Eigen::Matrix3d>& rotations) {
-  py::array_t<double> out({static_cast<py::ssize_t>(rotations.size()), py::ssize_t{3},
-                           py::ssize_t{3}});
+  py::array_t<double> out(
+      {static_cast<py::ssize_t>(rotations.size()), py::ssize_t{3}, py::ssize_t{3}});
   auto view = out.mutable_unchecked<3>();
   for (std::size_t k = 0; k < rotations.size(); ++k) {
     for (int i = 0; i < 3; ++i) {
@@ -30,8 +30,8 @@ py::array_t<double> stack_rotations(const std::vector<Eigen::Matrix3d>& rotation
 /// Stacks F centrelines (N, 3) into an (F, N, 3) array.
 py::array_t<double> stack_frames(
     const std::vector<Eigen::Matrix<double, Eigen::Dynamic, 3>>& frames, int points) {
-  py::array_t<double> out({static_cast<py::ssize_t>(frames.size()),
-                           static_cast<py::ssize_t>(points), py::ssize_t{3}});
+  py::array_t<double> out(
+      {static_cast<py::ssize_t>(frames.size()), static_cast<py::ssize_t>(points), py::ssize_t{3}});
   auto view = out.mutable_unchecked<3>();
   for (std::size_t f = 0; f < frames.size(); ++f) {
     for (Eigen::Index i = 0; i < frames[f].rows(); ++i) {
@@ -67,41 +67,41 @@ void bind_cosserat_dynamics(py::module_& module) {
       "RodParams.Bse/Bbt (velocity damping of the port-Hamiltonian rod), which this model "
       "never reads. Every assignment is validated (ValueError, the options unchanged).");
   const CosseratDynamicsOptions defaults;
-  options_class.def(
-      py::init([](int points, double time_step, double alpha,
-                  const Eigen::Matrix3d& kelvin_voigt_shear,
-                  const Eigen::Matrix3d& kelvin_voigt_bending, const Eigen::Matrix3d& drag,
-                  const Eigen::Vector3d& gravity, int max_iterations, double tolerance,
-                  SpatialScheme spatial_scheme, double time_error_fraction,
-                  int shooting_segments, bool linear_prediction) {
-        CosseratDynamicsOptions options;
-        options.points = points;
-        options.time_step = time_step;
-        options.alpha = alpha;
-        options.kelvin_voigt_shear = kelvin_voigt_shear;
-        options.kelvin_voigt_bending = kelvin_voigt_bending;
-        options.drag = drag;
-        options.gravity = gravity;
-        options.max_iterations = max_iterations;
-        options.tolerance = tolerance;
-        options.spatial_scheme = spatial_scheme;
-        options.time_error_fraction = time_error_fraction;
-        options.shooting_segments = shooting_segments;
-        options.linear_prediction = linear_prediction;
-        options.validate();
-        return options;
-      }),
-      py::kw_only(), py::arg("points") = defaults.points,
-      py::arg("time_step") = defaults.time_step, py::arg("alpha") = defaults.alpha,
-      py::arg("kelvin_voigt_shear") = defaults.kelvin_voigt_shear,
-      py::arg("kelvin_voigt_bending") = defaults.kelvin_voigt_bending,
-      py::arg("drag") = defaults.drag, py::arg("gravity") = defaults.gravity,
-      py::arg("max_iterations") = defaults.max_iterations,
-      py::arg("tolerance") = defaults.tolerance,
-      py::arg("spatial_scheme") = defaults.spatial_scheme,
-      py::arg("time_error_fraction") = defaults.time_error_fraction,
-      py::arg("shooting_segments") = defaults.shooting_segments,
-      py::arg("linear_prediction") = defaults.linear_prediction);
+  options_class.def(py::init([](int points, double time_step, double alpha,
+                                const Eigen::Matrix3d& kelvin_voigt_shear,
+                                const Eigen::Matrix3d& kelvin_voigt_bending,
+                                const Eigen::Matrix3d& drag, const Eigen::Vector3d& gravity,
+                                int max_iterations, double tolerance, SpatialScheme spatial_scheme,
+                                double time_error_fraction, int shooting_segments,
+                                bool linear_prediction) {
+                      CosseratDynamicsOptions options;
+                      options.points = points;
+                      options.time_step = time_step;
+                      options.alpha = alpha;
+                      options.kelvin_voigt_shear = kelvin_voigt_shear;
+                      options.kelvin_voigt_bending = kelvin_voigt_bending;
+                      options.drag = drag;
+                      options.gravity = gravity;
+                      options.max_iterations = max_iterations;
+                      options.tolerance = tolerance;
+                      options.spatial_scheme = spatial_scheme;
+                      options.time_error_fraction = time_error_fraction;
+                      options.shooting_segments = shooting_segments;
+                      options.linear_prediction = linear_prediction;
+                      options.validate();
+                      return options;
+                    }),
+                    py::kw_only(), py::arg("points") = defaults.points,
+                    py::arg("time_step") = defaults.time_step, py::arg("alpha") = defaults.alpha,
+                    py::arg("kelvin_voigt_shear") = defaults.kelvin_voigt_shear,
+                    py::arg("kelvin_voigt_bending") = defaults.kelvin_voigt_bending,
+                    py::arg("drag") = defaults.drag, py::arg("gravity") = defaults.gravity,
+                    py::arg("max_iterations") = defaults.max_iterations,
+                    py::arg("tolerance") = defaults.tolerance,
+                    py::arg("spatial_scheme") = defaults.spatial_scheme,
+                    py::arg("time_error_fraction") = defaults.time_error_fraction,
+                    py::arg("shooting_segments") = defaults.shooting_segments,
+                    py::arg("linear_prediction") = defaults.linear_prediction);
   ValidatedFields<CosseratDynamicsOptions>(options_class)
       .field("points", &CosseratDynamicsOptions::points, "Grid points along s, in [2, 100000].")
       .field("time_step", &CosseratDynamicsOptions::time_step, "dt, s.")
@@ -131,8 +131,7 @@ void bind_cosserat_dynamics(py::module_& module) {
       .def(py::init<const RodParams&, const CosseratDynamicsOptions&>(), py::arg("rod"),
            py::arg("options") = defaults)
       .def("initialize_static", &CosseratDynamics::initialize_static, py::arg("tip_force"),
-           py::arg("tip_moment") = Eigen::Vector3d::Zero().eval(),
-           py::arg("base") = BasePose{},
+           py::arg("tip_moment") = Eigen::Vector3d::Zero().eval(), py::arg("base") = BasePose{},
            "Rod at rest under the tip wrench (N, N m, global), gravity and the base pose; t = 0.")
       .def("set_tip_wrench", &CosseratDynamics::set_tip_wrench, py::arg("force"),
            py::arg("moment") = Eigen::Vector3d::Zero().eval(),

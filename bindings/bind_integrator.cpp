@@ -70,9 +70,9 @@ void bind_integrator(py::module_& module) {
                                     "the options unchanged).");
   ValidatedFields<IntegratorOptions> fields(cls, validate_options);
   const IntegratorOptions defaults;
-  cls.def(py::init([](const std::string& method, const std::string& linear_solver,
-                      double rtol, const std::optional<Eigen::VectorXd>& atol,
-                      double atol_scalar, double max_step, double initial_step, int max_order,
+  cls.def(py::init([](const std::string& method, const std::string& linear_solver, double rtol,
+                      const std::optional<Eigen::VectorXd>& atol, double atol_scalar,
+                      double max_step, double initial_step, int max_order,
                       bool stability_limit_detection, long max_steps, double midpoint_step,
                       double newton_tolerance, int newton_max_iterations) {
             IntegratorOptions options;

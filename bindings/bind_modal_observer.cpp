@@ -31,7 +31,8 @@ void bind_modal_observer(py::module_& module) {
            py::arg("A"), py::arg("B"))
       .def_readonly("A", &ReducedModel::A)
       .def_readonly("B", &ReducedModel::B)
-      .def_property_readonly_static("C", [](py::object) { return Eigen::MatrixXd(ReducedModel::C()); })
+      .def_property_readonly_static("C",
+                                    [](py::object) { return Eigen::MatrixXd(ReducedModel::C()); })
       .def_property_readonly("stiffness", &ReducedModel::stiffness)
       .def_property_readonly("first_mode_frequency_hz", &ReducedModel::first_mode_frequency_hz)
       .def_property_readonly("first_mode_damping_ratio", &ReducedModel::first_mode_damping_ratio)
@@ -50,16 +51,16 @@ void bind_modal_observer(py::module_& module) {
   const auto check_noise = [](const ObserverNoise& noise) {
     const char* problem = noise.check();
     if (problem[0] != '\0') {
-      throw std::invalid_argument(std::string(problem) + "; got force_noise = " +
-                                  format_value(noise.force_noise) + ", mode_noise = " +
-                                  format_value(noise.mode_noise) + ", sensor_noise = " +
-                                  format_value(noise.sensor_noise) + ", sample_period = " +
-                                  format_value(noise.sample_period));
+      throw std::invalid_argument(std::string(problem) +
+                                  "; got force_noise = " + format_value(noise.force_noise) +
+                                  ", mode_noise = " + format_value(noise.mode_noise) +
+                                  ", sensor_noise = " + format_value(noise.sensor_noise) +
+                                  ", sample_period = " + format_value(noise.sample_period));
     }
   };
   const ObserverNoise defaults;
-  noise_class.def(py::init([check_noise](double force_noise, double mode_noise,
-                                         double sensor_noise, double sample_period) {
+  noise_class.def(py::init([check_noise](double force_noise, double mode_noise, double sensor_noise,
+                                         double sample_period) {
                     ObserverNoise noise{force_noise, mode_noise, sensor_noise, sample_period};
                     check_noise(noise);
                     return noise;

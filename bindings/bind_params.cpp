@@ -55,8 +55,7 @@ void bind_params(py::module_& module) {
       .field("shear_modulus", &RodParams::shear_modulus,
              "G, Pa; None derives it from poisson_ratio.")
       .field("density", &RodParams::density, "rho, kg/m^3.")
-      .field("shear_correction", &RodParams::shear_correction,
-             "kappa; None gives 6(1+nu)/(7+6nu).")
+      .field("shear_correction", &RodParams::shear_correction, "kappa; None gives 6(1+nu)/(7+6nu).")
       .field("v_star", &RodParams::v_star, "Rest strain v*, shape (3,).")
       .field("u_star", &RodParams::u_star, "Rest curvature u*, 1/m, shape (3,).")
       .field("Bse", &RodParams::Bse, "Shear/extension damping, shape (3, 3).")
@@ -66,8 +65,8 @@ void bind_params(py::module_& module) {
       .def_property_readonly("second_moment_of_area", &RodParams::second_moment_of_area, "I, m^4.")
       .def_property_readonly("effective_shear_modulus", &RodParams::effective_shear_modulus,
                              "G, Pa.")
-      .def_property_readonly("effective_shear_correction",
-                             &RodParams::effective_shear_correction, "kappa.")
+      .def_property_readonly("effective_shear_correction", &RodParams::effective_shear_correction,
+                             "kappa.")
       .def_property_readonly("area_moments", &RodParams::area_moments, "J = diag(I, I, 2I), m^4.")
       .def_property_readonly("Kse", &RodParams::Kse, "diag(kappa G A, kappa G A, E A), N.")
       .def_property_readonly("Kbt", &RodParams::Kbt, "diag(E I, E I, 2 G I), N m^2.")
@@ -116,14 +115,13 @@ void bind_params(py::module_& module) {
   py::class_<ControllerParams> controller(module, "ControllerParams",
                                           "IDA-PBC gains of thesis eq. (61), per axis (x, y).");
   const ControllerParams controller_defaults;
-  controller
-      .def(py::init([](const Eigen::Vector2d& Kt, const Eigen::Vector2d& bt) {
-             ControllerParams params{Kt, bt};
-             params.validate();
-             return params;
-           }),
-           py::kw_only(), py::arg("Kt") = controller_defaults.Kt,
-           py::arg("bt") = controller_defaults.bt);
+  controller.def(py::init([](const Eigen::Vector2d& Kt, const Eigen::Vector2d& bt) {
+                   ControllerParams params{Kt, bt};
+                   params.validate();
+                   return params;
+                 }),
+                 py::kw_only(), py::arg("Kt") = controller_defaults.Kt,
+                 py::arg("bt") = controller_defaults.bt);
   ValidatedFields<ControllerParams>(controller)
       .field("Kt", &ControllerParams::Kt, "N/m, shape (2,).")
       .field("bt", &ControllerParams::bt, "N s/m, shape (2,).");

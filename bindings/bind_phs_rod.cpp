@@ -19,7 +19,8 @@ namespace {
 PhsInput to_input(const Eigen::VectorXd& u) {
   if (u.size() != 12) {
     throw std::invalid_argument("the boundary input u must have 12 entries [q0, w0, N_tip, "
-                                "M_tip]; got " + std::to_string(u.size()));
+                                "M_tip]; got " +
+                                std::to_string(u.size()));
   }
   return PhsInput(u);
 }
@@ -64,65 +65,73 @@ void bind_phs_rod(py::module_& module) {
       .def("hamiltonian", &PhsRod::hamiltonian, py::arg("x"), "H_d(x), J (eq. 24).")
       .def("efforts", &PhsRod::efforts, py::arg("x"), "e = (N, q, M, w) per grid index.")
       .def("gradient", &PhsRod::gradient, py::arg("x"), "grad H_d = h e.")
-      .def("rhs",
-           [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
-             return rod.rhs(x, to_input(u));
-           },
-           py::arg("x"), py::arg("u"), "f(x, u) = (J - R) grad H + g u (+ gravity).")
+      .def(
+          "rhs",
+          [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+            return rod.rhs(x, to_input(u));
+          },
+          py::arg("x"), py::arg("u"), "f(x, u) = (J - R) grad H + g u (+ gravity).")
       .def("structure_matrix", &PhsRod::structure_matrix, py::arg("x"),
            "J(x), scipy.sparse, exactly skew.")
       .def("dissipation_matrix", &PhsRod::dissipation_matrix, "R, scipy.sparse, symmetric PSD.")
-      .def("input_matrix",
-           [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
-             return rod.input_matrix(x, to_input(u));
-           },
-           py::arg("x"), py::arg("u"), "g(x, u), shape (N, 12).")
-      .def("output",
-           [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
-             return Eigen::VectorXd(rod.output(x, to_input(u)));
-           },
-           py::arg("x"), py::arg("u"), "y = g' grad H = [-N(0), -M(0), q(L), w(L)].")
+      .def(
+          "input_matrix",
+          [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+            return rod.input_matrix(x, to_input(u));
+          },
+          py::arg("x"), py::arg("u"), "g(x, u), shape (N, 12).")
+      .def(
+          "output",
+          [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+            return Eigen::VectorXd(rod.output(x, to_input(u)));
+          },
+          py::arg("x"), py::arg("u"), "y = g' grad H = [-N(0), -M(0), q(L), w(L)].")
       .def("dissipated_power", &PhsRod::dissipated_power, py::arg("x"))
-      .def("supplied_power",
-           [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
-             return rod.supplied_power(x, to_input(u));
-           },
-           py::arg("x"), py::arg("u"))
-      .def("jacobian",
-           [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
-             return rod.jacobian(x, to_input(u));
-           },
-           py::arg("x"), py::arg("u"),
-           "Analytic df/dx (scipy.sparse CSC): the linearisation used for stability analysis.")
+      .def(
+          "supplied_power",
+          [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+            return rod.supplied_power(x, to_input(u));
+          },
+          py::arg("x"), py::arg("u"))
+      .def(
+          "jacobian",
+          [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+            return rod.jacobian(x, to_input(u));
+          },
+          py::arg("x"), py::arg("u"),
+          "Analytic df/dx (scipy.sparse CSC): the linearisation used for stability analysis.")
       .def_property_readonly("jacobian_pattern", &PhsRod::jacobian_pattern)
-      .def("centreline",
-           [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
-             const PhsCentreline line = rod.centreline(x, to_input(u));
-             py::array_t<double> rotations({static_cast<py::ssize_t>(line.rotation.size()),
-                                            py::ssize_t{3}, py::ssize_t{3}});
-             auto r = rotations.mutable_unchecked<3>();
-             for (size_t i = 0; i < line.rotation.size(); ++i)
-               for (int a = 0; a < 3; ++a)
-                 for (int b = 0; b < 3; ++b) r(i, a, b) = line.rotation[i](a, b);
-             return py::make_tuple(line.arclength, line.position, rotations);
-           },
-           py::arg("x"), py::arg("u"),
-           "(arclength (n+2,), position (n+2, 3), rotation (n+2, 3, 3)) from the strains.")
+      .def(
+          "centreline",
+          [](const PhsRod& rod, const Eigen::VectorXd& x, const Eigen::VectorXd& u) {
+            const PhsCentreline line = rod.centreline(x, to_input(u));
+            py::array_t<double> rotations(
+                {static_cast<py::ssize_t>(line.rotation.size()), py::ssize_t{3}, py::ssize_t{3}});
+            auto r = rotations.mutable_unchecked<3>();
+            for (size_t i = 0; i < line.rotation.size(); ++i)
+              for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) r(i, a, b) = line.rotation[i](a, b);
+            return py::make_tuple(line.arclength, line.position, rotations);
+          },
+          py::arg("x"), py::arg("u"),
+          "(arclength (n+2,), position (n+2, 3), rotation (n+2, 3, 3)) from the strains.")
       .def("state_from_statics", &PhsRod::state_from_statics, py::arg("solution"))
-      .def("input_from_statics",
-           [](const PhsRod& rod, const StaticsSolution& s) {
-             return Eigen::VectorXd(rod.input_from_statics(s));
-           },
-           py::arg("solution"))
+      .def(
+          "input_from_statics",
+          [](const PhsRod& rod, const StaticsSolution& s) {
+            return Eigen::VectorXd(rod.input_from_statics(s));
+          },
+          py::arg("solution"))
       .def("solve_statics", &PhsRod::solve_statics, py::arg("loads"), py::arg("min_points") = 201,
            "StaticsSolver on a grid containing every half node.")
-      .def("static_equilibrium",
-           [](const PhsRod& rod, const Eigen::VectorXd& guess, const Eigen::VectorXd& u,
-              double tolerance, int max_iterations) {
-             return rod.static_equilibrium(guess, to_input(u), tolerance, max_iterations);
-           },
-           py::arg("guess"), py::arg("u"), py::arg("tolerance") = 1e-12,
-           py::arg("max_iterations") = 50)
+      .def(
+          "static_equilibrium",
+          [](const PhsRod& rod, const Eigen::VectorXd& guess, const Eigen::VectorXd& u,
+             double tolerance, int max_iterations) {
+            return rod.static_equilibrium(guess, to_input(u), tolerance, max_iterations);
+          },
+          py::arg("guess"), py::arg("u"), py::arg("tolerance") = 1e-12,
+          py::arg("max_iterations") = 50)
       .def(
           "integrate",
           [](const PhsRod& rod, const Eigen::VectorXd& x0, const std::vector<double>& times,
@@ -141,10 +150,9 @@ void bind_phs_rod(py::module_& module) {
           "Integrates from t = 0 with constant input u: (time, states (T, N), quadratures "
           "(T, 2) = [dissipated, supplied] energy, stats).");
 
-  module.def(
-      "energy_scaled_atol", &energy_scaled_atol, py::arg("rod"), py::arg("rtol"),
-      py::arg("energy"),
-      "atol_i = rtol sqrt(2 energy / (L k_i)): equal energy per component error.");
+  module.def("energy_scaled_atol", &energy_scaled_atol, py::arg("rod"), py::arg("rtol"),
+             py::arg("energy"),
+             "atol_i = rtol sqrt(2 energy / (L k_i)): equal energy per component error.");
 
   const PhsReleaseOptions release_defaults;
   module.def(
@@ -168,8 +176,7 @@ void bind_phs_rod(py::module_& module) {
       py::arg("duration") = release_defaults.duration,
       py::arg("output_dt") = release_defaults.output_dt,
       py::arg("frame_count") = release_defaults.frame_count,
-      py::arg("integrator") = release_defaults.integrator,
-      py::call_guard<py::gil_scoped_release>(),
+      py::arg("integrator") = release_defaults.integrator, py::call_guard<py::gil_scoped_release>(),
       "Release test: statics under tip_force (global, N) and gravity, then released at t = 0.");
 }
 

@@ -31,11 +31,12 @@ void bind_piezo(py::module_& module) {
                             momentum_rate);
             return py::make_tuple(position_rate, momentum_rate);
           },
-          py::arg("position"), py::arg("momentum"), py::arg("actuator_force"),
-          py::arg("rod_force"), "Eq. (41): (dp/dt, dm/dt).")
+          py::arg("position"), py::arg("momentum"), py::arg("actuator_force"), py::arg("rod_force"),
+          "Eq. (41): (dp/dt, dm/dt).")
       .def("state_matrix", &PiezoTube::state_matrix, "One axis: [[0, 1/M], [-K, -b/M]].")
-      .def("voltage_response", &PiezoTube::voltage_response, py::arg("times"), py::arg("voltage"),
-           "Exact zero-order-hold response of one free axis from rest: positions (m) at times (s).");
+      .def(
+          "voltage_response", &PiezoTube::voltage_response, py::arg("times"), py::arg("voltage"),
+          "Exact zero-order-hold response of one free axis from rest: positions (m) at times (s).");
 
   py::class_<IdaPbcController>(module, "IdaPbcController",
                                "IDA-PBC boundary controller of thesis eq. (61), per axis.")
@@ -47,11 +48,10 @@ void bind_piezo(py::module_& module) {
            py::arg("actuator_position"), py::arg("actuator_velocity"),
            "beta = Kt (p* - p) + K p_pzt + (b - bt) q_pzt, N (eq. 61).")
       .def("voltage", &IdaPbcController::voltage, py::arg("tip_position"), py::arg("target"),
-           py::arg("actuator_position"), py::arg("actuator_velocity"),
-           "V = force_factor * beta.")
-      .def("desired_hamiltonian", &IdaPbcController::desired_hamiltonian,
-           py::arg("rod_energy"), py::arg("actuator_momentum"), py::arg("tip_position"),
-           py::arg("target"), "H_d of eq. (58), J.");
+           py::arg("actuator_position"), py::arg("actuator_velocity"), "V = force_factor * beta.")
+      .def("desired_hamiltonian", &IdaPbcController::desired_hamiltonian, py::arg("rod_energy"),
+           py::arg("actuator_momentum"), py::arg("tip_position"), py::arg("target"),
+           "H_d of eq. (58), J.");
 }
 
 }  // namespace phrod::bindings

@@ -6,6 +6,7 @@
 
 #include "bindings.hpp"
 #include "phrod/control/embedded_controller.hpp"
+#include "phrod/control/embedded_linearization.hpp"
 #include "phrod/rig/fiber_plant.hpp"
 #include "phrod/rig/hardware_shim.hpp"
 #include "phrod/rig/simulated_rig.hpp"
@@ -49,8 +50,7 @@ void bind_rig(py::module_& module) {
                                               "One axis of the embedded IDA-PBC controller (SI).");
   ValidatedFields<EmbeddedControllerConfig> config_fields(
       config, [](const EmbeddedControllerConfig& c) { checked(c); });
-  config_fields
-      .field("sample_period", &EmbeddedControllerConfig::sample_period)
+  config_fields.field("sample_period", &EmbeddedControllerConfig::sample_period)
       .field("stiffness", &EmbeddedControllerConfig::stiffness)
       .field("damping", &EmbeddedControllerConfig::damping)
       .field("force_factor", &EmbeddedControllerConfig::force_factor)
@@ -86,6 +86,17 @@ void bind_rig(py::module_& module) {
              "Every later assignment is validated too (ValueError, the config unchanged): set "
              "the observer's model before law = OBSERVER.");
 
+  module.def(
+      "linearize_embedded_step",
+      [](const EmbeddedControllerConfig& config) {
+        const EmbeddedStepMatrices matrices = linearize_embedded_step(config);
+        return py::make_tuple(matrices.A, matrices.B, matrices.C, matrices.D);
+      },
+      py::arg("config"),
+      "The embedded step of one axis as (A, B, C, D): c[k+1] = A c[k] + B m[k], "
+      "beta[k] = C c[k] + D m[k], m = (p_pzt, p_tip) as sampled, the setpoint at 0, away from "
+      "the clamp and the faults; read off the C++ step (embedded_linearization.hpp).");
+
   py::class_<EmbeddedController>(module, "EmbeddedController")
       .def(py::init([](const EmbeddedControllerConfig& config) {
              return EmbeddedController(checked(config));
@@ -113,9 +124,10 @@ void bind_rig(py::module_& module) {
       .def_property_readonly("config", &EmbeddedController::config)
       .def_property_readonly("latched_faults", &EmbeddedController::latched_faults)
       .def_property_readonly("estimate", &EmbeddedController::estimate)
-      .def_property_readonly("observer_gain", [](const EmbeddedController& self) {
-        return Eigen::MatrixXd(self.observer_gain());
-      })
+      .def_property_readonly("observer_gain",
+                             [](const EmbeddedController& self) {
+                               return Eigen::MatrixXd(self.observer_gain());
+                             })
       .def_property_readonly("discrete_model", [](const EmbeddedController& self) {
         const DiscreteReducedModel d = self.discrete_model();
         return py::make_tuple(Eigen::MatrixXd(d.Ad), Eigen::VectorXd(d.Bd));
@@ -126,8 +138,7 @@ void bind_rig(py::module_& module) {
   const SensorModel sensor_defaults;
   sensor.def(py::init([](double noise_std, double quantum, int latency_periods, double range_min,
                          double range_max, std::uint32_t seed) {
-               SensorModel model{noise_std, quantum, latency_periods, range_min, range_max,
-                                 seed};
+               SensorModel model{noise_std, quantum, latency_periods, range_min, range_max, seed};
                model.validate();
                return model;
              }),
@@ -183,8 +194,8 @@ void bind_rig(py::module_& module) {
       [](const std::string& path) {
         const std::vector<LogRecord> records = SampleLog::read(path);
         const py::ssize_t count = static_cast<py::ssize_t>(records.size());
-        py::array_t<double> time(count), tip(count), actuator(count), target(count),
-            voltage(count), command(count), lateness(count);
+        py::array_t<double> time(count), tip(count), actuator(count), target(count), voltage(count),
+            command(count), lateness(count);
         py::array_t<std::uint32_t> status(count);
         for (py::ssize_t k = 0; k < count; ++k) {
           const LogRecord& r = records[static_cast<size_t>(k)];
@@ -218,30 +229,27 @@ void bind_rig(py::module_& module) {
          const SensorModel& actuator_sensor, const AmplifierModel& amplifier,
          const Disturbance& disturbance, const std::string& log_path, int axis) {
         RigidFiberPlant plant(piezo);
-        const RigRunOptions options = rig_options(duration, controller, tip_sensor,
-                                                  actuator_sensor, amplifier, disturbance,
-                                                  log_path, axis);
+        const RigRunOptions options = rig_options(duration, controller, tip_sensor, actuator_sensor,
+                                                  amplifier, disturbance, log_path, axis);
         py::gil_scoped_release release;
         return run_simulated_rig(plant, target, options);
       },
-      py::kw_only(), py::arg("piezo") = PiezoParams{}, py::arg("target"),
-      py::arg("duration"), py::arg("controller") = EmbeddedControllerConfig{},
-      py::arg("tip_sensor") = SensorModel{}, py::arg("actuator_sensor") = SensorModel{},
-      py::arg("amplifier") = AmplifierModel{}, py::arg("disturbance") = Disturbance{},
-      py::arg("log_path"), py::arg("axis") = run_defaults.axis,
+      py::kw_only(), py::arg("piezo") = PiezoParams{}, py::arg("target"), py::arg("duration"),
+      py::arg("controller") = EmbeddedControllerConfig{}, py::arg("tip_sensor") = SensorModel{},
+      py::arg("actuator_sensor") = SensorModel{}, py::arg("amplifier") = AmplifierModel{},
+      py::arg("disturbance") = Disturbance{}, py::arg("log_path"),
+      py::arg("axis") = run_defaults.axis,
       "The embedded controller on a simulated rig with a rigid fibre (tip = tube).");
 
   module.def(
       "run_fiber_rig",
-      [](const RodParams& rod, const PiezoParams& piezo, const Trajectory& target,
-         double duration, const EmbeddedControllerConfig& controller,
-         const SensorModel& tip_sensor, const SensorModel& actuator_sensor,
-         const AmplifierModel& amplifier, const Disturbance& disturbance,
-         const std::string& log_path, int elements) {
+      [](const RodParams& rod, const PiezoParams& piezo, const Trajectory& target, double duration,
+         const EmbeddedControllerConfig& controller, const SensorModel& tip_sensor,
+         const SensorModel& actuator_sensor, const AmplifierModel& amplifier,
+         const Disturbance& disturbance, const std::string& log_path, int elements) {
         FiberRigPlant plant(rod, piezo, elements, controller.sample_period);
-        const RigRunOptions options = rig_options(duration, controller, tip_sensor,
-                                                  actuator_sensor, amplifier, disturbance,
-                                                  log_path, 0);
+        const RigRunOptions options = rig_options(duration, controller, tip_sensor, actuator_sensor,
+                                                  amplifier, disturbance, log_path, 0);
         py::gil_scoped_release release;
         return run_simulated_rig(plant, target, options);
       },

@@ -15,19 +15,19 @@ void bind_statics(py::module_& module) {
   py::class_<StaticsLoads> loads(module, "StaticsLoads",
                                  "Loads on the rod, global frame, SI units.");
   const StaticsLoads loads_defaults;
-  loads.def(py::init([](const Eigen::Vector3d& tip_force, const Eigen::Vector3d& tip_moment,
-                        const Eigen::Vector3d& gravity, const Eigen::Vector3d& distributed_force,
-                        const Eigen::Vector3d& distributed_moment) {
-              StaticsLoads result{tip_force, tip_moment, gravity, distributed_force,
-                                  distributed_moment};
-              result.validate();
-              return result;
-            }),
-            py::kw_only(), py::arg("tip_force") = loads_defaults.tip_force,
-            py::arg("tip_moment") = loads_defaults.tip_moment,
-            py::arg("gravity") = loads_defaults.gravity,
-            py::arg("distributed_force") = loads_defaults.distributed_force,
-            py::arg("distributed_moment") = loads_defaults.distributed_moment);
+  loads.def(
+      py::init([](const Eigen::Vector3d& tip_force, const Eigen::Vector3d& tip_moment,
+                  const Eigen::Vector3d& gravity, const Eigen::Vector3d& distributed_force,
+                  const Eigen::Vector3d& distributed_moment) {
+        StaticsLoads result{tip_force, tip_moment, gravity, distributed_force, distributed_moment};
+        result.validate();
+        return result;
+      }),
+      py::kw_only(), py::arg("tip_force") = loads_defaults.tip_force,
+      py::arg("tip_moment") = loads_defaults.tip_moment,
+      py::arg("gravity") = loads_defaults.gravity,
+      py::arg("distributed_force") = loads_defaults.distributed_force,
+      py::arg("distributed_moment") = loads_defaults.distributed_moment);
   ValidatedFields<StaticsLoads>(loads)
       .field("tip_force", &StaticsLoads::tip_force, "N.")
       .field("tip_moment", &StaticsLoads::tip_moment, "N m.")
@@ -35,8 +35,7 @@ void bind_statics(py::module_& module) {
       .field("distributed_force", &StaticsLoads::distributed_force, "N/m.")
       .field("distributed_moment", &StaticsLoads::distributed_moment, "N m/m.");
 
-  py::class_<BasePose> base(module, "BasePose",
-                            "Clamped base: position (m) and rotation matrix.");
+  py::class_<BasePose> base(module, "BasePose", "Clamped base: position (m) and rotation matrix.");
   const BasePose base_defaults;
   base.def(py::init([](const Eigen::Vector3d& position, const Eigen::Matrix3d& rotation) {
              BasePose result{position, rotation};
@@ -73,8 +72,8 @@ void bind_statics(py::module_& module) {
       .def_property_readonly(
           "rotation",
           [](const StaticsSolution& self) {
-            py::array_t<double> rotations({static_cast<py::ssize_t>(self.rotation.size()),
-                                           py::ssize_t{3}, py::ssize_t{3}});
+            py::array_t<double> rotations(
+                {static_cast<py::ssize_t>(self.rotation.size()), py::ssize_t{3}, py::ssize_t{3}});
             auto view = rotations.mutable_unchecked<3>();
             for (size_t k = 0; k < self.rotation.size(); ++k) {
               for (int i = 0; i < 3; ++i) {

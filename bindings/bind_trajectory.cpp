@@ -20,13 +20,13 @@ void bind_trajectory(py::module_& module) {
       .value("CONSTANT_LINEAR_VELOCITY", SpiralTiming::kConstantLinearVelocity);
 
   py::class_<SpiralOptions> spiral(module, "SpiralOptions",
-                                  "Archimedean spiral from the centre to the final point (m, s).");
+                                   "Archimedean spiral from the centre to the final point (m, s).");
   const SpiralOptions defaults;
   spiral.def(py::init([](const Eigen::Vector2d& centre, const Eigen::Vector2d& final_point,
                          int points, double turns, double start_time, double duration,
                          SpiralTiming timing, Interpolation interpolation) {
-               SpiralOptions options{centre, final_point, points, turns, start_time, duration,
-                                     timing, interpolation};
+               SpiralOptions options{centre,     final_point, points, turns,
+                                     start_time, duration,    timing, interpolation};
                options.validate();
                return options;
              }),

@@ -48,11 +48,9 @@ class PHROD_BINDINGS_HIDDEN ValidatedFields {
  public:
   using Validate = std::function<void(const Struct&)>;
 
-  explicit ValidatedFields(pybind11::class_<Struct>& cls,
-                           Validate validate = [](const Struct& s) { s.validate(); })
-      : cls_(cls),
-        validate_(std::move(validate)),
-        setters_(std::make_shared<Setters>()) {}
+  explicit ValidatedFields(
+      pybind11::class_<Struct>& cls, Validate validate = [](const Struct& s) { s.validate(); })
+      : cls_(cls), validate_(std::move(validate)), setters_(std::make_shared<Setters>()) {}
 
   /// Binds `name` as a validating property of `member`.
   template <typename Field>

@@ -21,7 +21,7 @@ shift || true
 say() { printf '== %s\n' "$*" >&2; }
 
 # ---- 1. System packages (Debian) ------------------------------------------------------------
-apt_packages=(libsundials-dev libeigen3-dev libgtest-dev)
+apt_packages=(libsundials-dev libeigen3-dev libgtest-dev clang-format)
 command -v g++ >/dev/null 2>&1 || apt_packages+=(g++)
 command -v python3 >/dev/null 2>&1 || apt_packages+=(python3 python3-dev)
 python3 -m venv --help >/dev/null 2>&1 || apt_packages+=(python3-venv)
@@ -72,6 +72,8 @@ case "$job" in
     status=0
     say "Python lint (ruff: pyflakes, import order, bugbear, line length)"
     .venv/bin/ruff check python tests/python benchmarks || status=1
+    say "C/C++ format (clang-format, .clang-format)"
+    bash scripts/check_format.sh || status=1
     say "C++ tests (ctest)"
     .venv/bin/ctest --test-dir build/dev --output-on-failure -j2 || status=1
     say "Python tests (pytest)"

@@ -30,14 +30,13 @@ Eigen::Vector2d PiezoTube::voltage_from_force(const Eigen::Vector2d& force) cons
 }
 
 void PiezoTube::derivative(const Eigen::Vector2d& position, const Eigen::Vector2d& momentum,
-                           const Eigen::Vector2d& actuator_force,
-                           const Eigen::Vector2d& rod_force, Eigen::Vector2d& position_rate,
-                           Eigen::Vector2d& momentum_rate) const {
+                           const Eigen::Vector2d& actuator_force, const Eigen::Vector2d& rod_force,
+                           Eigen::Vector2d& position_rate, Eigen::Vector2d& momentum_rate) const {
   const Eigen::Vector2d velocity = momentum / params_.mass;
   // Eq. (41): (J - R) e + g F(V) - g F_rod with J = [[0, 1], [-1, 0]], R = diag(0, b).
   position_rate = velocity;
-  momentum_rate = -params_.stiffness * position - params_.damping * velocity + actuator_force -
-                  rod_force;
+  momentum_rate =
+      -params_.stiffness * position - params_.damping * velocity + actuator_force - rod_force;
 }
 
 Eigen::Matrix2d PiezoTube::state_matrix() const {
@@ -57,8 +56,8 @@ Eigen::VectorXd PiezoTube::voltage_response(const Eigen::VectorXd& times,
   require_finite("voltage", voltage, "V");
   for (Eigen::Index k = 1; k < times.size(); ++k) {
     if (!(times[k] > times[k - 1])) {
-      throw std::invalid_argument("times[" + std::to_string(k) + "] = " +
-                                  format_value(times[k]) + " s is invalid: times must increase");
+      throw std::invalid_argument("times[" + std::to_string(k) + "] = " + format_value(times[k]) +
+                                  " s is invalid: times must increase");
     }
   }
   // Augmented 3x3 system [x; F] with F' = 0: exp of it gives the exact zero-order-hold map.

@@ -82,13 +82,30 @@ extern "C" {
 void phrod_controller_default_config(phrod_controller_config* config) {
   if (!config) return;
   const phrod::EmbeddedControllerConfig d;
-  *config = phrod_controller_config{d.sample_period, d.stiffness, d.damping, d.force_factor,
-                                    d.Kt, d.bt, d.velocity_cutoff_hz, d.voltage_min,
-                                    d.voltage_max, d.amplifier_gain, d.sensor_min, d.sensor_max,
-                                    d.max_stale_steps, d.bumpless_time_constant, d.safe_voltage,
-                                    static_cast<int>(d.law), d.modal_gain, {}, {},
-                                    d.force_noise, d.mode_noise, d.sensor_noise,
-                                    d.latency_periods, d.bumpless_threshold};
+  *config = phrod_controller_config{d.sample_period,
+                                    d.stiffness,
+                                    d.damping,
+                                    d.force_factor,
+                                    d.Kt,
+                                    d.bt,
+                                    d.velocity_cutoff_hz,
+                                    d.voltage_min,
+                                    d.voltage_max,
+                                    d.amplifier_gain,
+                                    d.sensor_min,
+                                    d.sensor_max,
+                                    d.max_stale_steps,
+                                    d.bumpless_time_constant,
+                                    d.safe_voltage,
+                                    static_cast<int>(d.law),
+                                    d.modal_gain,
+                                    {},
+                                    {},
+                                    d.force_noise,
+                                    d.mode_noise,
+                                    d.sensor_noise,
+                                    d.latency_periods,
+                                    d.bumpless_threshold};
 }
 
 size_t phrod_controller_size(void) { return sizeof(phrod_controller); }
@@ -105,15 +122,13 @@ int phrod_controller_init(void* buffer, size_t size, const phrod_controller_conf
                 "phrod_controller_init: the buffer is smaller than phrod_controller_size()");
   }
   if (reinterpret_cast<std::uintptr_t>(buffer) % alignof(phrod_controller) != 0) {
-    return fail(PHROD_ERROR_INVALID_VALUE,
-                "phrod_controller_init: the buffer is not aligned to "
-                "phrod_controller_alignment()");
+    return fail(PHROD_ERROR_INVALID_VALUE, "phrod_controller_init: the buffer is not aligned to "
+                                           "phrod_controller_alignment()");
   }
   return place(buffer, config, false, controller);
 }
 
-int phrod_controller_create(const phrod_controller_config* config,
-                            phrod_controller** controller) {
+int phrod_controller_create(const phrod_controller_config* config, phrod_controller** controller) {
   if (!config || !controller) {
     return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_create: a pointer argument is NULL");
   }
@@ -135,9 +150,9 @@ int phrod_controller_step(phrod_controller* controller, phrod_sample tip, phrod_
   if (!controller || !output) {
     return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_step: a pointer argument is NULL");
   }
-  const phrod::EmbeddedOutput result = controller->controller.step(
-      phrod::PositionSample{tip.position, tip.sequence},
-      phrod::PositionSample{actuator.position, actuator.sequence});
+  const phrod::EmbeddedOutput result =
+      controller->controller.step(phrod::PositionSample{tip.position, tip.sequence},
+                                  phrod::PositionSample{actuator.position, actuator.sequence});
   *output = phrod_output{result.voltage, result.command, result.force, result.actuator_velocity,
                          result.status};
   return PHROD_OK;

@@ -15,8 +15,7 @@ thread_local char check_message[256];
 
 const char* invalid(const char* name, double value, const char* range) {
   std::snprintf(check_message, sizeof(check_message),
-                "EmbeddedControllerConfig.%s = %.6g is invalid: it must be %s", name, value,
-                range);
+                "EmbeddedControllerConfig.%s = %.6g is invalid: it must be %s", name, value, range);
   return check_message;
 }
 
@@ -58,10 +57,12 @@ ReducedModel reduced_model(const EmbeddedControllerConfig& config) noexcept {
 }
 
 const char* EmbeddedController::check(const EmbeddedControllerConfig& c) {
-  if (!positive(c.sample_period)) return invalid("sample_period", c.sample_period, "finite and > 0 (s)");
+  if (!positive(c.sample_period))
+    return invalid("sample_period", c.sample_period, "finite and > 0 (s)");
   if (!positive(c.stiffness)) return invalid("stiffness", c.stiffness, "finite and > 0 (N/m)");
   if (!non_negative(c.damping)) return invalid("damping", c.damping, "finite and >= 0 (N s/m)");
-  if (!positive(c.force_factor)) return invalid("force_factor", c.force_factor, "finite and > 0 (V/N)");
+  if (!positive(c.force_factor))
+    return invalid("force_factor", c.force_factor, "finite and > 0 (V/N)");
   if (!positive(c.Kt)) return invalid("Kt", c.Kt, "finite and > 0 (N/m)");
   if (!non_negative(c.bt)) return invalid("bt", c.bt, "finite and >= 0 (N s/m)");
   if (!positive(c.velocity_cutoff_hz) || c.velocity_cutoff_hz >= 0.5 / c.sample_period) {
@@ -75,7 +76,8 @@ const char* EmbeddedController::check(const EmbeddedControllerConfig& c) {
   if (!(std::isfinite(c.voltage_max) && c.voltage_max > c.voltage_min)) {
     return invalid("voltage_max", c.voltage_max, "finite and > voltage_min (V)");
   }
-  if (!positive(c.amplifier_gain)) return invalid("amplifier_gain", c.amplifier_gain, "finite and > 0");
+  if (!positive(c.amplifier_gain))
+    return invalid("amplifier_gain", c.amplifier_gain, "finite and > 0");
   if (!std::isfinite(c.sensor_min)) return invalid("sensor_min", c.sensor_min, "finite (m)");
   if (!(std::isfinite(c.sensor_max) && c.sensor_max > c.sensor_min)) {
     return invalid("sensor_max", c.sensor_max, "finite and > sensor_min (m)");
@@ -98,7 +100,8 @@ const char* EmbeddedController::check(const EmbeddedControllerConfig& c) {
     return invalid("law", law, "0 (ida-pbc), 1 (collocated) or 2 (observer)");
   }
   if (c.law == EmbeddedLaw::kObserver) {
-    if (!non_negative(c.modal_gain)) return invalid("modal_gain", c.modal_gain, "finite and >= 0 (1/s)");
+    if (!non_negative(c.modal_gain))
+      return invalid("modal_gain", c.modal_gain, "finite and >= 0 (1/s)");
     if (c.latency_periods < 0 || c.latency_periods > 15) {
       return invalid("latency_periods", c.latency_periods, "in 0..15");
     }
@@ -119,7 +122,8 @@ const char* EmbeddedController::check(const EmbeddedControllerConfig& c) {
     if (!observer_design(c, discrete, gain)) {
       std::snprintf(check_message, sizeof(check_message),
                     "EmbeddedControllerConfig: the observer's DARE has no solution at "
-                    "sample_period = %.6g s for this model and noise", c.sample_period);
+                    "sample_period = %.6g s for this model and noise",
+                    c.sample_period);
       return check_message;
     }
   }
@@ -203,8 +207,8 @@ EmbeddedOutput EmbeddedController::step(const PositionSample& tip,
   last_actuator_sequence_ = actuator.sequence;
   if (faults) latched_ |= faults | kFaultLatched;
   if (latched_) {
-    return EmbeddedOutput{config_.safe_voltage, config_.safe_voltage / config_.amplifier_gain,
-                          0.0, velocity_, latched_};
+    return EmbeddedOutput{config_.safe_voltage, config_.safe_voltage / config_.amplifier_gain, 0.0,
+                          velocity_, latched_};
   }
 
   if (config_.law == EmbeddedLaw::kObserver) {

@@ -21,9 +21,9 @@ Eigen::Vector2d IdaPbcController::force(const Eigen::Vector2d& tip_position,
                                         const Eigen::Vector2d& actuator_velocity) const {
   Eigen::Vector2d force;
   for (int axis = 0; axis < 2; ++axis) {
-    force[axis] = ida_pbc_force(axis_gains(axis), target[axis], tip_position[axis],
-                                actuator_position[axis],
-                                actuator_velocity[axis]);  // Eq. (61)
+    force[axis] =
+        ida_pbc_force(axis_gains(axis), target[axis], tip_position[axis], actuator_position[axis],
+                      actuator_velocity[axis]);  // Eq. (61)
   }
   return force;
 }
@@ -32,8 +32,7 @@ Eigen::Vector2d IdaPbcController::voltage(const Eigen::Vector2d& tip_position,
                                           const Eigen::Vector2d& target,
                                           const Eigen::Vector2d& actuator_position,
                                           const Eigen::Vector2d& actuator_velocity) const {
-  return piezo_.force_factor *
-         force(tip_position, target, actuator_position, actuator_velocity);
+  return piezo_.force_factor * force(tip_position, target, actuator_position, actuator_velocity);
 }
 
 double IdaPbcController::desired_hamiltonian(double rod_energy,

@@ -1,8 +1,8 @@
 #include "phrod/control/modal_observer.hpp"
 
 #include <Eigen/Eigenvalues>
-#include <complex>
 #include <cmath>
+#include <complex>
 
 namespace phrod {
 
@@ -93,9 +93,7 @@ double ReducedModel::first_mode_damping_ratio() const {
   return -value.real() / std::abs(value);
 }
 
-Eigen::Vector2d ReducedModel::dc_gain() const {
-  return -C() * A.fullPivLu().solve(B);
-}
+Eigen::Vector2d ReducedModel::dc_gain() const { return -C() * A.fullPivLu().solve(B); }
 
 bool ReducedModel::valid() const noexcept {
   if (!A.allFinite() || !B.allFinite() || !(B[1] > 0.0)) return false;
@@ -172,8 +170,7 @@ bool continuous_observer_gain(const ReducedModel& model, const ObserverNoise& no
     }
   }
   if (!converged) return false;
-  const Eigen::Matrix4d residual =
-      A * P + P * A.transpose() - P * C.transpose() * C * P + Q;
+  const Eigen::Matrix4d residual = A * P + P * A.transpose() - P * C.transpose() * C * P + Q;
   riccati_residual = residual.norm() / (Q.norm() + (P * C.transpose() * C * P).norm());
   gain = d.asDiagonal() * L;
   return gain.allFinite();
@@ -218,9 +215,9 @@ bool discrete_observer_gain(const DiscreteReducedModel& discrete, const ReducedM
   const Eigen::Matrix4d& P = Hk;  // a priori covariance / R_d
   const Eigen::Matrix2d S = C * P * C.transpose() + Eigen::Matrix2d::Identity();
   const Eigen::Matrix4d& Q = Qd;
-  const Eigen::Matrix4d residual =
-      Ad * P * Ad.transpose() -
-      Ad * P * C.transpose() * S.inverse() * C * P * Ad.transpose() + Q - P;
+  const Eigen::Matrix4d residual = Ad * P * Ad.transpose() -
+                                   Ad * P * C.transpose() * S.inverse() * C * P * Ad.transpose() +
+                                   Q - P;
   riccati_residual = residual.norm() / P.norm();
   const ObserverGain L = P * C.transpose() * S.inverse();
   gain = d.asDiagonal() * L;

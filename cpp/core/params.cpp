@@ -81,11 +81,11 @@ RodParams RodParams::steel() {
 
 RodParams RodParams::fiber() {
   RodParams rod;
-  rod.length = 0.05;            // 5 cm (thesis abstract, §5.4).
-  rod.radius = 126e-6;          // Table 5.
-  rod.youngs_modulus = 9e9;     // Table 5.
-  rod.density = 1930.0;         // Table 5.
-  rod.poisson_ratio = 0.17;     // Not given; fused silica. See docs/model.md.
+  rod.length = 0.05;         // 5 cm (thesis abstract, §5.4).
+  rod.radius = 126e-6;       // Table 5.
+  rod.youngs_modulus = 9e9;  // Table 5.
+  rod.density = 1930.0;      // Table 5.
+  rod.poisson_ratio = 0.17;  // Not given; fused silica. See docs/model.md.
   // Table 6: velocity damping per unit length acting on q and w (port-Hamiltonian rod).
   rod.Bse = Eigen::Vector3d(1.0883e-6, 9.9051e-7, 6.0282e-7).asDiagonal();
   rod.Bbt = Eigen::Vector3d(4.6677e-7, 3.4323e-7, 1.3407e-6).asDiagonal();

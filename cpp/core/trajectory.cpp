@@ -54,10 +54,10 @@ Trajectory Trajectory::from_samples(const Eigen::VectorXd& times,
   require_finite("trajectory points", points, "m");
   for (Eigen::Index k = 1; k < times.size(); ++k) {
     if (!(times[k] > times[k - 1])) {
-      throw std::invalid_argument("trajectory times[" + std::to_string(k) + "] = " +
-                                  format_value(times[k]) + " s is invalid: it must be > times[" +
-                                  std::to_string(k - 1) + "] = " + format_value(times[k - 1]) +
-                                  " s (times must increase strictly)");
+      throw std::invalid_argument(
+          "trajectory times[" + std::to_string(k) + "] = " + format_value(times[k]) +
+          " s is invalid: it must be > times[" + std::to_string(k - 1) +
+          "] = " + format_value(times[k - 1]) + " s (times must increase strictly)");
     }
   }
   Trajectory trajectory;
@@ -104,8 +104,7 @@ Eigen::Vector2d Trajectory::slope(Eigen::Index k) const {
   const Eigen::Index last = times_.size() - 1;
   const Eigen::Index before = std::max<Eigen::Index>(k - 1, 0);
   const Eigen::Index after = std::min<Eigen::Index>(k + 1, last);
-  return (points_.row(after) - points_.row(before)).transpose() /
-         (times_[after] - times_[before]);
+  return (points_.row(after) - points_.row(before)).transpose() / (times_[after] - times_[before]);
 }
 
 Trajectory::Segment Trajectory::segment(double time) const {

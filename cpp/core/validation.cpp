@@ -58,35 +58,35 @@ void require_finite(const std::string& name, const Eigen::Ref<const Eigen::Matri
         where << name << "[" << i;
         if (value.cols() > 1) where << ", " << j;
         where << "]";
-        throw std::invalid_argument(where.str() + " = " + with_unit(format_value(value(i, j)), unit) +
+        throw std::invalid_argument(where.str() + " = " +
+                                    with_unit(format_value(value(i, j)), unit) +
                                     " is invalid: every entry must be finite");
       }
     }
   }
 }
 
-void require_symmetric_psd(const std::string& name,
-                           const Eigen::Ref<const Eigen::MatrixXd>& value,
+void require_symmetric_psd(const std::string& name, const Eigen::Ref<const Eigen::MatrixXd>& value,
                            const std::string& unit) {
   require_finite(name, value, unit);
   if (value.rows() != value.cols()) {
     throw std::invalid_argument(name + " is invalid: it must be square, got " +
-                                std::to_string(value.rows()) + "x" +
-                                std::to_string(value.cols()));
+                                std::to_string(value.rows()) + "x" + std::to_string(value.cols()));
   }
   const double scale = value.cwiseAbs().maxCoeff();
   const double asymmetry = (value - value.transpose()).cwiseAbs().maxCoeff();
   if (asymmetry > 1e-12 * scale) {
-    throw std::invalid_argument(name + " is invalid: it must be symmetric, but max |B - B'| = " +
-                                format_value(asymmetry) + " (max |B| = " + format_value(scale) +
-                                ")");
+    throw std::invalid_argument(
+        name + " is invalid: it must be symmetric, but max |B - B'| = " + format_value(asymmetry) +
+        " (max |B| = " + format_value(scale) + ")");
   }
   if (scale == 0.0) return;
   const Eigen::MatrixXd symmetric = 0.5 * (value + value.transpose());
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(symmetric, Eigen::EigenvaluesOnly);
   const double smallest = eigen.eigenvalues().minCoeff();
   if (smallest < -1e-12 * scale) {
-    throw std::invalid_argument(name + " is invalid: it must be positive semi-definite, but its "
+    throw std::invalid_argument(name +
+                                " is invalid: it must be positive semi-definite, but its "
                                 "smallest eigenvalue is " +
                                 with_unit(format_value(smallest), unit) + " (< 0)");
   }

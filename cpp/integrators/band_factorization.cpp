@@ -79,9 +79,8 @@ std::vector<int> reverse_cuthill_mckee(const Adjacency& neighbours) {
     int root = seed;
     int depth = bfs_depth(neighbours, placed, root, mark, last_level);
     while (true) {
-      const int candidate = *std::min_element(
-          last_level.begin(), last_level.end(),
-          [&](int a, int b) { return degree(a) < degree(b); });
+      const int candidate = *std::min_element(last_level.begin(), last_level.end(),
+                                              [&](int a, int b) { return degree(a) < degree(b); });
       const int candidate_depth = bfs_depth(neighbours, placed, candidate, mark, last_level);
       if (candidate_depth <= depth) break;
       root = candidate;
@@ -121,9 +120,8 @@ PHROD_BAND_INLINE void update_real(double* __restrict y, const double* __restric
 
 template <int W>
 PHROD_BAND_INLINE void update_complex(double* __restrict y_re, double* __restrict y_im,
-                                      const double* __restrict a_re,
-                                      const double* __restrict a_im, double s_re, double s_im,
-                                      int width) {
+                                      const double* __restrict a_re, const double* __restrict a_im,
+                                      double s_re, double s_im, int width) {
   const int length = W > 0 ? W : width;
 #pragma GCC ivdep
   for (int i = 0; i < length; ++i) {
@@ -137,15 +135,33 @@ PHROD_BAND_INLINE void update_complex(double* __restrict y_re, double* __restric
 template <typename Body>
 void with_width(int width, Body&& body) {
   switch (width) {
-    case 4: body(std::integral_constant<int, 4>()); break;
-    case 8: body(std::integral_constant<int, 8>()); break;
-    case 12: body(std::integral_constant<int, 12>()); break;
-    case 16: body(std::integral_constant<int, 16>()); break;
-    case 20: body(std::integral_constant<int, 20>()); break;
-    case 24: body(std::integral_constant<int, 24>()); break;
-    case 28: body(std::integral_constant<int, 28>()); break;
-    case 32: body(std::integral_constant<int, 32>()); break;
-    default: body(std::integral_constant<int, 0>()); break;
+    case 4:
+      body(std::integral_constant<int, 4>());
+      break;
+    case 8:
+      body(std::integral_constant<int, 8>());
+      break;
+    case 12:
+      body(std::integral_constant<int, 12>());
+      break;
+    case 16:
+      body(std::integral_constant<int, 16>());
+      break;
+    case 20:
+      body(std::integral_constant<int, 20>());
+      break;
+    case 24:
+      body(std::integral_constant<int, 24>());
+      break;
+    case 28:
+      body(std::integral_constant<int, 28>());
+      break;
+    case 32:
+      body(std::integral_constant<int, 32>());
+      break;
+    default:
+      body(std::integral_constant<int, 0>());
+      break;
   }
 }
 
@@ -341,8 +357,8 @@ bool BandFactorization<Scalar>::factor(const Eigen::SparseMatrix<Scalar>& matrix
         if constexpr (kComplex) {
           const double value_im = im[pivot_row];
           if (value_re == 0.0 && value_im == 0.0) continue;
-          update_complex<W>(re + pivot_row + 1, im + pivot_row + 1, multiplier_re,
-                            multiplier_im, value_re, value_im, below);
+          update_complex<W>(re + pivot_row + 1, im + pivot_row + 1, multiplier_re, multiplier_im,
+                            value_re, value_im, below);
         } else {
           if (value_re == 0.0) continue;
           update_real<W>(re + pivot_row + 1, multiplier_re, value_re, below);

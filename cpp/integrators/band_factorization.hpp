@@ -105,10 +105,10 @@ class BandFactorization {
   // Widths padded to multiples of 4: of L, of U without and with interchanges, and the one
   // the last factorisation needs in the solves.
   int lower_width_ = 0, upper_width_ = 0, pivoted_upper_width_ = 0, solve_upper_width_ = 0;
-  int diagonal_ = 0;  // row of the diagonal in the band storage: pivoted_upper_width_
-  int leading_ = 0;   // pivoted_upper_width_ + lower_width_ + 1
-  std::vector<int> slot_;        // band storage index of each value of the sparse pattern
-  std::vector<int> pivot_;       // row interchanged with row j at step j
+  int diagonal_ = 0;        // row of the diagonal in the band storage: pivoted_upper_width_
+  int leading_ = 0;         // pivoted_upper_width_ + lower_width_ + 1
+  std::vector<int> slot_;   // band storage index of each value of the sparse pattern
+  std::vector<int> pivot_;  // row interchanged with row j at step j
   // Complex values are stored split (real and imaginary arrays) so that the inner loops are
   // plain real arithmetic the compiler vectorises (std::complex products are not).
   std::vector<double> real_, imag_, inverse_real_, inverse_imag_, work_real_, work_imag_;

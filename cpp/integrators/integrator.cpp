@@ -40,10 +40,14 @@ LinearSolverKind parse_linear_solver(const std::string& name) {
 
 std::string integrator_method_name(IntegratorMethod method) {
   switch (method) {
-    case IntegratorMethod::kCvode: return "cvode";
-    case IntegratorMethod::kIda: return "ida";
-    case IntegratorMethod::kImplicitMidpoint: return "midpoint";
-    case IntegratorMethod::kRadau: return "radau";
+    case IntegratorMethod::kCvode:
+      return "cvode";
+    case IntegratorMethod::kIda:
+      return "ida";
+    case IntegratorMethod::kImplicitMidpoint:
+      return "midpoint";
+    case IntegratorMethod::kRadau:
+      return "radau";
   }
   return "unknown";
 }
@@ -98,8 +102,12 @@ class ImplicitMidpoint {
   /// `jac`: the system's compressed Jacobian pattern, filled by the system on each factor().
   ImplicitMidpoint(OdeSystem& system, const IntegratorOptions& options,
                    Eigen::SparseMatrix<double>& jac)
-      : system_(system), options_(options), jac_(jac), size_(system.size()),
-        quad_size_(system.quadrature_size()), newton_matrix_(jac) {
+      : system_(system),
+        options_(options),
+        jac_(jac),
+        size_(system.size()),
+        quad_size_(system.quadrature_size()),
+        newton_matrix_(jac) {
     newton_matrix_.makeCompressed();
     // The Newton matrix's LU (banded or KLU, options.linear_solver).
     lu_ = std::make_unique<internal::NewtonLu<double>>(newton_matrix_, options_.linear_solver);
@@ -153,7 +161,7 @@ struct Integrator::Impl {
   std::string solver_message;
   Eigen::SparseMatrix<double> jac;  // df/dx with the system's pattern
   std::vector<sunindextype> pattern_columns, pattern_rows;
-  std::vector<int> diagonal;        // positions of the diagonal in jac's value array
+  std::vector<int> diagonal;  // positions of the diagonal in jac's value array
   sunindextype upper = 0, lower = 0;
   Eigen::Index nnz = 0;
   int aug_size = 0;
@@ -167,8 +175,8 @@ struct Integrator::Impl {
     jac = system.jacobian_pattern();
     jac.makeCompressed();
     if (jac.rows() != size || jac.cols() != size) {
-      throw std::invalid_argument("the system's Jacobian pattern is " +
-                                  std::to_string(jac.rows()) + " x " + std::to_string(jac.cols()) +
+      throw std::invalid_argument("the system's Jacobian pattern is " + std::to_string(jac.rows()) +
+                                  " x " + std::to_string(jac.cols()) +
                                   "; expected the system size " + std::to_string(size));
     }
     diagonal.assign(size, -1);
@@ -261,8 +269,8 @@ struct Integrator::Impl {
       return -1;
     }
   }
-  static int cv_jac(realtype t, N_Vector y, N_Vector, SUNMatrix J, void* data, N_Vector,
-                    N_Vector, N_Vector) {
+  static int cv_jac(realtype t, N_Vector y, N_Vector, SUNMatrix J, void* data, N_Vector, N_Vector,
+                    N_Vector) {
     auto* self = static_cast<Impl*>(data);
     try {
       self->system.jacobian(t, self->states(y), self->jac);
@@ -406,13 +414,15 @@ struct Integrator::Impl {
     int (*current_time)(void*, sunrealtype*);
   };
   static constexpr StatsGetters kCvodeGetters{
-      CVodeGetNumSteps, CVodeGetNumRhsEvals, CVodeGetNumJacEvals, CVodeGetNumLinSolvSetups,
-      CVodeGetNumNonlinSolvIters, CVodeGetNumNonlinSolvConvFails, CVodeGetNumErrTestFails,
-      CVodeGetLastStep, CVodeGetLastOrder, CVodeGetCurrentTime};
-  static constexpr StatsGetters kIdaGetters{
-      IDAGetNumSteps, IDAGetNumResEvals, IDAGetNumJacEvals, IDAGetNumLinSolvSetups,
-      IDAGetNumNonlinSolvIters, IDAGetNumNonlinSolvConvFails, IDAGetNumErrTestFails,
-      IDAGetLastStep, IDAGetLastOrder, IDAGetCurrentTime};
+      CVodeGetNumSteps,         CVodeGetNumRhsEvals,        CVodeGetNumJacEvals,
+      CVodeGetNumLinSolvSetups, CVodeGetNumNonlinSolvIters, CVodeGetNumNonlinSolvConvFails,
+      CVodeGetNumErrTestFails,  CVodeGetLastStep,           CVodeGetLastOrder,
+      CVodeGetCurrentTime};
+  static constexpr StatsGetters kIdaGetters{IDAGetNumSteps,           IDAGetNumResEvals,
+                                            IDAGetNumJacEvals,        IDAGetNumLinSolvSetups,
+                                            IDAGetNumNonlinSolvIters, IDAGetNumNonlinSolvConvFails,
+                                            IDAGetNumErrTestFails,    IDAGetLastStep,
+                                            IDAGetLastOrder,          IDAGetCurrentTime};
 
   static void fill_stats(void* solver, const StatsGetters& get, IntegratorStats& stats) {
     long value = 0;
@@ -529,8 +539,8 @@ void ImplicitMidpoint::step(double t, double dt, const Eigen::VectorXd& state,
     std::ostringstream message;
     message << "implicit midpoint: Newton did not converge at t = " << t << " s (step " << dt
             << " s) after " << iterations << " iterations with a fresh Jacobian; last "
-            << "weighted increment " << last_norm << " (tolerance "
-            << options_.newton_tolerance << ")";
+            << "weighted increment " << last_norm << " (tolerance " << options_.newton_tolerance
+            << ")";
     throw std::runtime_error(message.str());
   }
   // A step that needed many iterations asks for a fresh Jacobian next time.
@@ -538,8 +548,8 @@ void ImplicitMidpoint::step(double t, double dt, const Eigen::VectorXd& state,
 }
 
 Eigen::VectorXd ImplicitMidpoint::integrate(double t0, const Eigen::VectorXd& x0,
-                                            const std::vector<double>& output_times,
-                                            size_t first, const IntegratorObserver& observer,
+                                            const std::vector<double>& output_times, size_t first,
+                                            const IntegratorObserver& observer,
                                             IntegratorStats& stats) {
   Eigen::VectorXd state = x0;
   Eigen::VectorXd quad = Eigen::VectorXd::Zero(quad_size_);
@@ -550,21 +560,20 @@ Eigen::VectorXd ImplicitMidpoint::integrate(double t0, const Eigen::VectorXd& x0
   weights_.resize(size_);
   Eigen::VectorXd qdot(quad_size_);
   // The predictor carries over only when this call continues the last one.
-  have_increment_ = have_increment_ && t0 == end_time_ && end_state_.size() == size_ &&
-                    x0 == end_state_;
+  have_increment_ =
+      have_increment_ && t0 == end_time_ && end_state_.size() == size_ && x0 == end_state_;
   const Eigen::VectorXd atol = options_.atol.size() == size_
                                    ? options_.atol
                                    : Eigen::VectorXd::Constant(size_, options_.atol_scalar);
   double t = t0;
   for (size_t i = first; i < output_times.size(); ++i) {
     const double target_time = output_times[i];
-    const long substeps =
-        std::max(1L, static_cast<long>(std::ceil((target_time - t) / options_.midpoint_step -
-                                                 1e-9)));
+    const long substeps = std::max(
+        1L, static_cast<long>(std::ceil((target_time - t) / options_.midpoint_step - 1e-9)));
     const double start = t;
     for (long m = 1; m <= substeps; ++m) {
-      const double t_next = m == substeps ? target_time
-                                          : start + (target_time - start) * m / substeps;
+      const double t_next =
+          m == substeps ? target_time : start + (target_time - start) * m / substeps;
       const double dt = t_next - t;
       weights_ = 1.0 / (options_.rtol * state.array().abs() + atol.array());
       step(t, dt, state, stats);
@@ -671,9 +680,9 @@ Eigen::VectorXd Integrator::integrate(double t0, const Eigen::VectorXd& x0,
   if (options_.method == IntegratorMethod::kRadau) {
     if (first == output_times.size()) return state;
     if (!impl.radau) impl.radau = std::make_unique<RadauIIA>(system_, options_);
-    return impl.radau->integrate(t0, x0, std::vector<double>(output_times.begin() + first,
-                                                              output_times.end()),
-                                 observer, stats_);
+    return impl.radau->integrate(
+        t0, x0, std::vector<double>(output_times.begin() + first, output_times.end()), observer,
+        stats_);
   }
 
   // ---- Implicit midpoint with modified Newton ---------------------------------------------------

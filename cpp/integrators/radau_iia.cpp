@@ -94,10 +94,10 @@ const Tableau& tableau() {
 // Controller constants of the published RADAU5 code (its defaults).
 constexpr int kNewtonMaxIterations = 7;
 constexpr double kSafety = 0.9;
-constexpr double kMaxIncrease = 8.0;   // h_new <= 8 h
-constexpr double kMaxDecrease = 5.0;   // h_new >= h / 5
+constexpr double kMaxIncrease = 8.0;           // h_new <= 8 h
+constexpr double kMaxDecrease = 5.0;           // h_new >= h / 5
 constexpr double kReuseJacobianTheta = 0.001;  // Newton contraction below which J is kept
-constexpr double kKeepStepLow = 1.0;   // keep h (and the LUs) if h_new / h is in this range
+constexpr double kKeepStepLow = 1.0;           // keep h (and the LUs) if h_new / h is in this range
 constexpr double kKeepStepHigh = 1.2;
 
 }  // namespace
@@ -117,8 +117,8 @@ struct RadauIIA::Impl {
   double rtol = 0.0;              // mapped relative tolerance
   // Work arrays (allocated once).
   Eigen::MatrixXd Z, W, F, G, dW, Z_previous, quad_stages, quad_rates;
-  Eigen::VectorXd f0, scale, error, work, stage_state, qdot, x_previous, q_previous,
-      output_state, output_quadrature;
+  Eigen::VectorXd f0, scale, error, work, stage_state, qdot, x_previous, q_previous, output_state,
+      output_quadrature;
   Eigen::VectorXcd complex_rhs;
 
   // Carried across integrate() calls when a call continues the previous one.
@@ -180,9 +180,7 @@ struct RadauIIA::Impl {
   }
 
   // Error scale sc_i = atol_i + rtol |x_i|.
-  void update_scale(const Eigen::VectorXd& x) {
-    scale = atol.array() + rtol * x.array().abs();
-  }
+  void update_scale(const Eigen::VectorXd& x) { scale = atol.array() + rtol * x.array().abs(); }
 
   double weighted_rms(const Eigen::Ref<const Eigen::MatrixXd>& values) const {
     double sum = 0.0;
@@ -242,8 +240,8 @@ struct RadauIIA::Impl {
   // The start of an integrate() call: f0, the error scale and the first step (the previous
   // call's next step when `continuing`, else options.initial_step or a scale-free guess), and
   // the Jacobian and factorisations unless the previous call's are still valid.
-  double start(double t, const Eigen::VectorXd& x, double span, double max_step,
-               bool continuing, bool& jacobian_fresh, IntegratorStats& stats) {
+  double start(double t, const Eigen::VectorXd& x, double span, double max_step, bool continuing,
+               bool& jacobian_fresh, IntegratorStats& stats) {
     double h;
     update_scale(x);
     rhs(t, x, f0, stats);
@@ -338,9 +336,9 @@ struct RadauIIA::Impl {
         previous_ratio = ratio;
         if (theta < 0.99) {
           faccon = theta / (1.0 - theta);
-          const double predicted =
-              faccon * norm * std::pow(theta, kNewtonMaxIterations - 1 - iterations) /
-              newton_tolerance;
+          const double predicted = faccon * norm *
+                                   std::pow(theta, kNewtonMaxIterations - 1 - iterations) /
+                                   newton_tolerance;
           if (predicted >= 1.0) {
             // It will not converge within the iteration budget: a smaller step, same J.
             const double q_newton = std::max(1e-4, std::min(20.0, predicted));
@@ -450,8 +448,8 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
   size_t next_output = 0;
   while (next_output < output_times.size() && output_times[next_output] <= t0) ++next_output;
 
-  const bool continuing = s.have_history && t0 == s.end_time && s.end_state.size() == n &&
-                          x0 == s.end_state;
+  const bool continuing =
+      s.have_history && t0 == s.end_time && s.end_state.size() == n && x0 == s.end_state;
   bool first = !continuing;
   bool jacobian_fresh = false;
   double h = s.start(t, x, t_end - t0, max_step, continuing, jacobian_fresh, stats);
@@ -509,8 +507,8 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       // Accepted.
       if (!first) {
         // Predictive step control (Gustafsson).
-        double gustafsson = (s.h_accepted / h) * std::pow(err * err / s.error_accepted, 0.25) /
-                            kSafety;
+        double gustafsson =
+            (s.h_accepted / h) * std::pow(err * err / s.error_accepted, 0.25) / kSafety;
         gustafsson = std::max(1.0 / kMaxIncrease, std::min(kMaxDecrease, gustafsson));
         quot = std::max(quot, gustafsson);
         h_new = h / quot;
@@ -534,8 +532,7 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
       s.h_previous = h;
       s.emit_outputs(t_previous, t, h, x, q, output_times, next_output, observer);
       if (stats.steps > options.max_steps) {
-        s.fail("the step budget max_steps = " + std::to_string(options.max_steps) +
-                   " is exhausted",
+        s.fail("the step budget max_steps = " + std::to_string(options.max_steps) + " is exhausted",
                t, h);
       }
       h_new = std::min(h_new, max_step);

@@ -57,7 +57,7 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
   if (options_.feedback == Feedback::kObserver) {
     // The controller's model: given, or reduced from the plant it believes in.
     const std::optional<ReducedModel>* given[2] = {&options_.observer.model_x,
-                                                    &options_.observer.model_y};
+                                                   &options_.observer.model_y};
     std::optional<ClosedLoop> believed;
     for (int axis = 0; axis < 2; ++axis) {
       if (*given[axis]) {
@@ -76,7 +76,9 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
                                     observer_gains_[axis])) {
         throw std::runtime_error(
             "ClosedLoop: the observer's CARE has no solution from L = 0 (the reduced model of "
-            "axis " + std::to_string(axis) + " is not Hurwitz, or Newton-Kleinman did not "
+            "axis " +
+            std::to_string(axis) +
+            " is not Hurwitz, or Newton-Kleinman did not "
             "converge in 60 iterations)");
       }
     }
@@ -97,10 +99,12 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
   }
   const int first_cell_rows = std::min(PhsRod::kBlock, n_rod);
   for (int axis = 0; axis < 2; ++axis) {
-    for (int row = 0; row < first_cell_rows; ++row) entries.emplace_back(row, n_rod + 2 + axis, 1.0);
+    for (int row = 0; row < first_cell_rows; ++row)
+      entries.emplace_back(row, n_rod + 2 + axis, 1.0);
     entries.emplace_back(n_rod + axis, n_rod + axis, 1.0);      // diagonal
     entries.emplace_back(n_rod + axis, n_rod + 2 + axis, 1.0);  // p' = m / M
-    for (int column = 0; column < size; ++column) entries.emplace_back(n_rod + 2 + axis, column, 1.0);
+    for (int column = 0; column < size; ++column)
+      entries.emplace_back(n_rod + 2 + axis, column, 1.0);
   }
   for (int row = n_rod + 4; row < size; ++row) {  // observer rows: dense (y_tip)
     for (int column = 0; column < size; ++column) entries.emplace_back(row, column, 1.0);
@@ -119,11 +123,13 @@ PhsInput ClosedLoop::rod_input(const Eigen::Ref<const Eigen::VectorXd>& state) c
   return u;
 }
 
-Eigen::Vector2d ClosedLoop::actuator_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+Eigen::Vector2d ClosedLoop::actuator_position(
+    const Eigen::Ref<const Eigen::VectorXd>& state) const {
   return state.segment<2>(rod_.state_size());
 }
 
-Eigen::Vector2d ClosedLoop::actuator_velocity(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+Eigen::Vector2d ClosedLoop::actuator_velocity(
+    const Eigen::Ref<const Eigen::VectorXd>& state) const {
   return tube_.velocity(state.segment<2>(rod_.state_size() + 2));  // Eq. (40)
 }
 
@@ -140,14 +146,16 @@ Eigen::Vector3d ClosedLoop::tip_position(const Eigen::Ref<const Eigen::VectorXd>
   return position;
 }
 
-Eigen::Vector2d ClosedLoop::feedback_position(const Eigen::Ref<const Eigen::VectorXd>& state) const {
+Eigen::Vector2d ClosedLoop::feedback_position(
+    const Eigen::Ref<const Eigen::VectorXd>& state) const {
   if (options_.feedback != Feedback::kTip) return actuator_position(state);
   return tip_position(state).head<2>();
 }
 
 const ReducedModel& ClosedLoop::observer_model(int axis) const {
   if (options_.feedback != Feedback::kObserver) {
-    throw std::invalid_argument("observer_model: this loop has no observer (feedback != kObserver)");
+    throw std::invalid_argument(
+        "observer_model: this loop has no observer (feedback != kObserver)");
   }
   require_count("axis", axis, 0, 1);
   return models_[axis];
@@ -188,9 +196,9 @@ Eigen::Vector2d ClosedLoop::actuator_force(const Eigen::Ref<const Eigen::VectorX
     Eigen::Vector2d force;
     for (int axis = 0; axis < 2; ++axis) {
       const Eigen::Vector4d z = state.segment<4>(plant_state_size() + 4 * axis);
-      force[axis] = observer_damping_force(controller_.axis_gains(axis),
-                                           options_.observer.modal_gain, target[axis],
-                                           position[axis], z[1], z[2]);
+      force[axis] =
+          observer_damping_force(controller_.axis_gains(axis), options_.observer.modal_gain,
+                                 target[axis], position[axis], z[1], z[2]);
     }
     return force;
   }
@@ -219,8 +227,7 @@ PhsInput ClosedLoop::plant_input(const Eigen::Ref<const Eigen::VectorXd>& state,
 }
 
 void ClosedLoop::plant_rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
-                           const Eigen::Vector2d& actuator_force,
-                           const Eigen::Vector3d& tip_force,
+                           const Eigen::Vector2d& actuator_force, const Eigen::Vector3d& tip_force,
                            Eigen::Ref<Eigen::VectorXd> xdot) const {
   const int n_rod = rod_.state_size();
   if (state.size() != state_size() || xdot.size() != state_size()) {
@@ -238,8 +245,8 @@ void ClosedLoop::plant_rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
   xdot.tail(observer_states_).setZero();
 }
 
-void ClosedLoop::rhs(const Eigen::Ref<const Eigen::VectorXd>& state,
-                     const Eigen::Vector2d& target, Eigen::Ref<Eigen::VectorXd> xdot) const {
+void ClosedLoop::rhs(const Eigen::Ref<const Eigen::VectorXd>& state, const Eigen::Vector2d& target,
+                     Eigen::Ref<Eigen::VectorXd> xdot) const {
   const Eigen::Vector2d force = actuator_force(state, target);
   plant_rhs(state, force, Eigen::Vector3d::Zero(), xdot);
   if (observer_states_ == 0) return;
@@ -375,8 +382,7 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
       const Eigen::Matrix4d block = model.A - L * C + model.B * d_estimate;
       for (int i = 0; i < 4; ++i) {
         for (int j = 0; j < 4; ++j) jacobian.coeffRef(offset + i, offset + j) += block(i, j);
-        jacobian.coeffRef(offset + i, n_rod + axis) +=
-            model.B[i] * d_position + L(i, 0) + L(i, 1);
+        jacobian.coeffRef(offset + i, n_rod + axis) += model.B[i] * d_position + L(i, 0) + L(i, 1);
       }
     }
     tip_sensitivity(state, [&](int column, double dx, double dy) {
@@ -590,8 +596,7 @@ ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& 
   Integrator solver(system, options);
   const auto started = std::chrono::steady_clock::now();
   result.final_state = solver.integrate(
-      0.0, start, times,
-      [&](double t, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
+      0.0, start, times, [&](double t, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
         const Eigen::Vector2d goal = target.position(t);
         result.time[row] = t;
         result.tip.row(row) = loop.tip_position(x).head<2>().transpose();
@@ -599,8 +604,8 @@ ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& 
         if (!(error <= divergence_radius)) {
           throw std::runtime_error(
               "simulate_closed_loop: the closed loop diverged: tip error " + format_value(error) +
-              " m > divergence_radius " + format_value(divergence_radius) + " m at t = " +
-              format_value(t) + " s (an unstable gain? see phrod stability)");
+              " m > divergence_radius " + format_value(divergence_radius) +
+              " m at t = " + format_value(t) + " s (an unstable gain? see phrod stability)");
         }
         result.target.row(row) = goal.transpose();
         result.actuator_position.row(row) = loop.actuator_position(x).transpose();

@@ -92,9 +92,8 @@ ReducedModelReport reduce_plant(const ClosedLoop& loop, int axis) {
   // The tube: the two groups with the largest static contribution to p_pzt.
   std::vector<int> order(groups.size());
   for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
-  std::sort(order.begin(), order.end(), [&](int a, int c) {
-    return groups[a].position_weight > groups[c].position_weight;
-  });
+  std::sort(order.begin(), order.end(),
+            [&](int a, int c) { return groups[a].position_weight > groups[c].position_weight; });
   std::vector<int> kept = {order[0], order[1]};
   const auto conjugate_of = [&](int index) {
     int best = -1;
@@ -144,8 +143,9 @@ ReducedModelReport reduce_plant(const ClosedLoop& loop, int axis) {
   ReducedModel& model = report.model;
   model.A = Az.real();
   model.B = Bz.real();
-  report.imaginary_residue = std::max(Az.imag().cwiseAbs().maxCoeff() / Az.real().cwiseAbs().maxCoeff(),
-                                      Bz.imag().cwiseAbs().maxCoeff() / Bz.real().cwiseAbs().maxCoeff());
+  report.imaginary_residue =
+      std::max(Az.imag().cwiseAbs().maxCoeff() / Az.real().cwiseAbs().maxCoeff(),
+               Bz.imag().cwiseAbs().maxCoeff() / Bz.real().cwiseAbs().maxCoeff());
   // Kinematic rows exact: p' = q, delta' = delta-dot, no direct force on the positions.
   model.A.row(0) << 0.0, 1.0, 0.0, 0.0;
   model.A.row(2) << 0.0, 0.0, 0.0, 1.0;

@@ -64,8 +64,6 @@ void FiberRigPlant::advance(double duration, double tube_voltage, double tip_for
   tip_x_ = model_.tip_position(state_).x();
 }
 
-double FiberRigPlant::actuator_position() const {
-  return state_[model_.rod_state_size()];
-}
+double FiberRigPlant::actuator_position() const { return state_[model_.rod_state_size()]; }
 
 }  // namespace phrod

@@ -14,8 +14,7 @@ namespace phrod {
 
 namespace {
 double steady_seconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 }  // namespace
 
@@ -35,8 +34,8 @@ SampleLog::SampleLog(const std::string& path, int flush_every) : flush_every_(fl
   require_count("SampleLog flush_every", flush_every, 1, 100000000);
   file_ = std::fopen(path.c_str(), "w");
   if (!file_) {
-    throw std::runtime_error("SampleLog: cannot open '" + path + "' for writing: " +
-                             std::strerror(errno));
+    throw std::runtime_error("SampleLog: cannot open '" + path +
+                             "' for writing: " + std::strerror(errno));
   }
   std::fprintf(file_, "%s\n", kHeader);
   std::fflush(file_);
@@ -48,8 +47,8 @@ SampleLog::~SampleLog() {
 
 void SampleLog::append(const LogRecord& r) {
   // %.17g round-trips doubles; stdio's buffer means no allocation here.
-  std::fprintf(file_, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%u\n", r.time, r.tip,
-               r.actuator, r.target, r.voltage, r.command, r.lateness, r.status);
+  std::fprintf(file_, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%u\n", r.time, r.tip, r.actuator,
+               r.target, r.voltage, r.command, r.lateness, r.status);
   if (++records_ % flush_every_ == 0) std::fflush(file_);
 }
 
@@ -76,9 +75,9 @@ std::vector<LogRecord> SampleLog::read(const std::string& path) {
     }
     LogRecord r{};
     unsigned status = 0;
-    const int fields = std::sscanf(line, "%lf,%lf,%lf,%lf,%lf,%lf,%lf,%u", &r.time, &r.tip,
-                                   &r.actuator, &r.target, &r.voltage, &r.command, &r.lateness,
-                                   &status);
+    const int fields =
+        std::sscanf(line, "%lf,%lf,%lf,%lf,%lf,%lf,%lf,%u", &r.time, &r.tip, &r.actuator, &r.target,
+                    &r.voltage, &r.command, &r.lateness, &status);
     if (fields != 8) break;  // a torn record: everything before it is valid
     r.status = status;
     records.push_back(r);
@@ -111,14 +110,13 @@ LoopStatistics ControlLoop::run(double duration, const TargetSchedule& schedule,
     const double nan = std::numeric_limits<double>::quiet_NaN();
     const double target = schedule.target(time);
     if (target != controller_.target()) controller_.set_target(target);
-    const EmbeddedOutput out =
-        controller_.step(PositionSample{tip.valid ? tip.position : nan, tip.sequence},
-                         PositionSample{actuator.valid ? actuator.position : nan,
-                                        actuator.sequence});
+    const EmbeddedOutput out = controller_.step(
+        PositionSample{tip.valid ? tip.position : nan, tip.sequence},
+        PositionSample{actuator.valid ? actuator.position : nan, actuator.sequence});
     output_.write(out.command);
     if (log) {
-      log->append(LogRecord{time, tip.position, actuator.position, target, out.voltage,
-                            out.command, lateness, out.status});
+      log->append(LogRecord{time, tip.position, actuator.position, target, out.voltage, out.command,
+                            lateness, out.status});
     }
     ++statistics.ticks;
     statistics.status_union |= out.status;

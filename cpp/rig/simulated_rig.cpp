@@ -9,9 +9,7 @@
 
 namespace phrod {
 
-RigidFiberPlant::RigidFiberPlant(const PiezoParams& piezo) : piezo_(piezo) {
-  piezo_.validate();
-}
+RigidFiberPlant::RigidFiberPlant(const PiezoParams& piezo) : piezo_(piezo) { piezo_.validate(); }
 
 void RigidFiberPlant::advance(double duration, double tube_voltage, double tip_force) {
   if (duration <= 0.0) return;
@@ -140,8 +138,7 @@ LoopStatistics run_simulated_rig(RigPlant& plant, const Trajectory& target,
                    options.actuator_sensor, options.amplifier);
   rig.set_disturbance(options.disturbance);
   EmbeddedController controller(options.controller);
-  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(),
-                   rig.clock());
+  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(), rig.clock());
   const TrajectoryAxisSchedule schedule(target, options.axis);
   SampleLog log(options.log_path, options.flush_every);
   return loop.run(options.duration, schedule, &log);

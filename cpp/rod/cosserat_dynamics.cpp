@@ -82,8 +82,7 @@ void axpy(const State& y, double step, const State& k, State& out) {
 }
 
 template <int Cols>
-void axpy(const TangentOf<Cols>& y, double step, const TangentOf<Cols>& k,
-          TangentOf<Cols>& out) {
+void axpy(const TangentOf<Cols>& y, double step, const TangentOf<Cols>& k, TangentOf<Cols>& out) {
   out.dp = y.dp + step * k.dp;
   for (int j = 0; j < Cols; ++j) out.dR[j] = y.dR[j] + step * k.dR[j];
   out.dn = y.dn + step * k.dn;
@@ -130,8 +129,7 @@ struct StageArrays {
 /// segment. Allocation-free.
 template <class Values, class StageConstants, class TangentType, class Record>
 PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, double h, int first,
-                                      int last,
-                                      const StageArrays<Values, StageConstants>& arrays,
+                                      int last, const StageArrays<Values, StageConstants>& arrays,
                                       State& y, TangentType* tangent, Record&& record) {
   State k1, k2, k3, k4, stage;
   TangentType dk1, dk2, dk3, dk4, dstage;
@@ -142,9 +140,9 @@ PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, doub
   const TangentType* ds = tangent ? &dstage : nullptr;
   constexpr int kCols = decltype(TangentType::dn)::ColsAtCompileTime;
   // The residual-only shots take the inlined path; the variational shots the general one.
-  auto stage_eval = [&k](const Values& history, const StageConstants& constants,
-                         const State& state, State& derivative, Values& out,
-                         const TangentType* dstate, TangentType* dderivative) {
+  auto stage_eval = [&k](const Values& history, const StageConstants& constants, const State& state,
+                         State& derivative, Values& out, const TangentType* dstate,
+                         TangentType* dderivative) {
     if (dderivative) {
       internal::cosserat_rhs_variation(k, history, constants, state, derivative, out, dstate,
                                        dderivative);
@@ -174,8 +172,8 @@ PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, doub
       axpy(y, 0.5 * h, k1, stage);
       if (tangent) axpy(*tangent, 0.5 * h, dk1, dstage);
       stage_position[1] = stage.p;
-      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
-                 trial[1], ds, d2);
+      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2, trial[1],
+                 ds, d2);
       add(y, h, k2);
       if (tangent) add(*tangent, h, dk2);
     } else {
@@ -183,18 +181,18 @@ PHROD_INLINE void integrate_intervals(const Constants& k, int per_interval, doub
       axpy(y, 0.5 * h, k1, stage);
       if (tangent) axpy(*tangent, 0.5 * h, dk1, dstage);
       stage_position[1] = stage.p;
-      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2,
-                 trial[1], ds, d2);
+      stage_eval(hist ? hist[1] : rest_history, cst ? cst[1] : rest_constants, stage, k2, trial[1],
+                 ds, d2);
       axpy(y, 0.5 * h, k2, stage);
       if (tangent) axpy(*tangent, 0.5 * h, dk2, dstage);
       stage_position[2] = stage.p;
-      stage_eval(hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3,
-                 trial[2], ds, d3);
+      stage_eval(hist ? hist[2] : rest_history, cst ? cst[2] : rest_constants, stage, k3, trial[2],
+                 ds, d3);
       axpy(y, h, k3, stage);
       if (tangent) axpy(*tangent, h, dk3, dstage);
       stage_position[3] = stage.p;
-      stage_eval(hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4,
-                 trial[3], ds, d4);
+      stage_eval(hist ? hist[3] : rest_history, cst ? cst[3] : rest_constants, stage, k4, trial[3],
+                 ds, d4);
       const double weight = h / 6.0;
       y.p += weight * (k1.p + 2.0 * k2.p + 2.0 * k3.p + k4.p);
       y.R += weight * (k1.R + 2.0 * k2.R + 2.0 * k3.R + k4.R);
@@ -239,7 +237,7 @@ template <typename ShootAt>
 bool backtrack_along_step(ShootAt&& shoot_at, double old_norm, double& fraction,
                           double& residual_norm) {
   for (int halving = 0; halving < 12 && !(std::isfinite(residual_norm) &&
-                                           residual_norm < (1.0 - 1e-4 * fraction) * old_norm);
+                                          residual_norm < (1.0 - 1e-4 * fraction) * old_norm);
        ++halving) {
     fraction *= 0.5;
     residual_norm = shoot_at(fraction);
@@ -249,9 +247,12 @@ bool backtrack_along_step(ShootAt&& shoot_at, double old_norm, double& fraction,
 
 int stages_of(SpatialScheme scheme) {
   switch (scheme) {
-    case SpatialScheme::kEuler: return 1;
-    case SpatialScheme::kMidpoint: return 2;
-    default: return 4;
+    case SpatialScheme::kEuler:
+      return 1;
+    case SpatialScheme::kMidpoint:
+      return 2;
+    default:
+      return 4;
   }
 }
 
@@ -375,8 +376,8 @@ CosseratDynamics::CosseratDynamics(const RodParams& rod, const CosseratDynamicsO
   } else {
     stage_weights_ = {1.0};
   }
-  const StageValues zero{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
-                         Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  const StageValues zero{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
+                         Eigen::Vector3d::Zero()};
   for (auto* values : {&trial_, &current_, &previous_, &rate_, &history_}) {
     values->assign(stages, zero);
   }
@@ -402,8 +403,8 @@ CosseratDynamics::CosseratDynamics(const RodParams& rod, const CosseratDynamicsO
   }
   segment_start_.resize(static_cast<std::size_t>(segments_) + 1);
   for (int segment = 0; segment <= segments_; ++segment) {
-    segment_start_[static_cast<std::size_t>(segment)] = static_cast<int>(
-        std::lround(static_cast<double>(segment) * (points - 1) / segments_));
+    segment_start_[static_cast<std::size_t>(segment)] =
+        static_cast<int>(std::lround(static_cast<double>(segment) * (points - 1) / segments_));
   }
   if (segments_ > 1) {
     const double L = rod_.length;
@@ -448,8 +449,7 @@ Eigen::Vector3d CosseratDynamics::tip_position() const {
 
 Eigen::Matrix3d CosseratDynamics::tip_rotation() const { return rotation_.back(); }
 
-void CosseratDynamics::set_tip_wrench(const Eigen::Vector3d& force,
-                                      const Eigen::Vector3d& moment) {
+void CosseratDynamics::set_tip_wrench(const Eigen::Vector3d& force, const Eigen::Vector3d& moment) {
   require_finite("tip_force", force, "N");
   require_finite("tip_moment", moment, "N m");
   tip_force_ = force;
@@ -501,9 +501,12 @@ double CosseratDynamics::shoot(const Vector6d& wrench, bool with_jacobian, bool 
   };
   record(0);
 
-  const StageArrays<StageValues, StageConstants> arrays{
-      at_rest ? nullptr : history_.data(), at_rest ? nullptr : constants_.data(),
-      rest_history, rest_constants, trial_.data(), trial_stage_position_.data()};
+  const StageArrays<StageValues, StageConstants> arrays{at_rest ? nullptr : history_.data(),
+                                                        at_rest ? nullptr : constants_.data(),
+                                                        rest_history,
+                                                        rest_constants,
+                                                        trial_.data(),
+                                                        trial_stage_position_.data()};
   integrate_intervals(k, stages_per_interval_, h, 0, points - 1, arrays, y, tangent, record);
   // Tip conditions n(L) = F_tip, m(L) = M_tip; moments scaled by 1/L to share the force unit.
   const double L = rod_.length;
@@ -581,8 +584,7 @@ bool CosseratDynamics::newton(Vector6d& wrench, const SolveMode& mode, int& iter
                          residual_norm, correction_norm);
 }
 
-void CosseratDynamics::start_interfaces_from_accepted(Eigen::VectorXd& unknowns,
-                                                      bool extrapolate) {
+void CosseratDynamics::start_interfaces_from_accepted(Eigen::VectorXd& unknowns, bool extrapolate) {
   // The warm start of the interface states: the accepted (last step's) grid state there, or,
   // with `extrapolate`, its linear extrapolation from the last two accepted levels (R along
   // the geodesic). The continuation starts from the accepted state itself (the solution of
@@ -596,8 +598,8 @@ void CosseratDynamics::start_interfaces_from_accepted(Eigen::VectorXd& unknowns,
     const StageValues& values = current_[per_interval * static_cast<std::size_t>(point)];
     const Eigen::Matrix3d& rotation = rotation_[static_cast<std::size_t>(point)];
     Eigen::Matrix<double, 12, 1> accepted;
-    accepted << force_.row(point).transpose(), moment_.row(point).transpose(),
-        values.q, values.w;  // stage 0 of interval `point` is the grid point
+    accepted << force_.row(point).transpose(), moment_.row(point).transpose(), values.q,
+        values.w;  // stage 0 of interval `point` is the grid point
     unknowns.segment<3>(column).setZero();
     if (linear) {
       interface_rotation_[index] =
@@ -632,8 +634,8 @@ double CosseratDynamics::segments_correction_norm(const Eigen::VectorXd& correct
   // The single-shooting norm |[dn(0); dm(0)/L]| extended by every interface's correction in
   // the force units of its residual row.
   const double L = rod_.length;
-  double sum = correction.head<3>().squaredNorm() + correction.segment<3>(3).squaredNorm() /
-                                                        (L * L);
+  double sum =
+      correction.head<3>().squaredNorm() + correction.segment<3>(3).squaredNorm() / (L * L);
   for (int segment = 1; segment < segments_; ++segment) {
     const Eigen::Index column = 6 + kInterfaceSize * (segment - 1);
     sum += rotation_scale_ * rotation_scale_ * correction.segment<3>(column).squaredNorm() +
@@ -653,14 +655,14 @@ double CosseratDynamics::shoot_segments(const Eigen::VectorXd& unknowns, bool wi
   const int points = options_.points;
   const double h = rod_.length / (points - 1);
   const double L = rod_.length;
-  const Constants k = shot_constants(options_, se_solve_, bt_solve_, rhoJ_, Kse_vstar_,
-                                     Kbt_ustar_, rhoA_, c0_, has_drag_);
+  const Constants k = shot_constants(options_, se_solve_, bt_solve_, rhoJ_, Kse_vstar_, Kbt_ustar_,
+                                     rhoA_, c0_, has_drag_);
   const StageValues rest_history{Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(),
                                  Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   const StageConstants rest_constants{Kse_vstar_, Kbt_ustar_};
   const StageArrays<StageValues, StageConstants> arrays{
-      history_.data(), constants_.data(), rest_history, rest_constants, trial_.data(),
-      trial_stage_position_.data()};
+      history_.data(), constants_.data(), rest_history,
+      rest_constants,  trial_.data(),     trial_stage_position_.data()};
 
   State y;
   auto record = [&](int index) {
@@ -749,17 +751,18 @@ double CosseratDynamics::shoot_segments(const Eigen::VectorXd& unknowns, bool wi
         auto block = [&](const auto& tangent) {
           segment_trial_jacobian_.block(row + 3, column, 3, columns) = tangent.dn;
           segment_trial_jacobian_.block(row + 6, column, 3, columns) = tangent.dm / L;
-          segment_trial_jacobian_.block(row + 9, column, 3, columns) =
-              velocity_scale_ * tangent.dq;
+          segment_trial_jacobian_.block(row + 9, column, 3, columns) = velocity_scale_ * tangent.dq;
           segment_trial_jacobian_.block(row + 12, column, 3, columns) =
               angular_velocity_scale_ * tangent.dw;
         };
-        if (segment == 0) block(base_tangent); else block(segment_tangent);
+        if (segment == 0)
+          block(base_tangent);
+        else
+          block(segment_tangent);
         // The next segment's start: d vee(exp(-hat(theta)) E) / d theta = -(tr(E) I - E) / 2
         // at theta = 0 (E = R_ref' R_end), and -I for n, m, q, w.
         segment_trial_jacobian_.block<3, 3>(row, next) =
-            -0.5 * rotation_scale_ *
-            (mismatch.trace() * Eigen::Matrix3d::Identity() - mismatch);
+            -0.5 * rotation_scale_ * (mismatch.trace() * Eigen::Matrix3d::Identity() - mismatch);
         for (int i = 0; i < 3; ++i) {
           segment_trial_jacobian_(row + 3 + i, next + 3 + i) = -1.0;
           segment_trial_jacobian_(row + 6 + i, next + 6 + i) = -1.0 / L;
@@ -776,7 +779,10 @@ double CosseratDynamics::shoot_segments(const Eigen::VectorXd& unknowns, bool wi
           segment_trial_jacobian_.block(tip_row, column, 3, columns) = tangent.dn;
           segment_trial_jacobian_.block(tip_row + 3, column, 3, columns) = tangent.dm / L;
         };
-        if (segment == 0) block(base_tangent); else block(segment_tangent);
+        if (segment == 0)
+          block(base_tangent);
+        else
+          block(segment_tangent);
       }
     }
   }
@@ -851,8 +857,8 @@ bool CosseratDynamics::newton_segments(Eigen::VectorXd& unknowns, const SolveMod
   };
   Problem problem{*this, base_tolerance};
   return shooting_newton(problem, unknowns, segment_trial_, segment_step_, want_jacobian,
-                         mode.damped, options_.max_iterations, iterations,
-                         stats_.newton_iterations, residual_norm, correction_norm);
+                         mode.damped, options_.max_iterations, iterations, stats_.newton_iterations,
+                         residual_norm, correction_norm);
 }
 
 bool CosseratDynamics::solve_step(Vector6d& wrench, const SolveMode& mode, int& iterations,
@@ -864,8 +870,7 @@ bool CosseratDynamics::solve_step(Vector6d& wrench, const SolveMode& mode, int& 
   if (segments_ == 1) return newton(wrench, mode, iterations, residual, correction);
   if (mode.warm_interfaces) start_interfaces_from_accepted(segment_unknowns_, mode.extrapolate);
   segment_unknowns_.head<6>() = wrench;
-  const bool converged =
-      newton_segments(segment_unknowns_, mode, iterations, residual, correction);
+  const bool converged = newton_segments(segment_unknowns_, mode, iterations, residual, correction);
   wrench = segment_unknowns_.head<6>();
   return converged;
 }
@@ -910,18 +915,16 @@ double CosseratDynamics::compute_dissipation() const {
   for (std::size_t index = 0; index < current_.size(); ++index) {
     const StageValues& y = current_[index];
     const StageValues& yt = rate_[index];
-    const double density =
-        yt.v.dot(options_.kelvin_voigt_shear * yt.v) +
-        yt.u.dot(options_.kelvin_voigt_bending * yt.u) +
-        y.q.dot(options_.drag * y.q.cwiseProduct(y.q.cwiseAbs()));
+    const double density = yt.v.dot(options_.kelvin_voigt_shear * yt.v) +
+                           yt.u.dot(options_.kelvin_voigt_bending * yt.u) +
+                           y.q.dot(options_.drag * y.q.cwiseProduct(y.q.cwiseAbs()));
     rate += stage_weights_[index % stage_weights_.size()] * density;
   }
   return rate * h;
 }
 
 void CosseratDynamics::initialize_static(const Eigen::Vector3d& tip_force,
-                                         const Eigen::Vector3d& tip_moment,
-                                         const BasePose& base) {
+                                         const Eigen::Vector3d& tip_moment, const BasePose& base) {
   require_finite("tip_force", tip_force, "N");
   require_finite("tip_moment", tip_moment, "N m");
   base.validate();
@@ -1023,9 +1026,8 @@ void CosseratDynamics::blend_problem(double theta, const std::vector<StageValues
       log_so3(last_base_rotation_.transpose() * boundary.base_rotation);
   base_rotation_ = last_base_rotation_ * exp_so3(theta * rotation_step);
   base_velocity_ = last_base_velocity_ + theta * (boundary.base_velocity - last_base_velocity_);
-  base_angular_velocity_ =
-      last_base_angular_velocity_ +
-      theta * (boundary.base_angular_velocity - last_base_angular_velocity_);
+  base_angular_velocity_ = last_base_angular_velocity_ +
+                           theta * (boundary.base_angular_velocity - last_base_angular_velocity_);
 }
 
 bool CosseratDynamics::continuation(Vector6d& wrench, int& iterations, double& residual,
@@ -1034,7 +1036,7 @@ bool CosseratDynamics::continuation(Vector6d& wrench, int& iterations, double& r
   // the problem data linearly to this step's in substeps, each Newton solve warm-started from
   // the previous one. Allocates (fallback only).
   const std::vector<StageValues> target = history_;
-  const Boundary boundary{tip_force_,    tip_moment_,    base_position_,
+  const Boundary boundary{tip_force_,     tip_moment_,    base_position_,
                           base_rotation_, base_velocity_, base_angular_velocity_};
   for (int substeps = 2; substeps <= kMaxContinuationSubsteps; substeps *= 2) {
     ++stats_.retries;

@@ -49,8 +49,8 @@ struct CosseratOdeConstants {
   Eigen::Matrix3d se_solve, bt_solve;  // (Kse + c0 Bse)^-1, (Kbt + c0 Bbt)^-1 (Kse^-1, Kbt^-1)
   Eigen::Matrix3d Bse, Bbt, C, rhoJ;
   Eigen::Vector3d Kse_vstar, Kbt_ustar;
-  Eigen::Vector3d f;        // distributed force, N/m (rho A g, plus the applied one in statics)
-  Eigen::Vector3d l;        // distributed moment, N m/m (statics only; the dynamics has l = 0)
+  Eigen::Vector3d f;  // distributed force, N/m (rho A g, plus the applied one in statics)
+  Eigen::Vector3d l;  // distributed moment, N m/m (statics only; the dynamics has l = 0)
   Eigen::Vector3d v_star, u_star;  // the statics' form of eq. (13)-(14)
   double rhoA, c0;
   bool has_drag;
@@ -109,10 +109,10 @@ PHROD_INLINE void cosserat_rhs(const CosseratOdeConstants& k, const History& his
     const Eigen::Matrix3d Rt = y.R.transpose();
     const Eigen::Vector3d v = k.se_solve * (Rt * y.n) + k.v_star;  // Eq. (13) at rest
     const Eigen::Vector3d u = k.bt_solve * (Rt * y.m) + k.u_star;  // Eq. (14) at rest
-    ys.p = y.R * v;                         // Eq. (17): p_s = R v
-    ys.R = y.R * hat(u);                    // Eq. (17): R_s = R u^
-    ys.n = -k.f;                            // Eq. (17): n_s = -f
-    ys.m = -ys.p.cross(y.n) - k.l;          // Eq. (17): m_s = -p_s x n - l
+    ys.p = y.R * v;                                                // Eq. (17): p_s = R v
+    ys.R = y.R * hat(u);                                           // Eq. (17): R_s = R u^
+    ys.n = -k.f;                                                   // Eq. (17): n_s = -f
+    ys.m = -ys.p.cross(y.n) - k.l;                                 // Eq. (17): m_s = -p_s x n - l
     out.v = v;
     out.u = u;
     if (terms) {
@@ -122,8 +122,10 @@ PHROD_INLINE void cosserat_rhs(const CosseratOdeConstants& k, const History& his
   } else {
     const Eigen::Vector3d local_n = mul_transposed(y.R, y.n);
     const Eigen::Vector3d local_m = mul_transposed(y.R, y.m);
-    const Eigen::Vector3d v = mul(k.se_solve, local_n + constants.se);  // Eq. (13), v_t = c0 v + v_h
-    const Eigen::Vector3d u = mul(k.bt_solve, local_m + constants.bt);  // Eq. (14), u_t = c0 u + u_h
+    const Eigen::Vector3d v =
+        mul(k.se_solve, local_n + constants.se);  // Eq. (13), v_t = c0 v + v_h
+    const Eigen::Vector3d u =
+        mul(k.bt_solve, local_m + constants.bt);  // Eq. (14), u_t = c0 u + u_h
     const Eigen::Vector3d vt = k.c0 * v + history.v;
     const Eigen::Vector3d ut = k.c0 * u + history.u;
     const Eigen::Vector3d qt = k.c0 * y.q + history.q;
@@ -137,12 +139,12 @@ PHROD_INLINE void cosserat_rhs(const CosseratOdeConstants& k, const History& his
       linear += drag;
     }
     const Eigen::Vector3d angular = y.w.cross(Jw) + mul(k.rhoJ, wt);
-    ys.p = mul(y.R, v);                              // Eq. (17): p_s = R v
-    mul_hat(y.R, u, ys.R);                           // Eq. (17): R_s = R u^
-    ys.n = mul(y.R, linear) - k.f;                   // Eq. (17): n_s, f = rho A g - R C (q o |q|)
-    ys.m = mul(y.R, angular) - ys.p.cross(y.n);      // Eq. (17): m_s (l = 0)
-    ys.q = vt - u.cross(y.q) + y.w.cross(v);         // Eq. (17): q_s
-    ys.w = ut - u.cross(y.w);                        // Eq. (17): w_s
+    ys.p = mul(y.R, v);                          // Eq. (17): p_s = R v
+    mul_hat(y.R, u, ys.R);                       // Eq. (17): R_s = R u^
+    ys.n = mul(y.R, linear) - k.f;               // Eq. (17): n_s, f = rho A g - R C (q o |q|)
+    ys.m = mul(y.R, angular) - ys.p.cross(y.n);  // Eq. (17): m_s (l = 0)
+    ys.q = vt - u.cross(y.q) + y.w.cross(v);     // Eq. (17): q_s
+    ys.w = ut - u.cross(y.w);                    // Eq. (17): w_s
     out.v = v;
     out.u = u;
     out.q = y.q;
@@ -201,8 +203,7 @@ void cosserat_rhs_variation(const CosseratOdeConstants& k, const History& histor
       const Eigen::Vector3d ddrag =
           k.has_drag ? Eigen::Vector3d(k.C * two_abs_q.cwiseProduct(dq)) : Eigen::Vector3d::Zero();
       const Eigen::Vector3d dlinear = dw.cross(y.q) + y.w.cross(dq) + k.c0 * dq;
-      dys->dn.col(j) =
-          dR * (k.rhoA * terms.linear + terms.drag) + y.R * (k.rhoA * dlinear + ddrag);
+      dys->dn.col(j) = dR * (k.rhoA * terms.linear + terms.drag) + y.R * (k.rhoA * dlinear + ddrag);
       const Eigen::Vector3d dJw = k.rhoJ * dw;
       const Eigen::Vector3d dangular = dw.cross(terms.Jw) + y.w.cross(dJw) + k.c0 * dJw;
       dys->dm.col(j) = dR * terms.angular + y.R * dangular - dps.cross(y.n) - ys.p.cross(dn);

@@ -42,8 +42,7 @@ void PhsRodOptions::validate() const {
   base.validate();
 }
 
-PhsRod::PhsRod(const RodParams& rod, const PhsRodOptions& options)
-    : rod_(rod), options_(options) {
+PhsRod::PhsRod(const RodParams& rod, const PhsRodOptions& options) : rod_(rod), options_(options) {
   rod_.validate();
   options_.validate();
   n_ = options_.elements;
@@ -90,8 +89,8 @@ PhsRod::PhsRod(const RodParams& rod, const PhsRodOptions& options)
 void PhsRod::check_state(const Eigen::Ref<const Eigen::VectorXd>& x) const {
   if (x.size() != state_size()) {
     std::ostringstream message;
-    message << "the PHS rod state has " << x.size() << " entries; expected 12 n = "
-            << state_size() << " for n = " << n_ << " elements";
+    message << "the PHS rod state has " << x.size() << " entries; expected 12 n = " << state_size()
+            << " for n = " << n_ << " elements";
     throw std::invalid_argument(message.str());
   }
 }
@@ -114,9 +113,9 @@ Eigen::VectorXd PhsRod::efforts(const Eigen::Ref<const Eigen::VectorXd>& x) cons
   check_state(x);
   Eigen::VectorXd e(state_size());
   for (int k = 1; k <= n_; ++k) {
-    e.segment<3>(index(k, 0)) = Kse_ * x.segment<3>(index(k, 0));         // Eq. (25)
-    e.segment<3>(index(k, 1)) = x.segment<3>(index(k, 1)) / rho_a_;       // Eq. (26)
-    e.segment<3>(index(k, 2)) = Kbt_ * x.segment<3>(index(k, 2));         // Eq. (27)
+    e.segment<3>(index(k, 0)) = Kse_ * x.segment<3>(index(k, 0));            // Eq. (25)
+    e.segment<3>(index(k, 1)) = x.segment<3>(index(k, 1)) / rho_a_;          // Eq. (26)
+    e.segment<3>(index(k, 2)) = Kbt_ * x.segment<3>(index(k, 2));            // Eq. (27)
     e.segment<3>(index(k, 3)) = rho_j_inverse_ * x.segment<3>(index(k, 3));  // Eq. (28)
   }
   return e;
@@ -188,7 +187,8 @@ void PhsRod::rhs(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
                   rho_a_ * wk.cross(qk) - Bse_ * qk;  // Eq. (30)
     if (gravity) f2 += rho_a_ * rotation_scratch_[k].transpose() * options_.gravity;
     xdot.segment<3>(index(k, 1)) = f2;
-    xdot.segment<3>(index(k, 3)) = (M_next - Mk) * inv_h + 0.5 * (uk.cross(Mk) + u_next.cross(M_next)) +
+    xdot.segment<3>(index(k, 3)) = (M_next - Mk) * inv_h +
+                                   0.5 * (uk.cross(Mk) + u_next.cross(M_next)) +
                                    0.5 * (vk.cross(Nk) + v_next.cross(N_next)) + x4k.cross(wk) -
                                    Bbt_ * wk;  // Eq. (32), gyroscopic block hat(x4)
     if (k == n_) break;
@@ -246,8 +246,8 @@ Eigen::SparseMatrix<double> PhsRod::structure_matrix(
   }
   for (int j = 1; j <= n_; ++j) {
     const Vector3d w = rho_j_inverse_ * x.segment<3>(index(j, 3));
-    add_skew(index(j, 1), -rho_a_ * w);                 // -rho A w^
-    add_skew(index(j, 3), x.segment<3>(index(j, 3)));   // hat(x4)
+    add_skew(index(j, 1), -rho_a_ * w);                // -rho A w^
+    add_skew(index(j, 3), x.segment<3>(index(j, 3)));  // hat(x4)
   }
   Eigen::SparseMatrix<double> J(state_size(), state_size());
   J.setFromTriplets(triplets.begin(), triplets.end());
@@ -338,8 +338,7 @@ double PhsRod::gravity_power(const Eigen::Ref<const Eigen::VectorXd>& x) const {
   return h_ * power;
 }
 
-double PhsRod::supplied_power(const Eigen::Ref<const Eigen::VectorXd>& x,
-                              const PhsInput& u) const {
+double PhsRod::supplied_power(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u) const {
   // y'u without forming g: the boundary terms of the rhs dotted with grad H_d.
   const double inv_h = 1.0 / h_;
   const Matrix3d I = Matrix3d::Identity();
@@ -353,11 +352,10 @@ double PhsRod::supplied_power(const Eigen::Ref<const Eigen::VectorXd>& x,
   const Matrix3d vt_hat = hat(rod_.v_star + Kse_inverse_ * u.segment<3>(6));
   const Vector3d q0 = u.segment<3>(0), w0 = u.segment<3>(3);
   const Vector3d Nt = u.segment<3>(6), Mt = u.segment<3>(9);
-  const double boundary =
-      N1.dot((-I * inv_h + 0.5 * u1_hat) * q0 + 0.5 * v1_hat * w0) +
-      M1.dot((-I * inv_h + 0.5 * u1_hat) * w0) +
-      qn.dot((I * inv_h + 0.5 * ut_hat) * Nt) +
-      wn.dot(0.5 * vt_hat * Nt + (I * inv_h + 0.5 * ut_hat) * Mt);
+  const double boundary = N1.dot((-I * inv_h + 0.5 * u1_hat) * q0 + 0.5 * v1_hat * w0) +
+                          M1.dot((-I * inv_h + 0.5 * u1_hat) * w0) +
+                          qn.dot((I * inv_h + 0.5 * ut_hat) * Nt) +
+                          wn.dot(0.5 * vt_hat * Nt + (I * inv_h + 0.5 * ut_hat) * Mt);
   return h_ * boundary + gravity_power(x);
 }
 
@@ -477,12 +475,11 @@ PhsCentreline PhsRod::centreline(const Eigen::Ref<const Eigen::VectorXd>& x, con
   line.arclength.resize(n_ + 2);
   line.position.resize(n_ + 2, 3);
   line.rotation.resize(n_ + 2);
-  integrate_centreline(x, u, base,
-                       [&](int k, double s, const Vector3d& p, const Matrix3d& R) {
-                         line.arclength[k] = s;
-                         line.position.row(k) = p.transpose();
-                         line.rotation[k] = R;
-                       });
+  integrate_centreline(x, u, base, [&](int k, double s, const Vector3d& p, const Matrix3d& R) {
+    line.arclength[k] = s;
+    line.position.row(k) = p.transpose();
+    line.rotation[k] = R;
+  });
   return line;
 }
 
@@ -500,9 +497,9 @@ void PhsRod::tip_pose(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput
 Eigen::VectorXd PhsRod::state_from_statics(const StaticsSolution& solution) const {
   const Eigen::VectorXd& s = solution.arclength;
   if (s.size() < 2 || std::abs(s[s.size() - 1] - rod_.length) > 1e-9 * rod_.length) {
-    throw std::invalid_argument(
-        "the statics solution does not span the rod's length " + format_value(rod_.length) +
-        " m (its last arclength is " + format_value(s.size() ? s[s.size() - 1] : 0.0) + " m)");
+    throw std::invalid_argument("the statics solution does not span the rod's length " +
+                                format_value(rod_.length) + " m (its last arclength is " +
+                                format_value(s.size() ? s[s.size() - 1] : 0.0) + " m)");
   }
   Eigen::VectorXd x = Eigen::VectorXd::Zero(state_size());
   for (int k = 1; k <= n_; ++k) {
@@ -559,7 +556,8 @@ Eigen::VectorXd PhsRod::static_equilibrium(const Eigen::Ref<const Eigen::VectorX
     lu.factorize(jac);
     if (lu.info() != Eigen::Success) {
       throw std::runtime_error("PhsRod::static_equilibrium: the Jacobian is singular at "
-                               "iteration " + std::to_string(iteration));
+                               "iteration " +
+                               std::to_string(iteration));
     }
     const Eigen::VectorXd step = lu.solve(f);
     x -= step;
@@ -648,8 +646,7 @@ PhsReleaseResult simulate_phs_release(const RodParams& rod, const PhsReleaseOpti
   IntegratorOptions integrator_options = options.integrator;
   if (integrator_options.atol.size() == 0) {
     // With no load at all, scale by a tiny fraction of the bending energy EI / L.
-    const double scale =
-        energy0 > 0.0 ? energy0 : 1e-12 * rod.Kbt()(0, 0) / rod.length;
+    const double scale = energy0 > 0.0 ? energy0 : 1e-12 * rod.Kbt()(0, 0) / rod.length;
     integrator_options.atol = energy_scaled_atol(phs, integrator_options.rtol, scale);
   }
   PhsRodSystem system(phs);
@@ -700,8 +697,8 @@ PhsReleaseResult simulate_phs_release(const RodParams& rod, const PhsReleaseOpti
   result.stats = integrator.stats();
   double worst = 0.0;
   for (long i = 0; i < T; ++i) {
-    worst = std::max(worst, std::abs(result.energy[i] - energy0 + result.dissipated[i] -
-                                     result.supplied[i]));
+    worst = std::max(
+        worst, std::abs(result.energy[i] - energy0 + result.dissipated[i] - result.supplied[i]));
   }
   result.energy_balance_residual = energy0 > 0.0 ? worst / energy0 : worst;
   return result;

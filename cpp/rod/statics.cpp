@@ -30,7 +30,8 @@ void BasePose::validate() const {
     throw std::invalid_argument(
         "BasePose.rotation is invalid: it must be a rotation matrix (R'R = I to 1e-9, det R = "
         "+1), but max |R'R - I| = " +
-        format_value(orthonormality_error) + " and det R = " + format_value(rotation.determinant()));
+        format_value(orthonormality_error) +
+        " and det R = " + format_value(rotation.determinant()));
   }
 }
 
@@ -210,8 +211,8 @@ Vector6d StaticsSolver::shoot(const StaticsLoads& loads, const BasePose& base,
   return residual;
 }
 
-bool StaticsSolver::newton(const StaticsLoads& loads, const BasePose& base,
-                           Vector6d& base_wrench, int& iterations, double& residual_norm) const {
+bool StaticsSolver::newton(const StaticsLoads& loads, const BasePose& base, Vector6d& base_wrench,
+                           int& iterations, double& residual_norm) const {
   const double tolerance = options_.tolerance * load_scale(loads);
   Matrix6d jacobian;
   Vector6d residual = shoot(loads, base, base_wrench, &jacobian, nullptr);
@@ -301,10 +302,9 @@ StaticsSolution StaticsSolver::solve_from(const StaticsLoads& loads, const BaseP
   if (!converged) {
     std::ostringstream message;
     message << "statics: Newton's method did not converge: scaled tip residual "
-            << format_value(residual / scale) << " (tolerance " << options_.tolerance
-            << ") after " << iterations << " iterations over " << load_steps
-            << " load steps (max_iterations " << options_.max_iterations << ", max_load_steps "
-            << options_.max_load_steps << ")";
+            << format_value(residual / scale) << " (tolerance " << options_.tolerance << ") after "
+            << iterations << " iterations over " << load_steps << " load steps (max_iterations "
+            << options_.max_iterations << ", max_load_steps " << options_.max_load_steps << ")";
     throw std::runtime_error(message.str());
   }
   StaticsSolution solution;

@@ -11,8 +11,8 @@ namespace phrod {
 
 CosseratReleaseResult simulate_cosserat_release(const RodParams& rod,
                                                 const CosseratDynamicsOptions& options,
-                                                const Eigen::Vector3d& hold_force,
-                                                double duration, int frame_count) {
+                                                const Eigen::Vector3d& hold_force, double duration,
+                                                int frame_count) {
   require_positive("duration", duration, "s");
   require_finite("hold_force", hold_force, "N");
   require_count("frame_count", frame_count, 0, 100000);

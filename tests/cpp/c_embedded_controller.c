@@ -8,14 +8,14 @@
 #include "phrod/control/c_api.h"
 
 static int passed = 0, failed = 0;
-#define CHECK(condition)                                                  \
-  do {                                                                    \
-    if (condition) {                                                      \
-      ++passed;                                                           \
-    } else {                                                              \
-      ++failed;                                                           \
+#define CHECK(condition)                                                            \
+  do {                                                                              \
+    if (condition) {                                                                \
+      ++passed;                                                                     \
+    } else {                                                                        \
+      ++failed;                                                                     \
       fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-    }                                                                     \
+    }                                                                               \
   } while (0)
 
 static _Alignas(64) unsigned char storage[4096];

@@ -92,7 +92,7 @@ TEST(BandFactorization, SolvesRandomBandedMatricesLikeADenseLu) {
   std::mt19937 rng(7);
   // Narrow and wide bands (the fixed-length kernels up to 32 and the run-time loop beyond),
   // unequal widths, and sizes down to 1.
-  const int cases[][3] = {{1, 0, 0},  {2, 1, 1},  {5, 1, 3},    {40, 3, 7},   {240, 11, 11},
+  const int cases[][3] = {{1, 0, 0},   {2, 1, 1},    {5, 1, 3},     {40, 3, 7}, {240, 11, 11},
                           {97, 13, 2}, {120, 30, 5}, {150, 40, 40}, {60, 0, 4}, {60, 4, 0}};
   for (const auto& c : cases) {
     const int n = c[0], kl = c[1], ku = c[2];
@@ -162,8 +162,8 @@ TEST(BandFactorization, SolvingAPairInterleavedEqualsTheTwoSolves) {
     // And the paired solutions solve their systems.
     const Eigen::MatrixXd dense_real = Eigen::MatrixXd(real);
     const Eigen::MatrixXcd dense_complex = Eigen::MatrixXcd(complex);
-    EXPECT_LT((dense_real * real_paired - real_rhs).norm(), 1e-12 * real_rhs.norm() *
-                                                             dense_real.norm());
+    EXPECT_LT((dense_real * real_paired - real_rhs).norm(),
+              1e-12 * real_rhs.norm() * dense_real.norm());
     EXPECT_LT((dense_complex * complex_paired - complex_rhs).norm(),
               1e-10 * complex_rhs.norm() * dense_complex.norm());
   }
@@ -232,8 +232,8 @@ TEST(BandFactorization, FindsTheRodsBandAndTheAutomaticRuleTakesIt) {
   // Nor is the closed loop's (rod, tube and controller states), which keeps KLU.
   const phrod::ClosedLoop loop(phrod::RodParams::fiber(), phrod::ClosedLoopOptions{});
   const auto& loop_pattern = loop.jacobian_pattern();
-  EXPECT_FALSE(phrod::internal::band_is_preferable(
-      phrod::internal::best_band_profile(loop_pattern), loop_pattern.nonZeros()));
+  EXPECT_FALSE(phrod::internal::band_is_preferable(phrod::internal::best_band_profile(loop_pattern),
+                                                   loop_pattern.nonZeros()));
 }
 
 TEST(BandFactorization, RadauWithTheBandMatchesRadauWithKlu) {

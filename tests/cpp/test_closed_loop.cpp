@@ -44,7 +44,8 @@ TEST(ClosedLoop, InterconnectionIsPowerConserving) {
           options.piezo.stiffness * state.segment<2>(n_rod).dot(rate.segment<2>(n_rod)) +
           state.segment<2>(n_rod + 2).dot(rate.segment<2>(n_rod + 2)) / options.piezo.mass;
       const double expected = -loop.dissipated_power(state) + loop.supplied_power(state, target);
-      const double scale = loop.dissipated_power(state) + std::abs(loop.supplied_power(state, target));
+      const double scale =
+          loop.dissipated_power(state) + std::abs(loop.supplied_power(state, target));
       EXPECT_NEAR(energy_rate, expected, 1e-10 * scale) << "seed " << seed;
     }
   }
@@ -143,7 +144,8 @@ TEST(ClosedLoop, GrowthOfAPerturbationMatchesTheDominantEigenvalue) {
     }
   }
   ASSERT_GT(peak_times.size(), 4u);
-  const double mean_t = std::accumulate(peak_times.begin(), peak_times.end(), 0.0) / peak_times.size();
+  const double mean_t =
+      std::accumulate(peak_times.begin(), peak_times.end(), 0.0) / peak_times.size();
   const double mean_v =
       std::accumulate(peak_values.begin(), peak_values.end(), 0.0) / peak_values.size();
   double numerator = 0.0, denominator = 0.0;
@@ -174,7 +176,8 @@ TEST(ClosedLoop, ObserverJacobianMatchesFiniteDifferences) {
   std::normal_distribution<double> normal;
   for (int axis = 0; axis < 2; ++axis) {  // estimates: 10 µm, 1 mm/s, 1 µm, 1 mm/s
     const double scale[] = {1e-5, 1e-3, 1e-6, 1e-3};
-    for (int i = 0; i < 4; ++i) state[loop.plant_state_size() + 4 * axis + i] = scale[i] * normal(generator);
+    for (int i = 0; i < 4; ++i)
+      state[loop.plant_state_size() + 4 * axis + i] = scale[i] * normal(generator);
   }
   const Eigen::Vector2d target(2e-5, -1e-5);
   const JacobianCheck check = check_jacobian(loop, state, target, [&](int column) {
@@ -243,8 +246,8 @@ TEST(ClosedLoop, CollocatedEnergyIsNonIncreasingWithAConstantReference) {
   start[loop.rod_state_size() + 2] = 2e-3 * options.piezo.mass;  // the tube moving at 2 mm/s
   IntegratorOptions integrator;
   integrator.rtol = 1e-8;
-  const ClosedLoopResult run = simulate_closed_loop(loop, Trajectory::setpoint(target), 0.3,
-                                                    1e-3, integrator, start);
+  const ClosedLoopResult run =
+      simulate_closed_loop(loop, Trajectory::setpoint(target), 0.3, 1e-3, integrator, start);
   const double initial = run.desired_energy[0];
   ASSERT_GT(initial, 0.0);
   double largest_rise = 0.0;

@@ -49,7 +49,10 @@ struct CantileverMode {
       const double mid = 0.5 * (lo + hi);
       const double f_lo = 1.0 + std::cos(lo) * std::cosh(lo);
       const double f_mid = 1.0 + std::cos(mid) * std::cosh(mid);
-      if ((f_lo < 0.0) == (f_mid < 0.0)) lo = mid; else hi = mid;
+      if ((f_lo < 0.0) == (f_mid < 0.0))
+        lo = mid;
+      else
+        hi = mid;
     }
     const double z = 0.5 * (lo + hi);
     beta = z / length;
@@ -60,10 +63,14 @@ struct CantileverMode {
     const double b = beta * x;
     const double scale = std::pow(beta, order);
     switch (order) {
-      case 0: return std::cosh(b) - std::cos(b) - sigma * (std::sinh(b) - std::sin(b));
-      case 1: return scale * (std::sinh(b) + std::sin(b) - sigma * (std::cosh(b) - std::cos(b)));
-      case 2: return scale * (std::cosh(b) + std::cos(b) - sigma * (std::sinh(b) + std::sin(b)));
-      default: return scale * (std::sinh(b) - std::sin(b) - sigma * (std::cosh(b) + std::cos(b)));
+      case 0:
+        return std::cosh(b) - std::cos(b) - sigma * (std::sinh(b) - std::sin(b));
+      case 1:
+        return scale * (std::sinh(b) + std::sin(b) - sigma * (std::cosh(b) - std::cos(b)));
+      case 2:
+        return scale * (std::cosh(b) + std::cos(b) - sigma * (std::sinh(b) + std::sin(b)));
+      default:
+        return scale * (std::sinh(b) - std::sin(b) - sigma * (std::cosh(b) + std::cos(b)));
     }
   }
   // int_0^L W^(order)^2 dx by the composite Simpson rule.
@@ -91,8 +98,8 @@ double reference_frequency(const RodParams& rod, double* euler_bernoulli = nullp
   const double rotary = rod.second_moment_of_area() / rod.area() * mode.integral_squared(1, L) /
                         mode.integral_squared(0, L);
   const double shear_stiffness = rod.Kse()(0, 0);
-  const double shear = EI / shear_stiffness * mode.integral_squared(3, L) /
-                       mode.integral_squared(2, L);
+  const double shear =
+      EI / shear_stiffness * mode.integral_squared(3, L) / mode.integral_squared(2, L);
   if (euler_bernoulli) *euler_bernoulli = omega_eb / (2.0 * kPi);
   return omega_eb * std::sqrt(1.0 - rotary - shear) / (2.0 * kPi);
 }
@@ -116,8 +123,8 @@ TEST(CosseratDynamics, FirstBendingFrequencyMatchesBeamTheory) {
   double euler_bernoulli = 0.0;
   const double reference = reference_frequency(rod, &euler_bernoulli);
   EXPECT_NEAR(euler_bernoulli, 10.67, 0.005);  // the value quoted by MODEL_NOTES.md
-  const auto result = phrod::simulate_cosserat_release(
-      rod, steel_options(40, 2e-3, -0.48), Eigen::Vector3d(0.5, 0.0, 0.0), 1.5);
+  const auto result = phrod::simulate_cosserat_release(rod, steel_options(40, 2e-3, -0.48),
+                                                       Eigen::Vector3d(0.5, 0.0, 0.0), 1.5);
   const double frequency = crossing_frequency(result.time, column(result.tip_position, 0));
   RecordProperty("frequency_hz", std::to_string(frequency));
   RecordProperty("reference_hz", std::to_string(reference));
@@ -135,8 +142,8 @@ TEST(CosseratDynamics, FirstBendingFrequencyMatchesBeamTheory) {
 
 TEST(CosseratDynamics, UndampedTrapezoidalConservesEnergy) {
   const RodParams rod = RodParams::steel();
-  const auto result = phrod::simulate_cosserat_release(
-      rod, steel_options(40, 2e-3, -0.5), Eigen::Vector3d(0.5, 0.0, 0.0), 1.5);
+  const auto result = phrod::simulate_cosserat_release(rod, steel_options(40, 2e-3, -0.5),
+                                                       Eigen::Vector3d(0.5, 0.0, 0.0), 1.5);
   const double initial = result.energy[0];
   ASSERT_GT(initial, 0.0);
   // Released from F: H(0) is the strain energy F delta / 2.
@@ -150,14 +157,12 @@ TEST(CosseratDynamics, UndampedTrapezoidalConservesEnergy) {
   EXPECT_LT(release_loss, 0.015);
   // After the release the trapezoidal rule conserves H (no damping, no input).
   const double drift =
-      (result.energy.tail(result.energy.size() - 1).array() - released).abs().maxCoeff() /
-      released;
+      (result.energy.tail(result.energy.size() - 1).array() - released).abs().maxCoeff() / released;
   RecordProperty("energy_drift", std::to_string(drift));
   EXPECT_LT(drift, 0.01) << "max |H - H(dt)| / H(dt) = " << drift;
   // The amplitude holds: the last period's peak is close to the initial deflection.
   const Eigen::Index last = result.time.size();
-  const double late_peak =
-      result.tip_position.col(0).tail(last / 15).cwiseAbs().maxCoeff();
+  const double late_peak = result.tip_position.col(0).tail(last / 15).cwiseAbs().maxCoeff();
   EXPECT_GT(late_peak / result.tip_position(0, 0), 0.98);
 }
 
@@ -475,8 +480,8 @@ TEST(CosseratDynamics, TrapezoidalLimitIsOnlyMarginallyStableOnCoarseGrids) {
       release_energy_growth(20, -0.49, 1.5, phrod::SpatialScheme::kRk4);
   RecordProperty("rk4_20_alpha_m0p49_growth", std::to_string(damped_growth));
   EXPECT_FALSE(damped_failed);
-  EXPECT_LT(damped_growth, 1.0 + 1e-3) << "alpha -0.49, 20 points: H rose to " << damped_growth
-                                        << " H1";
+  EXPECT_LT(damped_growth, 1.0 + 1e-3)
+      << "alpha -0.49, 20 points: H rose to " << damped_growth << " H1";
 }
 
 /// Steel release (0.5 N, 40 points) with `segments` shooting segments; the tip trajectory.

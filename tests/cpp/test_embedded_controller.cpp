@@ -38,8 +38,8 @@ TEST(EmbeddedController, StepMatchesAHandComputedSequence) {
   double velocity = 0.0;
   for (int k = 0; k < 4; ++k) {
     if (k > 0) velocity = a * velocity + (1 - a) * (actuators[k] - actuators[k - 1]) / 1e-4;
-    const double force = 500.0 * (4e-6 - tips[k]) + 27.5713 * actuators[k] +
-                         (0.2821 - 1.0) * velocity;
+    const double force =
+        500.0 * (4e-6 - tips[k]) + 27.5713 * actuators[k] + (0.2821 - 1.0) * velocity;
     const EmbeddedOutput out = controller.step(PositionSample{tips[k], std::uint32_t(k)},
                                                PositionSample{actuators[k], std::uint32_t(k)});
     EXPECT_NEAR(out.actuator_velocity, velocity, 1e-15) << k;
@@ -58,8 +58,9 @@ TEST(EmbeddedController, StepAllocatesNothing) {
   double sink = 0.0;
   for (std::uint32_t k = 0; k < 100000; ++k) {
     const double t = k * 1e-4;
-    sink += controller.step(PositionSample{1e-6 * std::sin(t), k},
-                            PositionSample{2e-6 * std::cos(t), k}).voltage;
+    sink += controller
+                .step(PositionSample{1e-6 * std::sin(t), k}, PositionSample{2e-6 * std::cos(t), k})
+                .voltage;
     if (k % 1000 == 0) controller.set_gains(400.0 + k * 1e-3, 1.0);
   }
   EXPECT_EQ(g_allocations.load() - before, 0);
@@ -126,10 +127,11 @@ TEST(EmbeddedController, GainAndSetpointChangesAreBumpless) {
   const double right_after = controller.step({tip, k}, {actuator, k}).force;
   ++k;
   const double unshaped = 80.0 * (3e-6 - tip) + 27.5713 * actuator;  // velocity is 0 here
-  EXPECT_NEAR(right_after, before, 1e-12);  // no jump at the change
+  EXPECT_NEAR(right_after, before, 1e-12);                           // no jump at the change
   // After ten time constants the offset is gone: the new law holds.
   double later = 0.0;
-  for (int step = 0; step < 2000; ++step, ++k) later = controller.step({tip, k}, {actuator, k}).force;
+  for (int step = 0; step < 2000; ++step, ++k)
+    later = controller.step({tip, k}, {actuator, k}).force;
   EXPECT_NEAR(later, unshaped, 1e-4 * std::abs(unshaped));
   EXPECT_FALSE(controller.set_gains(-1.0, 0.0));
   EXPECT_FALSE(controller.set_target(std::nan("")));
@@ -213,8 +215,7 @@ TEST(EmbeddedController, ObserverStepAllocatesNothingAndKeepsTheFaultBehaviour) 
   EXPECT_NE(std::string(EmbeddedController::check(bad)).find("model_a"), std::string::npos);
   bad = config;
   bad.latency_periods = 16;
-  EXPECT_NE(std::string(EmbeddedController::check(bad)).find("latency_periods"),
-            std::string::npos);
+  EXPECT_NE(std::string(EmbeddedController::check(bad)).find("latency_periods"), std::string::npos);
 }
 
 // Signals seen by the controller: smooth tube and tip positions, m.
@@ -284,8 +285,9 @@ TEST(EmbeddedController, EachDiscreteStepTendsToItsContinuousLaw) {
       for (int k = 0; k <= steps; ++k) {
         const double t = k * T;
         times.push_back(t);
-        discrete.push_back(controller.step({tip_signal(t), static_cast<std::uint32_t>(k + 1)},
-                                           {tube_signal(t), static_cast<std::uint32_t>(k + 1)})
+        discrete.push_back(controller
+                               .step({tip_signal(t), static_cast<std::uint32_t>(k + 1)},
+                                     {tube_signal(t), static_cast<std::uint32_t>(k + 1)})
                                .force);
       }
       const std::vector<double> continuous = continuous_forces(config, times);

@@ -36,8 +36,7 @@ TEST(SimulatedRig, RigidFiberLoopSettlesOnTheTarget) {
   quiet.quantum = 0.0;
   SimulatedRig rig(plant, 1e-4, quiet, quiet);
   EmbeddedController controller{EmbeddedControllerConfig{}};
-  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(),
-                   rig.clock());
+  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(), rig.clock());
   const LoopStatistics stats = loop.run(0.5, ConstantTarget(4e-6), nullptr);
   EXPECT_EQ(stats.ticks, 5000);
   EXPECT_EQ(stats.overruns, 0);
@@ -77,8 +76,7 @@ TEST(SimulatedRig, PushIsRejected) {
   SimulatedRig rig(plant, 1e-4);
   rig.set_disturbance(Disturbance{0.2, 0.05, -1e-3});  // pushes the tip by tens of µm
   EmbeddedController controller{EmbeddedControllerConfig{}};
-  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(),
-                   rig.clock());
+  ControlLoop loop(controller, rig.tip_sensor(), rig.actuator_sensor(), rig.output(), rig.clock());
   const std::string path = temporary_path("push.csv");
   {
     SampleLog log(path, 100);
@@ -88,7 +86,7 @@ TEST(SimulatedRig, PushIsRejected) {
   ASSERT_EQ(records.size(), 8000u);
   double lowest = 1.0;
   for (const LogRecord& r : records) lowest = std::fmin(lowest, r.tip);
-  EXPECT_LT(lowest, 0.0);  // the push moved the tip below zero
+  EXPECT_LT(lowest, 0.0);                         // the push moved the tip below zero
   EXPECT_NEAR(records.back().tip, 6e-6, 0.1e-6);  // and the loop recovered
 }
 

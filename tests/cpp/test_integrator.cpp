@@ -1,7 +1,7 @@
 // The integrators against the closed-form damped oscillator: CVODE (KLU and band), IDA, the
 // implicit midpoint rule and Radau IIA meet the exact solution at their tolerances, the
-// quadrature of the dissipated power closes the energy balance, re-running re-initialises the solver, and
-// failures raise with the solver's diagnostics.
+// quadrature of the dissipated power closes the energy balance, re-running re-initialises the
+// solver, and failures raise with the solver's diagnostics.
 #include <gtest/gtest.h>
 
 #include <cmath>

@@ -31,7 +31,8 @@ TEST(ReducedModel, FirstFrequencyAndStaticGainMatchTheFullLinearisation) {
   // Independent reference 1: the full plant's eigenvalues; the lightly damped pair nearest
   // the Euler-Bernoulli first frequency.
   const Eigen::VectorXd s = loop.energy_scaling().head(loop.plant_state_size());
-  const Eigen::MatrixXd A = s.asDiagonal() * loop.plant_linearization() * s.cwiseInverse().asDiagonal();
+  const Eigen::MatrixXd A =
+      s.asDiagonal() * loop.plant_linearization() * s.cwiseInverse().asDiagonal();
   const Eigen::VectorXcd values = Eigen::EigenSolver<Eigen::MatrixXd>(A, false).eigenvalues();
   double full = 0.0;
   for (Eigen::Index k = 0; k < values.size(); ++k) {
@@ -150,8 +151,8 @@ TEST(ModalObserver, EstimationErrorConvergesOnTheFullPortHamiltonianPlant) {
     plant.advance(T, force * force_factor, 0.0);
     previous_force = force;
   }
-  EXPECT_GT(scale, 2e-8);     // the mode was excited
-  EXPECT_GT(early, 1e-6);     // started wrong
+  EXPECT_GT(scale, 2e-8);  // the mode was excited
+  EXPECT_GT(early, 1e-6);  // started wrong
   EXPECT_LT(late, 0.02 * early);
   EXPECT_LT(late, 0.1 * scale + 5e-9);
 }

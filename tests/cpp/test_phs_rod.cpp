@@ -99,8 +99,8 @@ TEST(PhsRod, RhsIsTheAssembledPortHamiltonianFormAndBalancesPower) {
         const PhsInput y = phs.output(x, u);
         // The output's block formula is eq. (54), y = g' grad H, with g assembled.
         const PhsInput y_assembled = g.transpose() * grad;
-        EXPECT_LE((y - y_assembled).norm(), 1e-12 * (g.cwiseAbs().transpose() *
-                                                      grad.cwiseAbs()).norm())
+        EXPECT_LE((y - y_assembled).norm(),
+                  1e-12 * (g.cwiseAbs().transpose() * grad.cwiseAbs()).norm())
             << name << " n=" << n;
         const double dissipated = grad.dot(R * grad);
         const double supplied = y.dot(u);
@@ -173,8 +173,7 @@ TEST(PhsRod, StaticTipLoadGivesLinearMomentAndTipDeflection) {
     const PhsRod phs(rod, PhsRodOptions{n});
     PhsInput u = PhsInput::Zero();
     u[6] = force;  // tip force along local x
-    const Eigen::VectorXd x =
-        phs.static_equilibrium(Eigen::VectorXd::Zero(phs.state_size()), u);
+    const Eigen::VectorXd x = phs.static_equilibrium(Eigen::VectorXd::Zero(phs.state_size()), u);
     for (int k = 1; k <= n; ++k) {
       const double s = phs.half_node_arclength(k);
       const Eigen::Vector3d M = rod.Kbt() * x.segment<3>(PhsRod::index(k, 2));
@@ -296,13 +295,12 @@ TEST(PhsRod, ImplicitMidpointConservesEnergyWithoutDamping) {
   std::vector<double> times;
   for (int i = 1; i <= 200; ++i) times.push_back(i * 0.0469);
   double worst = 0.0, worst_balance = 0.0;
-  integrator.integrate(0.0, x0, times,
-                       [&](double, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
-                         const double energy = phs.hamiltonian(x);
-                         worst = std::max(worst, std::abs(energy - energy0) / energy0);
-                         worst_balance = std::max(
-                             worst_balance, std::abs(energy - energy0 + q[0] - q[1]) / energy0);
-                       });
+  integrator.integrate(
+      0.0, x0, times, [&](double, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
+        const double energy = phs.hamiltonian(x);
+        worst = std::max(worst, std::abs(energy - energy0) / energy0);
+        worst_balance = std::max(worst_balance, std::abs(energy - energy0 + q[0] - q[1]) / energy0);
+      });
   EXPECT_LT(worst, 1e-9);
   EXPECT_LT(worst_balance, 1e-9);
   EXPECT_GT(integrator.stats().steps, 23000);

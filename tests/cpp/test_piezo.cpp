@@ -27,10 +27,10 @@ TEST(PiezoTube, StepResponseMatchesTheClosedForm) {
   const Eigen::VectorXd position = tube.voltage_response(times, volts);
   for (int k = 0; k < samples; k += 50) {
     const double t = times[k];
-    const double expected =
-        force / p.stiffness *
-        (1.0 - std::exp(-zeta * natural * t) *
-                   (std::cos(damped * t) + zeta / std::sqrt(1.0 - zeta * zeta) * std::sin(damped * t)));
+    const double expected = force / p.stiffness *
+                            (1.0 - std::exp(-zeta * natural * t) *
+                                       (std::cos(damped * t) + zeta / std::sqrt(1.0 - zeta * zeta) *
+                                                                   std::sin(damped * t)));
     EXPECT_NEAR(position[k], expected, 1e-12 * force / p.stiffness) << "t = " << t;
   }
   // A plausible stroke for a PT230.94: 9.6 µm at 200 V (docs/model.md).

@@ -36,7 +36,8 @@ TEST(Statics, SmallTipLoadMatchesTimoshenkoCantilever) {
 
 TEST(Statics, TorsionTwistsByMLOverGIp) {
   const RodParams rod = RodParams::steel();
-  const double torsional_stiffness = rod.effective_shear_modulus() * 2.0 * rod.second_moment_of_area();
+  const double torsional_stiffness =
+      rod.effective_shear_modulus() * 2.0 * rod.second_moment_of_area();
   const double moment = 0.05;  // N m
   StaticsSolver solver(rod, StaticsOptions{50});
   StaticsLoads loads;

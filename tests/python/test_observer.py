@@ -1,6 +1,6 @@
 """The observer-based active-damping controller from Python: the NumPy replica of the embedded
-step (used for the sampled-data eigenvalues) against the C++ step, the sampled-data loop's
-verdicts against the continuous analysis, the 1 s spiral in simulation (<= 2 % of the radius)
+step (the independent reference of the step and of its linearisation) against the C++ step,
+the sampled-data loop's verdicts against the continuous analysis, the 1 s spiral in simulation (<= 2 % of the radius)
 and on the simulated rig (<= 5 %), the smooth end of the spiral, and the commands."""
 
 import json
@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
+from embedded_step_replica import replica_step, replica_step_matrices
 from phrod import _core, controllers
 from phrod.analysis import stability
-from phrod.analysis.stability import _replica_step
 from phrod.cli import main
 from phrod.scenarios import feedforward, rig, scan
 
@@ -36,9 +36,21 @@ def test_the_replica_of_the_embedded_step_matches_the_cpp_step(controller):
     worst = 0.0
     for k in range(1, len(samples)):
         expected = cpp.step(samples[k, 1], k + 1, samples[k, 0], k + 1)["force"]
-        state, force = _replica_step(config, latency, state, samples[k])
+        state, force = replica_step(config, latency, state, samples[k])
         worst = max(worst, abs(force - expected) / max(abs(expected), 1e-9))
     assert worst < 1e-9
+
+
+@pytest.mark.parametrize("controller", ["ida-pbc", "collocated", "observer"])
+@pytest.mark.parametrize("latency", [0, 1, 3])
+def test_the_linearised_cpp_step_equals_the_replicas(controller, latency):
+    config = controllers.embedded_config(controller, elements=6, latency_periods=latency)
+    expected = replica_step_matrices(config, config.latency_periods)
+    actual = stability.embedded_step_matrices(config)
+    for name, want, got in zip("ABCD", expected, actual):
+        assert got.shape == want.shape, name
+        scale = max(np.abs(want).max(), 1e-300)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * scale, err_msg=name)
 
 
 def test_sampled_data_loop_agrees_with_the_continuous_verdicts():

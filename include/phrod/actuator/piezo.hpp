@@ -6,7 +6,8 @@
 /// State per axis: x_p1 = p_pzt (position, m), x_p2 = m_pzt (momentum, kg m/s). With
 /// @f[ H_{pzt} = \tfrac12 K p_{pzt}^2 + \tfrac{1}{2M} m_{pzt}^2 @f]          (eq. 38, corrected)
 /// @f[ \dot p_{pzt} = m_{pzt}/M,\quad
-///     \dot m_{pzt} = -K p_{pzt} - b\, m_{pzt}/M + F(V) - F_{rod} @f]        (eq. 41, R = diag(0, b))
+///     \dot m_{pzt} = -K p_{pzt} - b\, m_{pzt}/M + F(V) - F_{rod} @f]        (eq. 41, R = diag(0,
+///     b))
 /// where F(V) = V / force_factor is the electrical actuation force and F_rod the force the rod
 /// exerts back on the tube (the rod's base-force output). Power balance:
 /// dH/dt = -b q^2 + F(V) q - F_rod q with q = m/M (the base velocity given to the rod).

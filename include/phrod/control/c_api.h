@@ -40,31 +40,31 @@ enum {
 #define PHROD_FAULT_LATCHED 0x10u
 
 typedef struct {
-  double sample_period;        /* s */
-  double stiffness;            /* tube K, N/m */
-  double damping;              /* tube b, N s/m */
-  double force_factor;         /* V/N */
-  double kt;                   /* N/m */
-  double bt;                   /* N s/m */
-  double velocity_cutoff_hz;   /* q_pzt filtered-derivative cut-off, Hz */
-  double voltage_min;          /* tube voltage limits, V */
+  double sample_period;      /* s */
+  double stiffness;          /* tube K, N/m */
+  double damping;            /* tube b, N s/m */
+  double force_factor;       /* V/N */
+  double kt;                 /* N/m */
+  double bt;                 /* N s/m */
+  double velocity_cutoff_hz; /* q_pzt filtered-derivative cut-off, Hz */
+  double voltage_min;        /* tube voltage limits, V */
   double voltage_max;
-  double amplifier_gain;       /* tube voltage / DAC command */
-  double sensor_min;           /* valid sensor range, m */
+  double amplifier_gain; /* tube voltage / DAC command */
+  double sensor_min;     /* valid sensor range, m */
   double sensor_max;
-  int max_stale_steps;         /* steps without a new sample before a stale fault */
+  int max_stale_steps;           /* steps without a new sample before a stale fault */
   double bumpless_time_constant; /* s */
-  double safe_voltage;         /* output while a fault is latched, V */
-  int law;                     /* PHROD_LAW_IDA_PBC, PHROD_LAW_COLLOCATED or PHROD_LAW_OBSERVER */
+  double safe_voltage;           /* output while a fault is latched, V */
+  int law;                       /* PHROD_LAW_IDA_PBC, PHROD_LAW_COLLOCATED or PHROD_LAW_OBSERVER */
   /* Observer law only (active damping of the fibre's first bending mode): */
-  double modal_gain;           /* g, 1/s: the damping asks the tube for q_d = g delta^ */
-  double model_a[16];          /* reduced model z' = A z + B F, z = [p_pzt, q_pzt, delta, delta'], */
-  double model_b[4];           /*   A row-major; derive on the host (phrod/loop/c_api_host.h) */
-  double force_noise;          /* observer process noise on the tube force, N/sqrt(Hz) */
-  double mode_noise;           /* on the mode's acceleration, m/s^2/sqrt(Hz) */
-  double sensor_noise;         /* per-sample sensor std, m */
-  int latency_periods;         /* sensor latency the observer compensates, 0..15 */
-  double bumpless_threshold;   /* setpoint jumps above this (m) are bumpless; smaller act at once */
+  double modal_gain;         /* g, 1/s: the damping asks the tube for q_d = g delta^ */
+  double model_a[16];        /* reduced model z' = A z + B F, z = [p_pzt, q_pzt, delta, delta'], */
+  double model_b[4];         /*   A row-major; derive on the host (phrod/loop/c_api_host.h) */
+  double force_noise;        /* observer process noise on the tube force, N/sqrt(Hz) */
+  double mode_noise;         /* on the mode's acceleration, m/s^2/sqrt(Hz) */
+  double sensor_noise;       /* per-sample sensor std, m */
+  int latency_periods;       /* sensor latency the observer compensates, 0..15 */
+  double bumpless_threshold; /* setpoint jumps above this (m) are bumpless; smaller act at once */
 } phrod_controller_config;
 
 /* Control laws (phrod_controller_config.law). */
@@ -89,8 +89,7 @@ size_t phrod_controller_size(void);
 size_t phrod_controller_alignment(void);
 int phrod_controller_init(void* buffer, size_t size, const phrod_controller_config* config,
                           phrod_controller** controller);
-int phrod_controller_create(const phrod_controller_config* config,
-                            phrod_controller** controller);
+int phrod_controller_create(const phrod_controller_config* config, phrod_controller** controller);
 /* Frees a controller made by phrod_controller_create; does nothing for one made by _init. */
 void phrod_controller_destroy(phrod_controller* controller);
 int phrod_controller_step(phrod_controller* controller, phrod_sample tip, phrod_sample actuator,

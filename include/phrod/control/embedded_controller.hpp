@@ -41,11 +41,11 @@ namespace phrod {
 /// Status bits returned by a step (several may be set).
 enum EmbeddedStatus : std::uint32_t {
   kStatusOk = 0,
-  kStatusSaturated = 1u << 0,         ///< The voltage was clamped to a limit this step.
-  kFaultNonFiniteSample = 1u << 1,    ///< A sample was NaN or infinite.
-  kFaultSampleOutOfRange = 1u << 2,   ///< A sample lay outside the sensor range.
-  kFaultStaleSample = 1u << 3,        ///< A sensor's sequence number stopped advancing.
-  kFaultLatched = 1u << 4,            ///< A fault is latched: output held at the safe voltage.
+  kStatusSaturated = 1u << 0,        ///< The voltage was clamped to a limit this step.
+  kFaultNonFiniteSample = 1u << 1,   ///< A sample was NaN or infinite.
+  kFaultSampleOutOfRange = 1u << 2,  ///< A sample lay outside the sensor range.
+  kFaultStaleSample = 1u << 3,       ///< A sensor's sequence number stopped advancing.
+  kFaultLatched = 1u << 4,           ///< A fault is latched: output held at the safe voltage.
   kFaultMask = kFaultNonFiniteSample | kFaultSampleOutOfRange | kFaultStaleSample | kFaultLatched,
 };
 
@@ -58,33 +58,33 @@ enum class EmbeddedLaw : int {
 
 /// Configuration of one axis, SI units. Defaults: thesis Table 7 tube, §6.3 gains, 10 kHz.
 struct EmbeddedControllerConfig {
-  double sample_period = 1e-4;      ///< T, s (10 kHz).
-  double stiffness = 27.5713;       ///< K of the tube, N/m (Table 7).
-  double damping = 0.2821;          ///< b of the tube, N s/m (Table 7).
-  double force_factor = 0.7557e6;   ///< V/N (0.7557 V/µN, docs/model.md).
-  double Kt = 500.0;                ///< N/m (§6.3).
-  double bt = 1.0;                  ///< N s/m (§6.3).
+  double sample_period = 1e-4;        ///< T, s (10 kHz).
+  double stiffness = 27.5713;         ///< K of the tube, N/m (Table 7).
+  double damping = 0.2821;            ///< b of the tube, N s/m (Table 7).
+  double force_factor = 0.7557e6;     ///< V/N (0.7557 V/µN, docs/model.md).
+  double Kt = 500.0;                  ///< N/m (§6.3).
+  double bt = 1.0;                    ///< N s/m (§6.3).
   double velocity_cutoff_hz = 500.0;  ///< f_c of the q_pzt filtered derivative, Hz.
-  double voltage_min = -200.0;      ///< Tube voltage limits, V.
+  double voltage_min = -200.0;        ///< Tube voltage limits, V.
   double voltage_max = 200.0;
-  double amplifier_gain = 20.0;     ///< A400DI: tube voltage / DAC command.
-  double sensor_min = -200e-6;      ///< Valid sensor range, m (both sensors).
+  double amplifier_gain = 20.0;  ///< A400DI: tube voltage / DAC command.
+  double sensor_min = -200e-6;   ///< Valid sensor range, m (both sensors).
   double sensor_max = 200e-6;
-  int max_stale_steps = 10;         ///< Steps without a new sample before a stale fault.
+  int max_stale_steps = 10;              ///< Steps without a new sample before a stale fault.
   double bumpless_time_constant = 0.02;  ///< s.
-  double safe_voltage = 0.0;        ///< Output while a fault is latched, V.
+  double safe_voltage = 0.0;             ///< Output while a fault is latched, V.
   /// A setpoint change larger than this (m) is absorbed bumplessly; smaller changes (the
   /// per-period increments of a trajectory being followed) act at once, unfiltered.
   double bumpless_threshold = 0.5e-6;
   EmbeddedLaw law = EmbeddedLaw::kIdaPbc;
   // Observer law only:
-  double modal_gain = 50.0;         ///< g, 1/s: the damping asks for q_d = g delta^.
-  double model_a[16] = {};          ///< Reduced model A (modal_observer.hpp), row-major.
-  double model_b[4] = {};           ///< Reduced model B, per N.
-  double force_noise = 1e-7;        ///< Observer process noise on the tube force, N/sqrt(Hz).
-  double mode_noise = 1e-4;         ///< On the mode's acceleration, m/s^2/sqrt(Hz).
-  double sensor_noise = 20e-9;      ///< Per-sample sensor std, m.
-  int latency_periods = 1;          ///< Sensor latency the observer compensates, 0..15.
+  double modal_gain = 50.0;     ///< g, 1/s: the damping asks for q_d = g delta^.
+  double model_a[16] = {};      ///< Reduced model A (modal_observer.hpp), row-major.
+  double model_b[4] = {};       ///< Reduced model B, per N.
+  double force_noise = 1e-7;    ///< Observer process noise on the tube force, N/sqrt(Hz).
+  double mode_noise = 1e-4;     ///< On the mode's acceleration, m/s^2/sqrt(Hz).
+  double sensor_noise = 20e-9;  ///< Per-sample sensor std, m.
+  int latency_periods = 1;      ///< Sensor latency the observer compensates, 0..15.
 };
 
 /// Copies a reduced model into a configuration's model_a / model_b.
@@ -95,16 +95,16 @@ ReducedModel reduced_model(const EmbeddedControllerConfig& config) noexcept;
 /// One position sample with the sensor's sequence number (any counter that advances with each
 /// new conversion; a repeated number means the sample is not new).
 struct PositionSample {
-  double position;          ///< m.
+  double position;  ///< m.
   std::uint32_t sequence;
 };
 
 struct EmbeddedOutput {
-  double voltage;           ///< Tube voltage, V (after clamping).
-  double command;           ///< Amplifier input (DAC output), V = voltage / amplifier_gain.
-  double force;             ///< beta, N (before clamping).
-  double actuator_velocity; ///< The q_pzt estimate, m/s.
-  std::uint32_t status;     ///< EmbeddedStatus bits.
+  double voltage;            ///< Tube voltage, V (after clamping).
+  double command;            ///< Amplifier input (DAC output), V = voltage / amplifier_gain.
+  double force;              ///< beta, N (before clamping).
+  double actuator_velocity;  ///< The q_pzt estimate, m/s.
+  std::uint32_t status;      ///< EmbeddedStatus bits.
 };
 
 class EmbeddedController {
@@ -136,6 +136,10 @@ class EmbeddedController {
   std::uint32_t latched_faults() const noexcept { return latched_; }
 
  private:
+  // linearize_embedded_step (embedded_linearization.hpp) reads the step's matrices off this
+  // class by setting and reading its internal state.
+  friend struct EmbeddedControllerProbe;
+
   double law(double tip, double actuator) const noexcept;  // Eq. (61) or its variants
   void observe(double tip, double actuator) noexcept;
 
@@ -160,7 +164,8 @@ class EmbeddedController {
   using Vector4 = Eigen::Matrix<double, 4, 1, Eigen::DontAlign>;
   Matrix4 Ad_ = Matrix4::Identity();
   Vector4 Bd_ = Vector4::Zero();
-  Eigen::Matrix<double, 4, 2, Eigen::DontAlign> gain_ = Eigen::Matrix<double, 4, 2, Eigen::DontAlign>::Zero();
+  Eigen::Matrix<double, 4, 2, Eigen::DontAlign> gain_ =
+      Eigen::Matrix<double, 4, 2, Eigen::DontAlign>::Zero();
   Vector4 filtered_ = Vector4::Zero();  ///< z^[k - s]
   Vector4 estimate_ = Vector4::Zero();  ///< z^[k]
   double applied_[16] = {};             ///< applied_[j] = F[k - 1 - j], N

@@ -2,12 +2,12 @@
 /// @file ida_pbc.hpp
 /// The thesis's IDA-PBC boundary controller (§3.3, eq. 58 and 61), per lateral axis.
 ///
-/// @f[ \beta = K_t (p^* - p) + K p_{pzt} + (b - b_t) q_{pzt},\qquad V = \text{force factor}\cdot\beta @f]
-/// (eq. 61) with p the measured tip position, p_pzt and q_pzt the tube's position and velocity.
-/// In closed loop the tube's momentum balance becomes
-/// dm/dt = K_t (p* - p) - b_t q_pzt - F_rod: the tube's spring is cancelled and replaced by a
-/// spring of stiffness Kt between the tip and the target, and bt is the injected damping.
-/// The desired Hamiltonian (eq. 58, corrected as in MODEL_NOTES) is
+/// @f[ \beta = K_t (p^* - p) + K p_{pzt} + (b - b_t) q_{pzt},\qquad V = \text{force
+/// factor}\cdot\beta @f] (eq. 61) with p the measured tip position, p_pzt and q_pzt the tube's
+/// position and velocity. In closed loop the tube's momentum balance becomes dm/dt = K_t (p* - p) -
+/// b_t q_pzt - F_rod: the tube's spring is cancelled and replaced by a spring of stiffness Kt
+/// between the tip and the target, and bt is the injected damping. The desired Hamiltonian (eq. 58,
+/// corrected as in MODEL_NOTES) is
 /// @f[ H_d = H_{rod} + \frac{m_{pzt}^2}{2M} + \frac{K_t}{2} (p - p^*)^2 @f]
 /// The force acts at the base while p is measured at the tip: the feedback is non-collocated,
 /// so H_d is not a Lyapunov function of the discretised closed loop by construction; stability

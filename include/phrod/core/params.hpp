@@ -22,13 +22,13 @@ namespace phrod {
 /// The thesis prints Kse without a shear correction factor; phrod applies kappa (default: the
 /// Cowper value for a solid circle, 6(1+nu)/(7+6nu)), see docs/model.md.
 struct RodParams {
-  double length = 0.4;             ///< L, m.
-  double radius = 1.2e-3;          ///< r, m.
-  double youngs_modulus = 207e9;   ///< E, Pa.
-  double poisson_ratio = 0.3;      ///< nu, dimensionless; gives G = E / (2 (1 + nu)).
+  double length = 0.4;            ///< L, m.
+  double radius = 1.2e-3;         ///< r, m.
+  double youngs_modulus = 207e9;  ///< E, Pa.
+  double poisson_ratio = 0.3;     ///< nu, dimensionless; gives G = E / (2 (1 + nu)).
   /// G, Pa. When set it overrides the value derived from poisson_ratio.
   std::optional<double> shear_modulus;
-  double density = 8000.0;         ///< rho, kg/m^3.
+  double density = 8000.0;  ///< rho, kg/m^3.
   /// kappa, dimensionless. When unset: 6(1+nu)/(7+6nu) (Cowper, solid circular section).
   std::optional<double> shear_correction;
   Eigen::Vector3d v_star = Eigen::Vector3d(0.0, 0.0, 1.0);  ///< Rest shear/extension strain v*.
@@ -44,14 +44,14 @@ struct RodParams {
   /// Throws std::invalid_argument naming the first invalid field, its value and the valid range.
   void validate() const;
 
-  double area() const;                        ///< A, m^2.
-  double second_moment_of_area() const;       ///< I, m^4.
-  double effective_shear_modulus() const;     ///< G, Pa.
-  double effective_shear_correction() const;  ///< kappa.
-  Eigen::Matrix3d area_moments() const;       ///< J = diag(I, I, 2I), m^4.
-  Eigen::Matrix3d Kse() const;                ///< Shear/extension stiffness, N.
-  Eigen::Matrix3d Kbt() const;                ///< Bending/torsion stiffness, N m^2.
-  double mass_per_length() const;             ///< rho A, kg/m.
+  double area() const;                                    ///< A, m^2.
+  double second_moment_of_area() const;                   ///< I, m^4.
+  double effective_shear_modulus() const;                 ///< G, Pa.
+  double effective_shear_correction() const;              ///< kappa.
+  Eigen::Matrix3d area_moments() const;                   ///< J = diag(I, I, 2I), m^4.
+  Eigen::Matrix3d Kse() const;                            ///< Shear/extension stiffness, N.
+  Eigen::Matrix3d Kbt() const;                            ///< Bending/torsion stiffness, N m^2.
+  double mass_per_length() const;                         ///< rho A, kg/m.
   Eigen::Matrix3d rotational_inertia_per_length() const;  ///< rho J, kg m.
 
   /// Steel validation cantilever (thesis Tables 3/4): L 0.4 m, r 1.2 mm, E 207 GPa, rho 8000.
@@ -68,9 +68,9 @@ struct RodParams {
 /// those units and in SI (µN/µm = N/m); the force factor does not: V = 0.7557 V/µN * F, that is
 /// 7.557e5 V/N in SI. See docs/model.md.
 struct PiezoParams {
-  double mass = 1.0e-3;          ///< M, kg.
-  double stiffness = 27.5713;    ///< K, N/m.
-  double damping = 0.2821;       ///< b, N s/m.
+  double mass = 1.0e-3;            ///< M, kg.
+  double stiffness = 27.5713;      ///< K, N/m.
+  double damping = 0.2821;         ///< b, N s/m.
   double force_factor = 0.7557e6;  ///< V per N of actuator force (0.7557 V/µN), V/N.
 
   void validate() const;

@@ -16,8 +16,8 @@ inline Eigen::Matrix3d hat(const Eigen::Vector3d& u) {
 
 /// vee(hat(u)) = u, taking the skew part of its argument.
 inline Eigen::Vector3d vee(const Eigen::Matrix3d& skew) {
-  return 0.5 * Eigen::Vector3d(skew(2, 1) - skew(1, 2), skew(0, 2) - skew(2, 0),
-                               skew(1, 0) - skew(0, 1));
+  return 0.5 *
+         Eigen::Vector3d(skew(2, 1) - skew(1, 2), skew(0, 2) - skew(2, 0), skew(1, 0) - skew(0, 1));
 }
 
 /// exp(hat(theta)) by Rodrigues' formula, accurate for small angles.

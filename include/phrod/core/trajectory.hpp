@@ -24,12 +24,12 @@ enum class SpiralTiming {
 
 /// An Archimedean spiral from `centre` out to `final_point` in `turns` turns.
 struct SpiralOptions {
-  Eigen::Vector2d centre = Eigen::Vector2d::Zero();          ///< m.
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();           ///< m.
   Eigen::Vector2d final_point = Eigen::Vector2d(0.0, 10e-6);  ///< m (thesis: [0, 10] µm).
-  int points = 100;          ///< Samples, both ends included; >= 2 (thesis: 100).
-  double turns = 3.0;        ///< > 0 (thesis: 3).
-  double start_time = 0.0;   ///< s.
-  double duration = 10.0;    ///< s, > 0 (the thesis does not give it).
+  int points = 100;         ///< Samples, both ends included; >= 2 (thesis: 100).
+  double turns = 3.0;       ///< > 0 (thesis: 3).
+  double start_time = 0.0;  ///< s.
+  double duration = 10.0;   ///< s, > 0 (the thesis does not give it).
   SpiralTiming timing = SpiralTiming::kConstantAngularVelocity;
   Interpolation interpolation = Interpolation::kHold;
 

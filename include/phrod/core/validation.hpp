@@ -24,8 +24,7 @@ void require_in_range(const std::string& name, double value, double lower, doubl
 void require_finite(const std::string& name, const Eigen::Ref<const Eigen::MatrixXd>& value,
                     const std::string& unit);
 /// Requires a finite, symmetric (to 1e-12 relative) and positive semi-definite matrix.
-void require_symmetric_psd(const std::string& name,
-                           const Eigen::Ref<const Eigen::MatrixXd>& value,
+void require_symmetric_psd(const std::string& name, const Eigen::Ref<const Eigen::MatrixXd>& value,
                            const std::string& unit);
 /// Requires an integer within [lower, upper].
 void require_count(const std::string& name, long value, long lower, long upper);

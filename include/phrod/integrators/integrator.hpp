@@ -55,10 +55,10 @@ class OdeSystem {
 
 /// The time integrators of phrod.
 enum class IntegratorMethod {
-  kCvode,            ///< CVODE BDF with Newton and a direct sparse (or band) solver.
-  kIda,              ///< IDA BDF on F(t, x, x') = x' - f(t, x).
-  kImplicitMidpoint, ///< Fixed-step implicit midpoint with modified Newton.
-  kRadau             ///< Variable-step Radau IIA, 3 stages, order 5 (radau_iia.hpp).
+  kCvode,             ///< CVODE BDF with Newton and a direct sparse (or band) solver.
+  kIda,               ///< IDA BDF on F(t, x, x') = x' - f(t, x).
+  kImplicitMidpoint,  ///< Fixed-step implicit midpoint with modified Newton.
+  kRadau              ///< Variable-step Radau IIA, 3 stages, order 5 (radau_iia.hpp).
 };
 
 /// Direct linear solver of the Newton matrices.
@@ -116,18 +116,18 @@ struct IntegratorStats {
   long steps = 0;
   long rhs_evaluations = 0;
   long jacobian_evaluations = 0;
-  long linear_setups = 0;       ///< Factorisations of the Newton matrix.
+  long linear_setups = 0;  ///< Factorisations of the Newton matrix.
   long nonlinear_iterations = 0;
   long nonlinear_convergence_failures = 0;
   long error_test_failures = 0;
-  double last_step = 0.0;       ///< s.
+  double last_step = 0.0;  ///< s.
   int last_order = 0;
-  double time_reached = 0.0;    ///< s.
+  double time_reached = 0.0;  ///< s.
 };
 
 /// Called at every output time with (t, x(t), q(t)).
-using IntegratorObserver = std::function<void(double t, const Eigen::VectorXd& state,
-                                              const Eigen::VectorXd& quadrature)>;
+using IntegratorObserver =
+    std::function<void(double t, const Eigen::VectorXd& state, const Eigen::VectorXd& quadrature)>;
 
 /// States stored at the output times by Integrator::integrate_store.
 struct IntegrationResult {

@@ -105,8 +105,7 @@ class ClosedLoop {
   const ReducedModel& observer_model(int axis) const;
   const ObserverGain& observer_gain(int axis) const;
   /// The observer's estimate z^ of an axis from a state (kObserver only).
-  Eigen::Vector4d observer_estimate(const Eigen::Ref<const Eigen::VectorXd>& state,
-                                    int axis) const;
+  Eigen::Vector4d observer_estimate(const Eigen::Ref<const Eigen::VectorXd>& state, int axis) const;
   /// dF/dX of the plant alone (size plant_state_size()) at its equilibrium, dense.
   Eigen::MatrixXd plant_linearization() const;
 
@@ -216,16 +215,16 @@ class ClosedLoopSystem final : public OdeSystem {
 
 /// Time series of a closed-loop run (SI), at the output times.
 struct ClosedLoopResult {
-  Eigen::VectorXd time;                                   ///< s, (T).
-  Eigen::Matrix<double, Eigen::Dynamic, 2> tip;           ///< p(L) x, y, m, (T, 2).
-  Eigen::Matrix<double, Eigen::Dynamic, 2> target;        ///< p*, m, (T, 2).
+  Eigen::VectorXd time;                                        ///< s, (T).
+  Eigen::Matrix<double, Eigen::Dynamic, 2> tip;                ///< p(L) x, y, m, (T, 2).
+  Eigen::Matrix<double, Eigen::Dynamic, 2> target;             ///< p*, m, (T, 2).
   Eigen::Matrix<double, Eigen::Dynamic, 2> actuator_position;  ///< m, (T, 2).
   Eigen::Matrix<double, Eigen::Dynamic, 2> actuator_velocity;  ///< m/s, (T, 2).
-  Eigen::Matrix<double, Eigen::Dynamic, 2> voltage;       ///< V, (T, 2).
-  Eigen::VectorXd energy;          ///< H_rod + H_pzt, J.
-  Eigen::VectorXd desired_energy;  ///< H_d, J.
-  Eigen::VectorXd dissipated;      ///< J, cumulative.
-  Eigen::VectorXd supplied;        ///< J, cumulative.
+  Eigen::Matrix<double, Eigen::Dynamic, 2> voltage;            ///< V, (T, 2).
+  Eigen::VectorXd energy;                                      ///< H_rod + H_pzt, J.
+  Eigen::VectorXd desired_energy;                              ///< H_d, J.
+  Eigen::VectorXd dissipated;                                  ///< J, cumulative.
+  Eigen::VectorXd supplied;                                    ///< J, cumulative.
   Eigen::VectorXd final_state;
   IntegratorStats stats;
   double wall_time_s = 0.0;

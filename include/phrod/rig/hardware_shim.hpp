@@ -18,9 +18,9 @@ namespace phrod {
 
 /// One conversion of a position sensor.
 struct SensorReading {
-  double position = 0.0;      ///< m.
-  std::uint32_t sequence = 0; ///< Advances with every new conversion.
-  bool valid = true;          ///< False when the sensor reports an error (out of range, no target).
+  double position = 0.0;       ///< m.
+  std::uint32_t sequence = 0;  ///< Advances with every new conversion.
+  bool valid = true;  ///< False when the sensor reports an error (out of range, no target).
 };
 
 class PositionSensor {
@@ -40,7 +40,7 @@ class VoltageOutput {
 class Clock {
  public:
   virtual ~Clock() = default;
-  virtual double now() = 0;                 ///< s, monotonic.
+  virtual double now() = 0;                   ///< s, monotonic.
   virtual void sleep_until(double time) = 0;  ///< Returns at or after `time`.
 };
 
@@ -57,13 +57,13 @@ class SteadyClock final : public Clock {
 
 /// One logged control period.
 struct LogRecord {
-  double time;        ///< s since the loop started.
-  double tip;         ///< measured tip position, m.
-  double actuator;    ///< measured tube position, m.
-  double target;      ///< p*, m.
-  double voltage;     ///< tube voltage, V.
-  double command;     ///< amplifier input, V.
-  double lateness;    ///< how late the tick started, s.
+  double time;           ///< s since the loop started.
+  double tip;            ///< measured tip position, m.
+  double actuator;       ///< measured tube position, m.
+  double target;         ///< p*, m.
+  double voltage;        ///< tube voltage, V.
+  double command;        ///< amplifier input, V.
+  double lateness;       ///< how late the tick started, s.
   std::uint32_t status;  ///< EmbeddedStatus bits.
 };
 
@@ -98,9 +98,9 @@ class SampleLog {
 /// Timing statistics of a run.
 struct LoopStatistics {
   long ticks = 0;
-  long overruns = 0;            ///< Periods whose work ended after the next tick was due.
-  double max_lateness = 0.0;    ///< s: worst start delay of a tick (jitter).
-  double mean_lateness = 0.0;   ///< s.
+  long overruns = 0;               ///< Periods whose work ended after the next tick was due.
+  double max_lateness = 0.0;       ///< s: worst start delay of a tick (jitter).
+  double mean_lateness = 0.0;      ///< s.
   std::uint32_t status_union = 0;  ///< OR of every step's status bits.
 };
 

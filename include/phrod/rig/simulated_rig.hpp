@@ -46,10 +46,10 @@ class RigidFiberPlant final : public RigPlant {
 
 /// A laser displacement sensor (Keyence LC-2420 class by default).
 struct SensorModel {
-  double noise_std = 20e-9;   ///< White noise, m.
-  double quantum = 10e-9;     ///< Resolution, m (0: none).
-  int latency_periods = 1;    ///< Delay in whole sample periods, 0..15.
-  double range_min = -200e-6; ///< Beyond the range the reading is invalid, m.
+  double noise_std = 20e-9;    ///< White noise, m.
+  double quantum = 10e-9;      ///< Resolution, m (0: none).
+  int latency_periods = 1;     ///< Delay in whole sample periods, 0..15.
+  double range_min = -200e-6;  ///< Beyond the range the reading is invalid, m.
   double range_max = 200e-6;
   std::uint32_t seed = 1;
 
@@ -113,6 +113,7 @@ class SimulatedRig {
     double now() override { return time_; }
     void sleep_until(double time) override;
     double time_ = 0.0;
+
    private:
     SimulatedRig& rig_;
   };
@@ -141,15 +142,15 @@ class TrajectoryAxisSchedule final : public TargetSchedule {
 
 /// Everything a simulated rig run needs besides its plant.
 struct RigRunOptions {
-  double duration = 1.0;              ///< s.
+  double duration = 1.0;  ///< s.
   EmbeddedControllerConfig controller;
   SensorModel tip_sensor;
   SensorModel actuator_sensor;
   AmplifierModel amplifier;
   Disturbance disturbance;
-  std::string log_path;               ///< Every period is logged here (required).
+  std::string log_path;  ///< Every period is logged here (required).
   int flush_every = 1000;
-  int axis = 0;                       ///< Lateral axis of the trajectory to follow (0 = x).
+  int axis = 0;  ///< Lateral axis of the trajectory to follow (0 = x).
 };
 
 /// Runs the embedded controller on the simulated rig around `plant` for options.duration,

@@ -73,9 +73,9 @@ namespace phrod {
 
 /// Integration scheme along s of the shooting method.
 enum class SpatialScheme {
-  kRk4,      ///< Classic RK4, 4 stages per interval, 4th order; equals StaticsSolver at rest.
-  kMidpoint, ///< Explicit midpoint rule, 2 stages, 2nd order.
-  kEuler,    ///< Explicit Euler, 1 stage, 1st order (the published examples of ref. [8]).
+  kRk4,       ///< Classic RK4, 4 stages per interval, 4th order; equals StaticsSolver at rest.
+  kMidpoint,  ///< Explicit midpoint rule, 2 stages, 2nd order.
+  kEuler,     ///< Explicit Euler, 1 stage, 1st order (the published examples of ref. [8]).
 };
 
 /// Segment length of the automatic choice of shooting segments (shooting_segments = 0), in
@@ -91,9 +91,9 @@ constexpr double kAutomaticSegmentLayers = 8.0;
 /// carries the port-Hamiltonian rod's velocity damping (Table 6, N s/m^2), a different model
 /// with different units, which this solver never reads.
 struct CosseratDynamicsOptions {
-  int points = 40;            ///< Grid points along s, both ends included; in [2, 100000].
-  double time_step = 2e-3;    ///< dt, s; > 0.
-  double alpha = -0.48;       ///< BDF-alpha parameter, in [-0.5, 0] (see above for -0.5).
+  int points = 40;          ///< Grid points along s, both ends included; in [2, 100000].
+  double time_step = 2e-3;  ///< dt, s; > 0.
+  double alpha = -0.48;     ///< BDF-alpha parameter, in [-0.5, 0] (see above for -0.5).
   /// Kelvin-Voigt shear/extension damping Bse (strain-rate), N s; symmetric PSD.
   Eigen::Matrix3d kelvin_voigt_shear = Eigen::Matrix3d::Zero();
   /// Kelvin-Voigt bending/torsion damping Bbt (strain-rate), N m^2 s; symmetric PSD.
@@ -101,7 +101,7 @@ struct CosseratDynamicsOptions {
   /// Square-law drag C (local frame): distributed force -R C (q o |q|), kg/m^2; symmetric PSD.
   Eigen::Matrix3d drag = Eigen::Matrix3d::Zero();
   Eigen::Vector3d gravity = Eigen::Vector3d::Zero();  ///< g, m/s^2 (adds rho A g).
-  int max_iterations = 25;    ///< Newton iterations per time step, in [1, 1000].
+  int max_iterations = 25;  ///< Newton iterations per time step, in [1, 1000].
   /// Integration along s. Only kRk4 reproduces StaticsSolver (RK4) exactly at rest; the
   /// initial state of the others is their own static solution.
   SpatialScheme spatial_scheme = SpatialScheme::kRk4;
@@ -179,9 +179,9 @@ class CosseratDynamics {
   /// std::runtime_error (time, residual, iterations) when Newton does not converge.
   void step();
 
-  double time() const { return time_; }                      ///< t, s.
-  Eigen::Vector3d tip_position() const;                        ///< p(L), m.
-  Eigen::Matrix3d tip_rotation() const;                        ///< R(L).
+  double time() const { return time_; }  ///< t, s.
+  Eigen::Vector3d tip_position() const;  ///< p(L), m.
+  Eigen::Matrix3d tip_rotation() const;  ///< R(L).
   /// Centreline p(s_k) at the grid points, m, shape (points, 3).
   const Eigen::Matrix<double, Eigen::Dynamic, 3>& centreline() const { return position_; }
   /// Rotations R(s_k) at the grid points.
@@ -225,9 +225,9 @@ class CosseratDynamics {
   };
   /// How one Newton solve of a step's boundary-value problem starts and iterates.
   struct SolveMode {
-    bool at_rest = false;         ///< The static problem (c0 = 0, no history): the initial state.
-    bool fresh_jacobian = false;  ///< Linearise at the start (else reuse the Broyden Jacobian).
-    bool damped = false;          ///< Backtrack on any insufficient decrease, not only on a rise.
+    bool at_rest = false;          ///< The static problem (c0 = 0, no history): the initial state.
+    bool fresh_jacobian = false;   ///< Linearise at the start (else reuse the Broyden Jacobian).
+    bool damped = false;           ///< Backtrack on any insufficient decrease, not only on a rise.
     bool warm_interfaces = false;  ///< Multiple shooting: interfaces from the accepted level,
     bool extrapolate = false;      ///< extrapolated in time (else those of the last solve).
   };
@@ -268,7 +268,7 @@ class CosseratDynamics {
   double c0_ = 0.0, c1_ = 0.0, c2_ = 0.0, d1_ = 0.0;
   Eigen::Matrix3d Kse_, Kbt_, rhoJ_;
   double rhoA_ = 0.0;
-  Eigen::Matrix3d se_solve_, bt_solve_;  // (Kse + c0 Bse)^-1, (Kbt + c0 Bbt)^-1
+  Eigen::Matrix3d se_solve_, bt_solve_;                // (Kse + c0 Bse)^-1, (Kbt + c0 Bbt)^-1
   Eigen::Matrix3d se_static_solve_, bt_static_solve_;  // Kse^-1, Kbt^-1
   Eigen::Vector3d Kse_vstar_, Kbt_ustar_;
   double force_scale_ = 1.0;

@@ -71,9 +71,9 @@ using PhsInput = Eigen::Matrix<double, 12, 1>;
 
 /// Centreline of the rod: n + 2 points, s = 0, h, ..., n h, L.
 struct PhsCentreline {
-  Eigen::VectorXd arclength;                           ///< s, m, shape (n + 2).
-  Eigen::Matrix<double, Eigen::Dynamic, 3> position;   ///< p(s), m, shape (n + 2, 3).
-  std::vector<Eigen::Matrix3d> rotation;               ///< R(s), n + 2 matrices.
+  Eigen::VectorXd arclength;                          ///< s, m, shape (n + 2).
+  Eigen::Matrix<double, Eigen::Dynamic, 3> position;  ///< p(s), m, shape (n + 2, 3).
+  std::vector<Eigen::Matrix3d> rotation;              ///< R(s), n + 2 matrices.
 };
 
 /// The discretised port-Hamiltonian rod. All methods are const and allocation-free except the
@@ -115,8 +115,7 @@ class PhsRod {
   /// R, sparse, symmetric PSD (constant; Bse and Bbt on the velocity nodes, divided by h).
   Eigen::SparseMatrix<double> dissipation_matrix() const;
   /// g(x, u), shape (N, 12): the boundary columns of the extended structure matrix.
-  Eigen::MatrixXd input_matrix(const Eigen::Ref<const Eigen::VectorXd>& x,
-                               const PhsInput& u) const;
+  Eigen::MatrixXd input_matrix(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u) const;
   /// y = g' grad H_d: [-N(0); -M(0); q(L); w(L)] (local frames).
   PhsInput output(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u) const;
   /// grad' R grad = h sum (q'Bse q + w'Bbt w), W.
@@ -144,9 +143,8 @@ class PhsRod {
   }
   /// The last point of centreline() alone, p(L) (m) and R(L), without allocating (the closed
   /// loop's tip feedback evaluates it in every right-hand side).
-  void tip_pose(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
-                const BasePose& base, Eigen::Vector3d& position,
-                Eigen::Matrix3d& rotation) const;
+  void tip_pose(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u, const BasePose& base,
+                Eigen::Vector3d& position, Eigen::Matrix3d& rotation) const;
   /// Rotations of the nodes 0..n only (used by gravity); allocation-free into `rotations`.
   void node_rotations(const Eigen::Ref<const Eigen::VectorXd>& x, const Eigen::Matrix3d& base,
                       std::vector<Eigen::Matrix3d>& rotations) const;
@@ -221,9 +219,9 @@ struct PhsReleaseOptions {
   Eigen::Vector3d tip_force = Eigen::Vector3d(0.5, 0.0, 0.0);  ///< N, global frame.
   Eigen::Vector3d gravity = Eigen::Vector3d::Zero();           ///< m/s^2, global frame.
   int elements = 20;
-  double duration = 1.5;    ///< s.
-  double output_dt = 1e-3;  ///< s.
-  int frame_count = 0;      ///< Centreline frames stored, evenly spread over the outputs.
+  double duration = 1.5;         ///< s.
+  double output_dt = 1e-3;       ///< s.
+  int frame_count = 0;           ///< Centreline frames stored, evenly spread over the outputs.
   IntegratorOptions integrator;  ///< atol empty: energy_scaled_atol(rtol, H(0)).
 
   void validate() const;
@@ -231,13 +229,13 @@ struct PhsReleaseOptions {
 
 /// Outputs of simulate_phs_release (SI).
 struct PhsReleaseResult {
-  Eigen::VectorXd time;                              ///< s, (T).
-  Eigen::Matrix<double, Eigen::Dynamic, 3> tip_position;  ///< m, (T, 3).
-  Eigen::VectorXd energy;                            ///< H_d, J, (T).
-  Eigen::VectorXd dissipated;                        ///< J, (T).
-  Eigen::VectorXd supplied;                          ///< J, (T).
-  double energy_balance_residual = 0.0;  ///< max |H - H0 + D - S| / H0.
-  Eigen::VectorXd frame_times;           ///< s, (F).
+  Eigen::VectorXd time;                                          ///< s, (T).
+  Eigen::Matrix<double, Eigen::Dynamic, 3> tip_position;         ///< m, (T, 3).
+  Eigen::VectorXd energy;                                        ///< H_d, J, (T).
+  Eigen::VectorXd dissipated;                                    ///< J, (T).
+  Eigen::VectorXd supplied;                                      ///< J, (T).
+  double energy_balance_residual = 0.0;                          ///< max |H - H0 + D - S| / H0.
+  Eigen::VectorXd frame_times;                                   ///< s, (F).
   std::vector<Eigen::Matrix<double, Eigen::Dynamic, 3>> frames;  ///< F of (n + 2, 3).
   IntegratorStats stats;
   double wall_time_s = 0.0;  ///< Integration alone (statics excluded).

@@ -46,8 +46,8 @@ struct BasePose {
 };
 
 struct StaticsOptions {
-  int points = 100;            ///< Grid points along s, including both ends; >= 2.
-  int max_iterations = 50;     ///< Newton iterations per load step.
+  int points = 100;         ///< Grid points along s, including both ends; >= 2.
+  int max_iterations = 50;  ///< Newton iterations per load step.
   /// Convergence: |tip force residual| + |tip moment residual| / L <= tolerance * load scale,
   /// the load scale being |F_tip| + |M_tip|/L + |f| L + |l| (or EI/L^2 when all are zero).
   double tolerance = 1e-11;
@@ -60,18 +60,18 @@ struct StaticsOptions {
 
 /// The equilibrium, sampled at `points` grid points. Rows index s.
 struct StaticsSolution {
-  Eigen::VectorXd arclength;                   ///< s, m, shape (N).
-  Eigen::Matrix<double, Eigen::Dynamic, 3> position;          ///< p(s), m, shape (N, 3).
-  std::vector<Eigen::Matrix3d> rotation;       ///< R(s), N matrices.
-  Eigen::Matrix<double, Eigen::Dynamic, 3> internal_force;    ///< n(s), N, global frame.
-  Eigen::Matrix<double, Eigen::Dynamic, 3> internal_moment;   ///< m(s), N m, global frame.
-  Eigen::Matrix<double, Eigen::Dynamic, 3> strain;            ///< v(s), local frame.
-  Eigen::Matrix<double, Eigen::Dynamic, 3> curvature;         ///< u(s), 1/m, local frame.
-  Eigen::Vector3d base_force = Eigen::Vector3d::Zero();       ///< n(0), N.
-  Eigen::Vector3d base_moment = Eigen::Vector3d::Zero();      ///< m(0), N m.
-  int iterations = 0;      ///< Newton iterations, summed over load steps.
-  int load_steps = 1;      ///< 1 unless load continuation was needed.
-  double residual = 0.0;   ///< Final scaled residual (see StaticsOptions::tolerance).
+  Eigen::VectorXd arclength;                                 ///< s, m, shape (N).
+  Eigen::Matrix<double, Eigen::Dynamic, 3> position;         ///< p(s), m, shape (N, 3).
+  std::vector<Eigen::Matrix3d> rotation;                     ///< R(s), N matrices.
+  Eigen::Matrix<double, Eigen::Dynamic, 3> internal_force;   ///< n(s), N, global frame.
+  Eigen::Matrix<double, Eigen::Dynamic, 3> internal_moment;  ///< m(s), N m, global frame.
+  Eigen::Matrix<double, Eigen::Dynamic, 3> strain;           ///< v(s), local frame.
+  Eigen::Matrix<double, Eigen::Dynamic, 3> curvature;        ///< u(s), 1/m, local frame.
+  Eigen::Vector3d base_force = Eigen::Vector3d::Zero();      ///< n(0), N.
+  Eigen::Vector3d base_moment = Eigen::Vector3d::Zero();     ///< m(0), N m.
+  int iterations = 0;     ///< Newton iterations, summed over load steps.
+  int load_steps = 1;     ///< 1 unless load continuation was needed.
+  double residual = 0.0;  ///< Final scaled residual (see StaticsOptions::tolerance).
 
   Eigen::Vector3d tip_position() const { return position.row(position.rows() - 1).transpose(); }
   Eigen::Matrix3d tip_rotation() const { return rotation.back(); }

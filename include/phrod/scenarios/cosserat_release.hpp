@@ -23,7 +23,7 @@ struct CosseratReleaseResult {
   /// dissipation rate). Not a solver-tolerance quantity: it contains the BDF-alpha numerical
   /// dissipation (zero only for alpha = -0.5 on a linear rod).
   double energy_balance_residual = 0.0;
-  Eigen::VectorXd frame_times;                                    ///< s, shape (F).
+  Eigen::VectorXd frame_times;                                   ///< s, shape (F).
   std::vector<Eigen::Matrix<double, Eigen::Dynamic, 3>> frames;  ///< F centrelines (N, 3), m.
   long steps = 0;
   double wall_time_s = 0.0;  ///< Wall time of the stepping loop, s.
@@ -38,7 +38,7 @@ struct CosseratReleaseResult {
 /// fails.
 CosseratReleaseResult simulate_cosserat_release(const RodParams& rod,
                                                 const CosseratDynamicsOptions& options,
-                                                const Eigen::Vector3d& hold_force,
-                                                double duration, int frame_count = 0);
+                                                const Eigen::Vector3d& hold_force, double duration,
+                                                int frame_count = 0);
 
 }  // namespace phrod

@@ -20,7 +20,8 @@ from ..robot import Robot, robot_or_preset
 from .linearization import linear_step_response, output_and_input_maps
 from .signals import settling_time
 
-__all__ = ["GainMap", "gain_map", "plot_gain_map", "sampled_data_eigenvalues",
+__all__ = ["GainMap", "embedded_step_matrices", "gain_map", "plot_gain_map",
+           "sampled_data_eigenvalues",
            "stability_margins", "step_settling_time"]
 
 #: The linear step response's time grid for settling times, s: 0, then 4000 points log-spaced
@@ -121,56 +122,11 @@ def plot_gain_map(result: GainMap, path, *, mark: Sequence[tuple] = ()) -> None:
 
 # --- Sampled-data loop: the embedded step (10 kHz, sensor latency) around the plant ----------
 
-def _embedded_step_matrices(config, latency: int):
+def embedded_step_matrices(config):
     """The embedded step of one axis as a discrete linear system (no clamp, no fault, no bump):
-    c[k+1] = Ac c[k] + Bc m[k], u[k] = Cc c[k] + Dc m[k], m = (p_pzt, p_tip) as sampled, target 0.
-    Built by probing a NumPy replica of EmbeddedController::step, which the tests check against
-    the C++ step."""
-    state_size = _replica_state_size(config, latency)
-    Ac = np.zeros((state_size, state_size))
-    Bc = np.zeros((state_size, 2))
-    Cc = np.zeros((1, state_size))
-    Dc = np.zeros((1, 2))
-    for j in range(state_size):
-        c = np.zeros(state_size)
-        c[j] = 1.0
-        nxt, u = _replica_step(config, latency, c, np.zeros(2))
-        Ac[:, j], Cc[0, j] = nxt, u
-    for j in range(2):
-        m = np.zeros(2)
-        m[j] = 1.0
-        nxt, u = _replica_step(config, latency, np.zeros(state_size), m)
-        Bc[:, j], Dc[0, j] = nxt, u
-    return Ac, Bc, Cc, Dc
-
-
-def _replica_state_size(config, latency: int) -> int:
-    return 4 + latency + 1 if config.law == _core.EmbeddedLaw.OBSERVER else 2
-
-
-def _replica_step(config, latency: int, c: np.ndarray, m: np.ndarray, target: float = 0.0):
-    """One step of the NumPy replica: returns (c[k+1], beta[k]). Eq. (61) variants: c = (q_f[k-1],
-    p[k-1]); observer: c = (z^[k-1-s] filtered (4), F[k-1], ..., F[k-1-s])."""
-    p, tip = m
-    K, b, Kt, bt = config.stiffness, config.damping, config.Kt, config.bt
-    if config.law != _core.EmbeddedLaw.OBSERVER:
-        a = np.exp(-2 * np.pi * config.velocity_cutoff_hz * config.sample_period)
-        velocity = a * c[0] + (1 - a) * (p - c[1]) / config.sample_period
-        fed_back = tip if config.law == _core.EmbeddedLaw.IDA_PBC else p
-        force = Kt * (target - fed_back) + K * p + (b - bt) * velocity
-        return np.array([velocity, p]), force
-    controller = _core.EmbeddedController(config)
-    Ad, Bd = (np.asarray(v) for v in controller.discrete_model)
-    L = np.asarray(controller.observer_gain)
-    C = np.array([[1.0, 0, 0, 0], [1.0, 0, 1.0, 0]])
-    filtered, applied = c[:4], c[4:]
-    predicted = Ad @ filtered + Bd * applied[latency]
-    filtered = predicted + L @ (np.array([p, tip]) - C @ predicted)
-    now = filtered.copy()
-    for j in range(latency - 1, -1, -1):
-        now = Ad @ now + Bd * applied[j]
-    force = Kt * (target - p) + K * p + b * now[1] - bt * (now[1] - config.modal_gain * now[2])
-    return np.concatenate([filtered, [force], applied[:-1]]), force
+    c[k+1] = Ac c[k] + Bc m[k], u[k] = Cc c[k] + Dc m[k], m = (p_pzt, p_tip) as sampled, target
+    0; read off the C++ step itself (phrod/control/embedded_linearization.hpp)."""
+    return tuple(np.asarray(matrix) for matrix in _core.linearize_embedded_step(config))
 
 
 def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elements: int = 10,
@@ -214,7 +170,7 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
     augmented[:n, :n], augmented[:n, n:] = A * T, B * T
     exponential = expm(augmented)
     Phi, Gamma = exponential[:n, :n], exponential[:n, n:]
-    Ac, Bc, Cc, Dc = _embedded_step_matrices(config, int(latency_periods))
+    Ac, Bc, Cc, Dc = embedded_step_matrices(config)
     s = int(latency_periods if sensor_latency is None else sensor_latency)
     nc = Ac.shape[0]
     # State: plant (n), output delay line (4 s), controller x (nc), controller y (nc).
