@@ -10,8 +10,7 @@
 namespace phrod {
 
 namespace {
-void require_positive_or_infinite(const std::string& name, double value,
-                                  const std::string& unit) {
+void require_positive_or_infinite(const std::string& name, double value, const std::string& unit) {
   if (!(value > 0.0)) {  // NaN fails too
     throw std::invalid_argument(name + " = " + format_value(value) + " " + unit +
                                 " is invalid: it must be > 0 (or +infinity: no limit)");
@@ -23,17 +22,15 @@ void AmplifierDynamicsParams::validate() const {
   require_positive("AmplifierDynamicsParams.gain", gain, "");
   require_finite("AmplifierDynamicsParams.output_min", output_min, "V");
   if (!(std::isfinite(output_max) && output_max > output_min)) {
-    throw std::invalid_argument("AmplifierDynamicsParams.output_max = " +
-                                format_value(output_max) +
-                                " V is invalid: it must be finite and > output_min = " +
-                                format_value(output_min) + " V");
+    throw std::invalid_argument(
+        "AmplifierDynamicsParams.output_max = " + format_value(output_max) +
+        " V is invalid: it must be finite and > output_min = " + format_value(output_min) + " V");
   }
   require_positive_or_infinite("AmplifierDynamicsParams.bandwidth", bandwidth, "Hz");
   require_positive_or_infinite("AmplifierDynamicsParams.slew_rate", slew_rate, "V/s");
 }
 
-AmplifierDynamics::AmplifierDynamics(const AmplifierDynamicsParams& params,
-                                     double initial_voltage)
+AmplifierDynamics::AmplifierDynamics(const AmplifierDynamicsParams& params, double initial_voltage)
     : params_(params), voltage_(initial_voltage) {
   params_.validate();
   require_finite("AmplifierDynamics initial_voltage", initial_voltage, "V");

@@ -37,11 +37,10 @@ Eigen::Vector2d AxisCoupling::inverse(const Eigen::Vector2d& displacement) const
   const Eigen::Vector2d bent(c * displacement(0) + s * displacement(1),
                              -s * displacement(0) + c * displacement(1));
   // C^-1 = [C11 -C01; -C10 C00] / det.
-  const double determinant =
-      coupling(0, 0) * coupling(1, 1) - coupling(0, 1) * coupling(1, 0);
-  const Eigen::Vector2d scaled(
-      (coupling(1, 1) * bent(0) - coupling(0, 1) * bent(1)) / determinant,
-      (-coupling(1, 0) * bent(0) + coupling(0, 0) * bent(1)) / determinant);
+  const double determinant = coupling(0, 0) * coupling(1, 1) - coupling(0, 1) * coupling(1, 0);
+  const Eigen::Vector2d scaled((coupling(1, 1) * bent(0) - coupling(0, 1) * bent(1)) / determinant,
+                               (-coupling(1, 0) * bent(0) + coupling(0, 0) * bent(1)) /
+                                   determinant);
   return Eigen::Vector2d(scaled(0) / axis_gains(0), scaled(1) / axis_gains(1));
 }
 

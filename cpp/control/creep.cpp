@@ -25,8 +25,7 @@ void CreepParams::validate() const {
   }
 }
 
-CreepOperator::CreepOperator(const CreepParams& params, double sample_period,
-                             double initial_input)
+CreepOperator::CreepOperator(const CreepParams& params, double sample_period, double initial_input)
     : params_(params), sample_period_(sample_period) {
   params_.validate();
   require_positive("CreepOperator sample_period", sample_period, "s");
@@ -79,9 +78,9 @@ CreepFit fit_logarithmic_creep(double gamma, double t0, double t_min, double t_m
   require_positive("fit_logarithmic_creep t0", t0, "s");
   require_positive("fit_logarithmic_creep t_min", t_min, "s");
   if (!(std::isfinite(t_max) && t_max > t_min)) {
-    throw std::invalid_argument("fit_logarithmic_creep t_max = " + format_value(t_max) +
-                                " s is invalid: it must be finite and > t_min = " +
-                                format_value(t_min) + " s");
+    throw std::invalid_argument(
+        "fit_logarithmic_creep t_max = " + format_value(t_max) +
+        " s is invalid: it must be finite and > t_min = " + format_value(t_min) + " s");
   }
   require_count("fit_logarithmic_creep term_count", term_count, 1, kMaxCreepTerms);
 
@@ -96,9 +95,9 @@ CreepFit fit_logarithmic_creep(double gamma, double t0, double t_min, double t_m
   CreepFit fit;
   fit.params.term_count = term_count;
   for (int k = 0; k < term_count; ++k) {
-    fit.params.time_constants[k] =
-        term_count == 1 ? std::sqrt(t_min * t_max)
-                        : t_min * std::pow(10.0, decades * k / (term_count - 1));
+    fit.params.time_constants[k] = term_count == 1
+                                       ? std::sqrt(t_min * t_max)
+                                       : t_min * std::pow(10.0, decades * k / (term_count - 1));
   }
   // Columns: 1 and (1 - exp(-t/tau_k)); unknowns g and g c_k.
   Eigen::MatrixXd design(points, term_count + 1);
@@ -113,8 +112,7 @@ CreepFit fit_logarithmic_creep(double gamma, double t0, double t_min, double t_m
   const Eigen::VectorXd coefficients = design.colPivHouseholderQr().solve(law);
   fit.gain = coefficients(0);
   if (!(std::isfinite(fit.gain) && fit.gain > 0.0)) {
-    throw std::invalid_argument("fit_logarithmic_creep: the fitted gain " +
-                                format_value(fit.gain) +
+    throw std::invalid_argument("fit_logarithmic_creep: the fitted gain " + format_value(fit.gain) +
                                 " is not > 0 (the law is not positive over [t_min, t_max])");
   }
   for (int k = 0; k < term_count; ++k) fit.params.weights[k] = coefficients(k + 1) / fit.gain;

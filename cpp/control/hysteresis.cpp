@@ -15,8 +15,8 @@ std::string indexed(const char* field, int i) {
 }
 }  // namespace
 
-PrandtlIshlinskiiParams PrandtlIshlinskiiParams::from_vectors(
-    const std::vector<double>& thresholds, const std::vector<double>& weights) {
+PrandtlIshlinskiiParams PrandtlIshlinskiiParams::from_vectors(const std::vector<double>& thresholds,
+                                                              const std::vector<double>& weights) {
   if (thresholds.size() != weights.size()) {
     throw std::invalid_argument("PrandtlIshlinskiiParams: thresholds has " +
                                 std::to_string(thresholds.size()) + " entries and weights " +
@@ -47,8 +47,7 @@ void PrandtlIshlinskiiParams::validate() const {
   }
   for (int i = 1; i < play_count; ++i) {
     if (!(thresholds[i] > thresholds[i - 1])) {
-      throw std::invalid_argument(indexed("thresholds", i) + " = " +
-                                  format_value(thresholds[i]) +
+      throw std::invalid_argument(indexed("thresholds", i) + " = " + format_value(thresholds[i]) +
                                   " is invalid: the thresholds must be strictly increasing (> " +
                                   format_value(thresholds[i - 1]) + ")");
     }
@@ -61,10 +60,10 @@ void PrandtlIshlinskiiParams::validate() const {
   for (int j = 0; j < play_count; ++j) {
     partial += weights[j];
     if (!(partial > 0.0)) {
-      throw std::invalid_argument(
-          indexed("weights", j) + " = " + format_value(weights[j]) +
-          " is invalid: the partial sum w_0 + ... + w_" + std::to_string(j) + " = " +
-          format_value(partial) + " must be > 0 (the operator is not invertible otherwise)");
+      throw std::invalid_argument(indexed("weights", j) + " = " + format_value(weights[j]) +
+                                  " is invalid: the partial sum w_0 + ... + w_" +
+                                  std::to_string(j) + " = " + format_value(partial) +
+                                  " must be > 0 (the operator is not invertible otherwise)");
     }
   }
 }
@@ -80,9 +79,9 @@ PrandtlIshlinskiiParams inverse_prandtl_ishlinskii(const PrandtlIshlinskiiParams
   PrandtlIshlinskiiParams inverse;
   inverse.play_count = params.play_count;
   inverse.weights[0] = 0.0;
-  double partial_weight = 0.0;          // W_j
+  double partial_weight = 0.0;              // W_j
   double partial_weighted_threshold = 0.0;  // sum_{i<=j} w_i r_i
-  double previous_partial_weight = 0.0;  // W_{j-1}
+  double previous_partial_weight = 0.0;     // W_{j-1}
   for (int j = 0; j < params.play_count; ++j) {
     const double w = params.weights[j];
     const double r = params.thresholds[j];
@@ -92,15 +91,13 @@ PrandtlIshlinskiiParams inverse_prandtl_ishlinskii(const PrandtlIshlinskiiParams
     // r'_j = sum_{i<=j} w_i (r_j - r_i) = W_j r_j - sum_{i<=j} w_i r_i (Kuhnen's inverse).
     inverse.thresholds[j] = j == 0 ? 0.0 : partial_weight * r - partial_weighted_threshold;
     // w'_0 = 1/w_0; w'_j = -w_j / (W_j W_{j-1}).
-    inverse.weights[j] =
-        j == 0 ? 1.0 / w : -w / (partial_weight * previous_partial_weight);
+    inverse.weights[j] = j == 0 ? 1.0 / w : -w / (partial_weight * previous_partial_weight);
   }
   inverse.validate();
   return inverse;
 }
 
-PrandtlIshlinskii::PrandtlIshlinskii(const PrandtlIshlinskiiParams& params,
-                                     double initial_input)
+PrandtlIshlinskii::PrandtlIshlinskii(const PrandtlIshlinskiiParams& params, double initial_input)
     : params_(params) {
   params_.validate();
   require_finite("PrandtlIshlinskii initial_input", initial_input, "");
@@ -144,11 +141,11 @@ void PrandtlIshlinskii::set_play_states(const PlayStates& states) {
     const double gap = std::fabs(states[i] - states[i - 1]);
     const double allowed = params_.thresholds[i] - params_.thresholds[i - 1];
     if (gap > allowed + tolerance) {
-      throw std::invalid_argument(
-          "PrandtlIshlinskii play state [" + std::to_string(i) + "] = " +
-          format_value(states[i]) + " is invalid: |y_i - y_{i-1}| = " + format_value(gap) +
-          " must be <= r_i - r_{i-1} = " + format_value(allowed) +
-          " (an unreachable, incompatible memory)");
+      throw std::invalid_argument("PrandtlIshlinskii play state [" + std::to_string(i) +
+                                  "] = " + format_value(states[i]) +
+                                  " is invalid: |y_i - y_{i-1}| = " + format_value(gap) +
+                                  " must be <= r_i - r_{i-1} = " + format_value(allowed) +
+                                  " (an unreachable, incompatible memory)");
     }
   }
   for (int i = 0; i < kMaxPlayOperators; ++i) {

@@ -19,8 +19,7 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 TEST(Amplifier, DefaultsReproduceTheRigAmplifierModelBitForBit) {
-  for (const AmplifierModel& model :
-       {AmplifierModel{}, AmplifierModel{13.7, -35.0, 120.5}}) {
+  for (const AmplifierModel& model : {AmplifierModel{}, AmplifierModel{13.7, -35.0, 120.5}}) {
     RigidFiberPlant plant(PiezoParams::pt230_94());
     SensorModel quiet;
     SimulatedRig rig(plant, 1e-4, quiet, quiet, model);
@@ -48,7 +47,7 @@ TEST(Amplifier, SlowSinePassesWithTheFirstOrderGainAndPhase) {
     for (int k = 0; k < 10 * per_cycle; ++k) {
       const double t = k * period;
       const double v = amplifier.step(std::sin(2 * kPi * frequency * t), period);
-      if (k >= 5 * per_cycle) {  // settled (tau = 32 us)
+      if (k >= 5 * per_cycle) {           // settled (tau = 32 us)
         const double t_end = t + period;  // the voltage at the end of the step
         in_phase += v * std::sin(2 * kPi * frequency * t_end);
         quadrature += v * std::cos(2 * kPi * frequency * t_end);
@@ -128,8 +127,7 @@ TEST(Amplifier, BadParametersThrowNamingTheField) {
   params = {};
   params.slew_rate = -1.0;
   expect_invalid(params, "slew_rate");
-  EXPECT_THROW(AmplifierDynamics(AmplifierDynamicsParams{}, std::nan("")),
-               std::invalid_argument);
+  EXPECT_THROW(AmplifierDynamics(AmplifierDynamicsParams{}, std::nan("")), std::invalid_argument);
 }
 
 }  // namespace

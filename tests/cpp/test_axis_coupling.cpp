@@ -33,18 +33,17 @@ TEST(AxisCoupling, ApplyThenInverseIsTheIdentity) {
   double worst = 0.0;
   for (int trial = 0; trial < 200; ++trial) {
     AxisCoupling coupling;
-    coupling.axis_gains =
-        Eigen::Vector2d(1.0 + 0.1 * unit(generator), 0.9 + 0.1 * unit(generator));
+    coupling.axis_gains = Eigen::Vector2d(1.0 + 0.1 * unit(generator), 0.9 + 0.1 * unit(generator));
     coupling.coupling << 1.0, 0.05 * unit(generator), 0.05 * unit(generator), 1.0;
     coupling.sensor_rotation = 0.2 * unit(generator);
     coupling.validate();
     for (int k = 0; k < 20; ++k) {
       const Eigen::Vector2d v(150.0 * unit(generator), 150.0 * unit(generator));
       const double scale = v.cwiseAbs().maxCoeff();
-      worst = std::max(worst, (coupling.inverse(coupling.apply(v)) - v).cwiseAbs().maxCoeff() /
-                                  scale);
-      worst = std::max(worst, (coupling.apply(coupling.inverse(v)) - v).cwiseAbs().maxCoeff() /
-                                  scale);
+      worst =
+          std::max(worst, (coupling.inverse(coupling.apply(v)) - v).cwiseAbs().maxCoeff() / scale);
+      worst =
+          std::max(worst, (coupling.apply(coupling.inverse(v)) - v).cwiseAbs().maxCoeff() / scale);
     }
   }
   std::cout << "[ measured ] max relative |round trip - identity| = " << worst << "\n";

@@ -261,8 +261,8 @@ TEST(Hysteresis, DissipatedEnergyEqualsTheLoopArea) {
       p_previous = p;
     }
     std::cout << "[ measured ] triangle: energy " << pi.dissipated_energy() << ", oint x dp "
-              << x_dp << ", relative difference "
-              << std::fabs(pi.dissipated_energy() - x_dp) / x_dp << "\n";
+              << x_dp << ", relative difference " << std::fabs(pi.dissipated_energy() - x_dp) / x_dp
+              << "\n";
     EXPECT_NEAR(pi.dissipated_energy(), x_dp, 1e-9 * x_dp);
     EXPECT_NEAR(-p_dx, x_dp, 1e-9 * x_dp);
   }
@@ -329,11 +329,11 @@ TEST(Hysteresis, BadParametersThrowNamingTheField) {
   expect_invalid({0.0, -0.1}, {1.0, 1.0}, "thresholds[1]");           // negative threshold
   expect_invalid({0.0, 0.5, 0.2}, {1.0, 1.0, 1.0}, "thresholds[2]");  // unsorted
   expect_invalid({0.0, 0.5, 0.5}, {1.0, 1.0, 1.0}, "strictly increasing");
-  expect_invalid({0.1, 0.5}, {1.0, 1.0}, "thresholds[0]");            // r_0 != 0
-  expect_invalid({0.0, 0.5}, {0.0, 1.0}, "weights[0]");               // zero first weight
-  expect_invalid({0.0, 0.5, 1.0}, {1.0, -0.4, -0.6}, "weights[2]");   // W_2 = 0
+  expect_invalid({0.1, 0.5}, {1.0, 1.0}, "thresholds[0]");           // r_0 != 0
+  expect_invalid({0.0, 0.5}, {0.0, 1.0}, "weights[0]");              // zero first weight
+  expect_invalid({0.0, 0.5, 1.0}, {1.0, -0.4, -0.6}, "weights[2]");  // W_2 = 0
   expect_invalid({0.0, 0.5, 1.0}, {1.0, -0.4, -0.6}, "not invertible");
-  expect_invalid({0.0, std::nan("")}, {1.0, 1.0}, "thresholds[1]");   // NaN
+  expect_invalid({0.0, std::nan("")}, {1.0, 1.0}, "thresholds[1]");  // NaN
   expect_invalid({0.0, 0.5}, {1.0, std::nan("")}, "weights[1]");
   expect_invalid({0.0, INFINITY}, {1.0, 1.0}, "thresholds[1]");
   expect_invalid(std::vector<double>(17, 0.0), std::vector<double>(17, 1.0), "play_count");

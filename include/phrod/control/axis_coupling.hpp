@@ -19,9 +19,9 @@
 namespace phrod {
 
 struct AxisCoupling {
-  Eigen::Vector2d axis_gains = Eigen::Vector2d::Ones();       ///< g_x, g_y > 0.
-  Eigen::Matrix2d coupling = Eigen::Matrix2d::Identity();     ///< C, finite, invertible.
-  double sensor_rotation = 0.0;                               ///< theta, rad, in [-pi, pi].
+  Eigen::Vector2d axis_gains = Eigen::Vector2d::Ones();    ///< g_x, g_y > 0.
+  Eigen::Matrix2d coupling = Eigen::Matrix2d::Identity();  ///< C, finite, invertible.
+  double sensor_rotation = 0.0;                            ///< theta, rad, in [-pi, pi].
 
   /// @throws std::invalid_argument naming the field, its value and the valid range: a gain not
   /// finite and > 0, a non-finite coupling entry, a coupling with |det C| < 1e-6 max|C_ij|^2

@@ -11,7 +11,8 @@
 /// transfer function @f$ G(s) = 1 + \sum_k c_k / (1 + s\tau_k) @f$: instantaneous gain 1,
 /// static gain @f$ 1 + \sum_k c_k @f$. Exact discretisation for a zero-order-held input over a
 /// step T, with @f$ a_k = 1 - e^{-T/\tau_k} @f$:
-/// @f[ z_k \leftarrow z_k + a_k (u - z_k), \qquad y = u + \sum_k c_k z_k \ \text{(end of step)}. @f]
+/// @f[ z_k \leftarrow z_k + a_k (u - z_k), \qquad y = u + \sum_k c_k z_k \ \text{(end of step)}.
+/// @f]
 ///
 /// The inverse in series: in continuous time 1/G(s) is again 1 plus first-order terms, with time
 /// constants at the zeros of G (real and interlaced with the poles when every c_k > 0), found by
@@ -32,8 +33,8 @@ namespace phrod {
 constexpr int kMaxCreepTerms = 8;
 
 struct CreepParams {
-  int term_count = 0;                              ///< 0..kMaxCreepTerms (0: no creep).
-  std::array<double, kMaxCreepTerms> weights{};    ///< c_k, dimensionless.
+  int term_count = 0;                                   ///< 0..kMaxCreepTerms (0: no creep).
+  std::array<double, kMaxCreepTerms> weights{};         ///< c_k, dimensionless.
   std::array<double, kMaxCreepTerms> time_constants{};  ///< tau_k > 0, s.
 
   /// @throws std::invalid_argument naming the field, its value and the valid range:
@@ -89,7 +90,6 @@ struct CreepFit {
 /// @throws std::invalid_argument naming the field: gamma not finite, t0, t_min not finite and
 /// > 0, t_max <= t_min, term_count outside 1..kMaxCreepTerms, or a fit whose static gain is not
 /// positive.
-CreepFit fit_logarithmic_creep(double gamma, double t0, double t_min, double t_max,
-                               int term_count);
+CreepFit fit_logarithmic_creep(double gamma, double t0, double t_min, double t_max, int term_count);
 
 }  // namespace phrod

@@ -46,7 +46,7 @@ constexpr int kMaxPlayOperators = 16;
 /// A PI operator's parameters. Units: thresholds in the input's unit (V for a tube), weights in
 /// output unit per input unit.
 struct PrandtlIshlinskiiParams {
-  int play_count = 1;                                 ///< n, 1..kMaxPlayOperators.
+  int play_count = 1;                                  ///< n, 1..kMaxPlayOperators.
   std::array<double, kMaxPlayOperators> thresholds{};  ///< r_i; r_0 = 0, strictly increasing.
   std::array<double, kMaxPlayOperators> weights{1.0};  ///< w_i; w_0 > 0, all W_j > 0.
 
