@@ -1,7 +1,8 @@
 """The observer-based active-damping controller from Python: the NumPy replica of the embedded
 step (the independent reference of the step and of its linearisation) against the C++ step,
-the sampled-data loop's verdicts against the continuous analysis, the 1 s spiral in simulation (<= 2 % of the radius)
-and on the simulated rig (<= 5 %), the smooth end of the spiral, and the commands."""
+the sampled-data loop's verdicts against the continuous analysis, the 1 s spiral in simulation
+(<= 2 % of the radius) and on the simulated rig (<= 5 %), the smooth end of the spiral, and the
+commands."""
 
 import json
 

@@ -30,6 +30,8 @@ SETTLING_HORIZON = 60.0
 
 
 def settling_times_grid(horizon: float = SETTLING_HORIZON) -> np.ndarray:
+    if not (np.isfinite(horizon) and horizon > 1e-4):
+        raise ValueError(f"horizon = {horizon} s is invalid: must be finite and > 1e-4 s")
     return np.concatenate([[0.0], np.geomspace(1e-4, horizon, 4000)])
 
 
@@ -146,6 +148,9 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
 
     robot = robot_or_preset(robot)
     sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise ValueError(f"sample_rate_hz = {sample_rate_hz} Hz is invalid: must be finite and "
+                         "> 0")
     latency_periods = (robot.sensors.latency_periods if latency_periods is None
                        else latency_periods)
     kt, bt = robot.gains_for(controller, gains)
@@ -219,6 +224,9 @@ def stability_margins(controller: str = "observer", gains=None, *, elements: int
     feedback = law.feedback
     robot = robot_or_preset(robot)
     sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise ValueError(f"sample_rate_hz = {sample_rate_hz} Hz is invalid: must be finite and "
+                         "> 0")
     latency_periods = (robot.sensors.latency_periods if latency_periods is None
                        else latency_periods)
     kt, bt = robot.gains_for(controller, gains)

@@ -101,18 +101,24 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
             sensor.noise_std = noise_um * 1e-6
         sensors.append(sensor)
     disturbance = _core.Disturbance()
+    # None means the scenario's own duration; anything else must be a real duration (0 used to
+    # run the default silently).
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration} s is invalid: must be finite and > 0")
+    if kind == "track" and not (np.isfinite(frequency_hz) and frequency_hz > 0):
+        raise ValueError(f"frequency_hz = {frequency_hz} Hz is invalid: must be finite and > 0")
     if kind == "step":
-        duration = duration or 3.0
+        duration = 3.0 if duration is None else duration
         target = _core.Trajectory.setpoint([(target_um or 4.0) * 1e-6, 0.0])
         settle_from = 0.8 * duration
     elif kind == "push":
-        duration = duration or 4.0
+        duration = 4.0 if duration is None else duration
         target = _core.Trajectory.setpoint([(target_um or 6.0) * 1e-6, 0.0])
         disturbance = _core.Disturbance(start=push_start, duration=push_duration,
                                         force=push_force_un * 1e-6)
         settle_from = 0.8 * duration
     elif kind == "spiral":
-        scan_duration = duration or 1.0
+        scan_duration = 1.0 if duration is None else duration
         reference, desired_trajectory, window = run_spiral_reference(
             scan_duration, feedback=law.feedback, gains=gains, ease=ease,
             feedforward=feedforward, robot=robot)
@@ -120,7 +126,7 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
         duration = window[1] + 0.3
         settle_from = window[0]
     else:
-        duration = duration or 20.0
+        duration = 20.0 if duration is None else duration
         times = np.linspace(0.0, duration, max(200, int(duration * 50)) + 1)
         x = amplitude_um * 1e-6 * np.sin(2 * np.pi * frequency_hz * times)
         target = _core.Trajectory.from_samples(times, np.column_stack([x, np.zeros_like(x)]),
