@@ -12,17 +12,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "allocation_counter.hpp"
 #include "phrod/control/creep.hpp"
-
-// Count every heap allocation of the test process.
-static std::atomic<long> g_allocations{0};
-void* operator new(std::size_t size) {
-  ++g_allocations;
-  if (void* memory = std::malloc(size ? size : 1)) return memory;
-  throw std::bad_alloc();
-}
-void operator delete(void* memory) noexcept { std::free(memory); }
-void operator delete(void* memory, std::size_t) noexcept { std::free(memory); }
 
 namespace phrod {
 namespace {
