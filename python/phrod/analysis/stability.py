@@ -131,6 +131,18 @@ def embedded_step_matrices(config):
     return tuple(np.asarray(matrix) for matrix in _core.linearize_embedded_step(config))
 
 
+def _sampling(robot, sample_rate_hz, latency_periods):
+    """(robot, sample rate, latency): the robot's own where not given (the fibre when no robot),
+    the rate checked."""
+    robot = robot_or_preset(robot)
+    sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
+    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise ValueError(f"sample_rate_hz = {sample_rate_hz} Hz is invalid: must be finite and "
+                         "> 0")
+    latency = robot.sensors.latency_periods if latency_periods is None else latency_periods
+    return robot, sample_rate_hz, latency
+
+
 def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elements: int = 10,
                              sample_rate_hz: Optional[float] = None,
                              latency_periods: Optional[int] = None,
@@ -146,13 +158,7 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
     fibre), ``gains`` to the robot's when ``controller`` is its law, else the law's."""
     from scipy.linalg import expm
 
-    robot = robot_or_preset(robot)
-    sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
-    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-        raise ValueError(f"sample_rate_hz = {sample_rate_hz} Hz is invalid: must be finite and "
-                         "> 0")
-    latency_periods = (robot.sensors.latency_periods if latency_periods is None
-                       else latency_periods)
+    robot, sample_rate_hz, latency_periods = _sampling(robot, sample_rate_hz, latency_periods)
     kt, bt = robot.gains_for(controller, gains)
     config = robot.embedded_config(controller, (kt * gain_scale, bt * gain_scale),
                                    sample_rate_hz=sample_rate_hz,
@@ -222,18 +228,12 @@ def stability_margins(controller: str = "observer", gains=None, *, elements: int
     sample rate and latency unless given)."""
     law = controller_named(controller)
     feedback = law.feedback
-    robot = robot_or_preset(robot)
-    sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
-    if not (np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
-        raise ValueError(f"sample_rate_hz = {sample_rate_hz} Hz is invalid: must be finite and "
-                         "> 0")
-    latency_periods = (robot.sensors.latency_periods if latency_periods is None
-                       else latency_periods)
+    robot, sample_rate_hz, latency_periods = _sampling(robot, sample_rate_hz, latency_periods)
     kt, bt = robot.gains_for(controller, gains)
 
     def continuous_stable(scale):
         return robot.make_loop(kt * scale, bt * scale, elements=elements, feedback=feedback,
-                         observer_model=None).stability().stable
+                               observer_model=None).stability().stable
 
     def discrete_radius(scale=1.0, latency=latency_periods):
         return sampled_data_eigenvalues(controller, (kt, bt), elements=elements,
