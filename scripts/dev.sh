@@ -76,6 +76,13 @@ case "$job" in
     bash scripts/check_format.sh || status=1
     say "C++ tests (ctest)"
     .venv/bin/ctest --test-dir build/dev --output-on-failure -j2 || status=1
+    # phrod_embedded alone, configured with SUNDIALS unfindable: what a controller target builds.
+    say "embedded library without SUNDIALS (build/embedded: its C++ tests and the C program)"
+    { .venv/bin/cmake -S . -B build/embedded -G Ninja -DCMAKE_MAKE_PROGRAM="$repo/.venv/bin/ninja" \
+        -DPHROD_EMBEDDED_ONLY=ON \
+        -DPHROD_BUILD_TESTS=ON -DCMAKE_DISABLE_FIND_PACKAGE_SUNDIALS=ON >/dev/null \
+      && .venv/bin/cmake --build build/embedded -j2 >/dev/null \
+      && .venv/bin/ctest --test-dir build/embedded --output-on-failure -j2; } || status=1
     say "Python tests (pytest)"
     $python -m pytest tests/python "$@" || status=1
     exit $status
