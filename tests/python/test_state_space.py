@@ -167,3 +167,20 @@ def test_bode_command_reports_the_reduction(tmp_path, capsys):
     assert figure.stat().st_size > 10_000
     assert main(["export-model", "--out", str(tmp_path / "m.txt")]) == 2
     assert "--format" in capsys.readouterr().err
+
+
+def test_closed_loop_about_another_setpoint_has_that_equilibriums_poles():
+    around = (8e-6, -5e-6)
+    model = state_space.linearize(closed_loop=True, controller="collocated",
+                                  elements=ELEMENTS, around=around)
+    loop = controllers.make_loop(*controllers.COLLOCATED_GAINS, elements=ELEMENTS,
+                                 feedback="actuator")
+    expected = np.asarray(loop.stability(np.array(around)).eigenvalues)
+    assert matched_relative_distance(expected, model.poles) < 1e-9
+    # The loop still holds its setpoint there: unit static gain from reference to tip.
+    dc = model.select(inputs=["reference_x"], outputs=["tip_x"]).frequency_response([0.0])
+    assert dc[0, 0, 0].real == pytest.approx(1.0, rel=1e-6)
+    with pytest.raises(ValueError, match="around"):
+        state_space.linearize(elements=4, around=around)  # the plant: about rest only
+    with pytest.raises(ValueError, match="around"):
+        state_space.linearize(closed_loop=True, elements=4, around=(np.nan, 0.0))

@@ -13,10 +13,11 @@ __all__ = ["first_mode", "first_mode_eigenvalue", "linear_step_response",
            "output_and_input_maps", "tip_transfer", "tip_transfer_matrix"]
 
 
-def output_and_input_maps(loop: _core.ClosedLoop):
-    """C = d tip_xy / d X and B = d Xdot / d p* at the equilibrium, by central differences
-    (both maps are smooth; steps 1e-10 in the states, 1e-9 m in the target)."""
-    target = np.zeros(2)
+def output_and_input_maps(loop: _core.ClosedLoop, target=None):
+    """C = d tip_xy / d X and B = d Xdot / d p* at the equilibrium for the setpoint ``target``
+    (m, default the origin), by central differences (both maps are smooth; steps 1e-10 in the
+    states, 1e-9 m in the target)."""
+    target = np.zeros(2) if target is None else np.array(target, dtype=float)
     state = np.asarray(loop.equilibrium(target))
     size = loop.state_size
     C = np.zeros((2, size))

@@ -161,9 +161,9 @@ def _state_labels(loop: _core.ClosedLoop, size: int):
     return names[:size], units[:size]
 
 
-def _tube_and_tip_rows(loop: _core.ClosedLoop, size: int) -> np.ndarray:
+def _tube_and_tip_rows(loop: _core.ClosedLoop, size: int, target=None) -> np.ndarray:
     """Rows of C for (tube_x, tube_y, tip_x, tip_y), m per state unit."""
-    tip, _ = output_and_input_maps(loop)
+    tip, _ = output_and_input_maps(loop, target)
     rows = np.zeros((4, size))
     rows[0, loop.rod_state_size] = rows[1, loop.rod_state_size + 1] = 1.0
     rows[2:] = tip[:, :size]
@@ -190,15 +190,27 @@ def plant_model(loop: _core.ClosedLoop, force_factor: float) -> LinearModel:
                        state_scaling=np.asarray(loop.energy_scaling())[:size])
 
 
-def closed_loop_model(loop: _core.ClosedLoop) -> LinearModel:
-    """The closed loop (plant + the loop's continuous law, with its observer) about the
-    equilibrium at p* = 0: inputs the setpoint p* (m, per axis), outputs the tube and tip
-    positions (m) and the tube voltages (V). Its poles are ``loop.stability().eigenvalues``."""
+def _operating_point(around) -> np.ndarray:
+    """The setpoint (x, y), m, checked: two finite numbers (default the origin)."""
+    if around is None:
+        return np.zeros(2)
+    point = np.asarray(around, dtype=float)
+    if point.shape != (2,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"around = {around!r} is invalid: must be a setpoint (x, y) of two "
+                         "finite numbers in m")
+    return point
+
+
+def closed_loop_model(loop: _core.ClosedLoop, around=None) -> LinearModel:
+    """The closed loop (plant + the loop's continuous law, with its observer) about its
+    equilibrium at the setpoint ``around`` (m, (x, y), default the origin): inputs the setpoint
+    p* (m, per axis), outputs the tube and tip positions (m) and the tube voltages (V). Its
+    poles are ``loop.stability(around).eigenvalues``."""
     size = loop.state_size
-    target = np.zeros(2)
+    target = _operating_point(around)
     state = np.asarray(loop.equilibrium(target))
     A = np.asarray(loop.linearization(target))
-    _, B = output_and_input_maps(loop)
+    _, B = output_and_input_maps(loop, target)
     # The law's voltage is linear in (X, p*) about the equilibrium: central differences at the
     # scale output_and_input_maps uses (1e-10 in the states, 1e-9 m in the target).
     voltage_state = np.zeros((2, size))
@@ -215,7 +227,7 @@ def closed_loop_model(loop: _core.ClosedLoop) -> LinearModel:
         minus[axis] -= 1e-9
         voltage_target[:, axis] = (np.asarray(loop.voltage(state, plus)) -
                                    np.asarray(loop.voltage(state, minus))) / 2e-9
-    C = np.vstack([_tube_and_tip_rows(loop, size), voltage_state])
+    C = np.vstack([_tube_and_tip_rows(loop, size, target), voltage_state])
     D = np.vstack([np.zeros((4, 2)), voltage_target])
     names, units = _state_labels(loop, size)
     return LinearModel(A, B, C, D, names, ["reference_x", "reference_y"],
@@ -318,14 +330,19 @@ def _psd_factor(gramian: np.ndarray) -> np.ndarray:
 def linearize(robot: Optional[Robot] = None, *, closed_loop: bool = False,
               controller: Optional[str] = None, gains=None, elements: Optional[int] = None,
               inputs: Optional[Sequence[str]] = None, outputs: Optional[Sequence[str]] = None,
-              sampled: bool = False, latency_periods: Optional[int] = None) -> LinearModel:
-    """The robot (default: the thesis's fibre) linearised about rest: the open-loop plant
+              sampled: bool = False, latency_periods: Optional[int] = None,
+              around=None) -> LinearModel:
+    """The robot (default: the thesis's fibre) linearised: the open-loop plant about rest
     (tube voltages to tube and tip positions) or, with ``closed_loop``, the loop under
-    ``controller`` (default: the robot's law, its gains unless ``gains``) from the setpoint to
-    the positions and voltages. ``inputs``/``outputs`` pick named channels; ``sampled``:
+    ``controller`` (default: the robot's law, its gains unless ``gains``) about its equilibrium
+    at the setpoint ``around`` (m, (x, y); default the origin) from the setpoint to the
+    positions and voltages. ``inputs``/``outputs`` pick named channels; ``sampled``:
     zero-order hold at the robot's sensor rate with ``latency_periods`` (default: the
     robot's) of output delay. The rod has ``elements`` elements (default: the robot's)."""
     robot = robot if robot is not None else Robot.preset("fiber")
+    if not closed_loop and around is not None and np.any(_operating_point(around) != 0):
+        raise ValueError(f"around = {around!r} is invalid for the open-loop plant, which is "
+                         "linearised about rest; use closed_loop=True")
     law = controller_named(controller or robot.controller.law)
     kt, bt = robot.gains_for(law.name, gains)
     elements = int(elements if elements is not None else robot.rod.elements)
@@ -333,7 +350,8 @@ def linearize(robot: Optional[Robot] = None, *, closed_loop: bool = False,
     loop = robot.make_loop(kt, bt, elements=elements, feedback=law.feedback,
                            observer_model=observer)
     piezo = robot.piezo_params()
-    model = closed_loop_model(loop) if closed_loop else plant_model(loop, piezo.force_factor)
+    model = closed_loop_model(loop, around) if closed_loop else \
+        plant_model(loop, piezo.force_factor)
     model = model.select(inputs=inputs, outputs=outputs)
     if sampled:
         latency = robot.sensors.latency_periods if latency_periods is None else latency_periods
