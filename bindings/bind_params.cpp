@@ -6,10 +6,53 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
 #include "bindings.hpp"
 #include "phrod/core/params.hpp"
 
 namespace py = pybind11;
+
+namespace {
+
+// The shortest decimal text that reads back as the same double, without an exponent for
+// magnitudes from 1e-4 to 1e17 (1930, not 1.93e+03), as Python prints floats.
+std::string shortest(double value) {
+  char buffer[40];
+  int precision = 1;
+  for (; precision <= 17; ++precision) {
+    std::snprintf(buffer, sizeof(buffer), "%.*g", precision, value);
+    if (std::strtod(buffer, nullptr) == value) break;
+  }
+  if (std::isfinite(value) && value != 0.0) {
+    const int exponent = static_cast<int>(std::floor(std::log10(std::abs(value))));
+    if (exponent >= precision && exponent < 17) {
+      std::snprintf(buffer, sizeof(buffer), "%.*g", exponent + 1, value);
+    }
+  }
+  return buffer;
+}
+
+std::string vector_text(const Eigen::Vector3d& vector) {
+  return "[" + shortest(vector[0]) + ", " + shortest(vector[1]) + ", " + shortest(vector[2]) + "]";
+}
+
+// diag(a, b, c) for a diagonal matrix, else its rows.
+std::string matrix_text(const Eigen::Matrix3d& matrix) {
+  const Eigen::Matrix3d diagonal = Eigen::Matrix3d(matrix.diagonal().asDiagonal());
+  if (matrix == diagonal) {
+    return "diag(" + shortest(matrix(0, 0)) + ", " + shortest(matrix(1, 1)) + ", " +
+           shortest(matrix(2, 2)) + ")";
+  }
+  return "[" + vector_text(matrix.row(0).transpose()) + ", " +
+         vector_text(matrix.row(1).transpose()) + ", " + vector_text(matrix.row(2).transpose()) +
+         "]";
+}
+
+}  // namespace
 
 namespace phrod::bindings {
 void bind_params(py::module_& module) {
@@ -79,10 +122,22 @@ void bind_params(py::module_& module) {
       .def("__copy__", [](const RodParams& self) { return RodParams(self); })
       .def("__deepcopy__", [](const RodParams& self, py::dict) { return RodParams(self); })
       .def("__repr__", [](const RodParams& self) {
-        return "RodParams(length=" + std::to_string(self.length) +
-               ", radius=" + std::to_string(self.radius) +
-               ", youngs_modulus=" + std::to_string(self.youngs_modulus) +
-               ", density=" + std::to_string(self.density) + ")";
+        // Every number in its shortest round-trip form, so that 62.5 and 62.6 um differ and the
+        // repr names the rod exactly; the damping and the optional fields when set.
+        const RodParams defaults;
+        std::string text = "RodParams(length=" + shortest(self.length) +
+                           ", radius=" + shortest(self.radius) +
+                           ", youngs_modulus=" + shortest(self.youngs_modulus) +
+                           ", poisson_ratio=" + shortest(self.poisson_ratio) +
+                           ", density=" + shortest(self.density);
+        if (self.shear_modulus) text += ", shear_modulus=" + shortest(*self.shear_modulus);
+        if (self.shear_correction) {
+          text += ", shear_correction=" + shortest(*self.shear_correction);
+        }
+        if (self.v_star != defaults.v_star) text += ", v_star=" + vector_text(self.v_star);
+        if (self.u_star != defaults.u_star) text += ", u_star=" + vector_text(self.u_star);
+        text += ", Bse=" + matrix_text(self.Bse) + ", Bbt=" + matrix_text(self.Bbt) + ")";
+        return text;
       });
 
   py::class_<PiezoParams> piezo(module, "PiezoParams",
@@ -106,10 +161,9 @@ void bind_params(py::module_& module) {
   piezo.def("validate", &PiezoParams::validate)
       .def_static("pt230_94", &PiezoParams::pt230_94, "Thesis Table 7.")
       .def("__repr__", [](const PiezoParams& self) {
-        return "PiezoParams(mass=" + std::to_string(self.mass) +
-               ", stiffness=" + std::to_string(self.stiffness) +
-               ", damping=" + std::to_string(self.damping) +
-               ", force_factor=" + std::to_string(self.force_factor) + ")";
+        return "PiezoParams(mass=" + shortest(self.mass) +
+               ", stiffness=" + shortest(self.stiffness) + ", damping=" + shortest(self.damping) +
+               ", force_factor=" + shortest(self.force_factor) + ")";
       });
 
   py::class_<ControllerParams> controller(module, "ControllerParams",

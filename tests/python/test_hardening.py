@@ -7,6 +7,7 @@ import math
 
 import pytest
 
+from phrod import _core
 from phrod.analysis import stability
 from phrod.cli import main
 from phrod.scenarios import rig, scan
@@ -47,3 +48,19 @@ def test_margins_name_their_bad_arguments():
 def test_run_spiral_refuses_a_negative_lead_in():
     with pytest.raises(ValueError, match="lead_in"):
         scan.run_spiral(duration=1.0, lead_in=-1.0, ease=0.1, elements=4)
+
+
+def test_rod_and_tube_reprs_name_the_values_exactly():
+    # Issue 21, item 12: 62.5 and 62.6 µm used to print alike, and the damping not at all.
+    rod = _core.RodParams.fiber()
+    rod.radius = 62.5e-6
+    other = _core.RodParams.fiber()
+    other.radius = 62.6e-6
+    assert repr(rod) != repr(other)
+    assert "radius=6.25e-05" in repr(rod)
+    assert "Bse=diag(1.0883e-06, 9.9051e-07, 6.0282e-07)" in repr(rod)
+    assert "Bbt=diag(4.6677e-07, 3.4323e-07, 1.3407e-06)" in repr(rod)
+    rod.shear_modulus = 3e9
+    assert "shear_modulus=3000000000" in repr(rod)
+    assert repr(_core.PiezoParams()) == ("PiezoParams(mass=0.001, stiffness=27.5713, "
+                                         "damping=0.2821, force_factor=755700)")
