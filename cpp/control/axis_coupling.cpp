@@ -1,4 +1,5 @@
 #include "phrod/control/axis_coupling.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -19,7 +20,6 @@ void AxisCoupling::validate() const {
     throw std::invalid_argument("AxisCoupling.coupling has det = " + format_value(determinant) +
                                 ": it must be invertible (|det| >= 1e-6 max|C_ij|^2)");
   }
-  constexpr double kPi = 3.14159265358979323846;
   require_in_range("AxisCoupling.sensor_rotation", sensor_rotation, -kPi, kPi, "rad");
 }
 

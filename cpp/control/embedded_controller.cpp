@@ -1,4 +1,5 @@
 #include "phrod/control/embedded_controller.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -8,7 +9,6 @@
 namespace phrod {
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
 
 // The message of a failed check lives here: no heap, and one per thread.
 thread_local char check_message[256];

@@ -1,4 +1,5 @@
 #include "phrod/control/modal_observer.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
@@ -8,7 +9,6 @@ namespace phrod {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 // Velocity scale of the solvers' coordinates: [p, q / w_s, delta, delta' / w_s].
 constexpr double kVelocityScale = 200.0;  // rad/s
 constexpr int kMaxIterations = 60;

@@ -1,4 +1,5 @@
 #include "phrod/core/params.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <cmath>
 #include <stdexcept>
@@ -6,10 +7,6 @@
 #include "phrod/core/validation.hpp"
 
 namespace phrod {
-
-namespace {
-constexpr double kPi = 3.14159265358979323846;
-}
 
 void RodParams::validate() const {
   require_positive("RodParams.length", length, "m");

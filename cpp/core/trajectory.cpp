@@ -1,4 +1,5 @@
 #include "phrod/core/trajectory.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -8,10 +9,6 @@
 #include "phrod/core/validation.hpp"
 
 namespace phrod {
-
-namespace {
-constexpr double kPi = 3.14159265358979323846;
-}
 
 void SpiralOptions::validate() const {
   require_finite("SpiralOptions.centre", centre, "m");

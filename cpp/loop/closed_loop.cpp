@@ -1,4 +1,5 @@
 #include "phrod/loop/closed_loop.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -13,7 +14,6 @@ namespace phrod {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 // Central-difference steps: the tip position is nearly linear in the strains, so the
 // truncation error is negligible and round-off ~ eps |p| / step stays near 1e-9 relative.
 constexpr double kStrainStep = 1e-7;

@@ -1,4 +1,5 @@
 #include "phrod/loop/reduced_model.hpp"
+#include "phrod/core/constants.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -13,7 +14,6 @@ namespace phrod {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kTipStep = 1e-10;  // the tip is linear at this scale (strains, momenta, m)
 
 // One eigenvalue with the modes that share it (the x and y bending modes are degenerate): its

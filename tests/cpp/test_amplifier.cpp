@@ -11,12 +11,11 @@
 #include <string>
 
 #include "phrod/actuator/amplifier.hpp"
+#include "phrod/core/constants.hpp"
 #include "phrod/rig/simulated_rig.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 TEST(Amplifier, DefaultsReproduceTheRigAmplifierModelBitForBit) {
   for (const AmplifierModel& model : {AmplifierModel{}, AmplifierModel{13.7, -35.0, 120.5}}) {

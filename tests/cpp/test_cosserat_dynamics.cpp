@@ -10,16 +10,16 @@
 #include <utility>
 #include <vector>
 
+#include "phrod/core/constants.hpp"
 #include "phrod/rod/cosserat_dynamics.hpp"
 #include "phrod/rod/statics.hpp"
 #include "phrod/scenarios/cosserat_release.hpp"
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 using phrod::CosseratDynamics;
 using phrod::CosseratDynamicsOptions;
+using phrod::kPi;
 using phrod::RodParams;
 
 /// Frequency of a signal from its mean-level crossings (linear interpolation between samples):

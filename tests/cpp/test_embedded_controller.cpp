@@ -12,12 +12,11 @@
 
 #include "allocation_counter.hpp"
 #include "phrod/control/embedded_controller.hpp"
+#include "phrod/core/constants.hpp"
 #include "phrod/loop/reduced_model.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 TEST(EmbeddedController, StepMatchesAHandComputedSequence) {
   EmbeddedControllerConfig config;  // T = 1e-4 s, fc = 500 Hz, Kt = 500, bt = 1

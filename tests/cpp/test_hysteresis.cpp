@@ -18,11 +18,10 @@
 
 #include "allocation_counter.hpp"
 #include "phrod/control/hysteresis.hpp"
+#include "phrod/core/constants.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 // n plays, thresholds spread over [0, r_max], positive (or mixed-sign, still invertible) weights.
 PrandtlIshlinskiiParams random_params(std::mt19937_64& generator, int n, double r_max,

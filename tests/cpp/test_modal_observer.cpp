@@ -9,13 +9,12 @@
 #include <cmath>
 
 #include "phrod/control/modal_observer.hpp"
+#include "phrod/core/constants.hpp"
 #include "phrod/loop/reduced_model.hpp"
 #include "phrod/rig/fiber_plant.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 ClosedLoop plant_loop(int elements) {
   ClosedLoopOptions options;

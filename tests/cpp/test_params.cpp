@@ -7,6 +7,7 @@
 #include <limits>
 #include <string>
 
+#include "phrod/core/constants.hpp"
 #include "phrod/core/params.hpp"
 
 namespace phrod {
@@ -14,7 +15,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kPi = 3.14159265358979323846;
 
 void ExpectInvalid(const std::function<void()>& validate, const std::string& name) {
   try {

@@ -10,13 +10,12 @@
 #include <cstdio>
 #include <random>
 
+#include "phrod/core/constants.hpp"
 #include "phrod/integrators/integrator.hpp"
 #include "phrod/rod/phs_rod.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 // A random state of physically sensible size: strains ~ `strain`, velocities ~ `speed`.
 Eigen::VectorXd random_state(const PhsRod& phs, std::mt19937& rng, double strain = 1e-3,

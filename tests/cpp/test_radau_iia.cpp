@@ -7,12 +7,11 @@
 #include <stdexcept>
 #include <string>
 
+#include "phrod/core/constants.hpp"
 #include "phrod/integrators/integrator.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 // x' = A x + b(t) with a constant 2 x 2 A given by its entries, and a forcing chosen by `kind`.
 class Linear2 : public OdeSystem {

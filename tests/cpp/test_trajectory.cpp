@@ -4,12 +4,11 @@
 
 #include <cmath>
 
+#include "phrod/core/constants.hpp"
 #include "phrod/core/trajectory.hpp"
 
 namespace phrod {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 TEST(Spiral, ThesisSpiralGeometry) {
   SpiralOptions options;  // [0, 10] µm, 100 points, 3 turns
