@@ -5,7 +5,9 @@ References: a perfect tip reproduces the ideal image exactly; a constant tip off
 offset in the distortion; a Lissajous figure's fill factor against the closed form
 2 (a + b) / P from its total variation (a line of length l at angle theta crosses
 l (|cos| + |sin|) / h pixels of size h: over a period x travels 4 R a and y 4 R b); a wider
-spot lowers SSIM monotonically.
+spot lowers SSIM monotonically; the MTF read off a Siemens star blurred by a Gaussian of
+standard deviation sigma is the Gaussian's transform exp(-2 pi^2 sigma^2 f^2), whose MTF50 is
+sqrt(ln 2 / (2 pi^2 sigma^2)).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from phrod import Robot
 from phrod.analysis.image import (
@@ -28,6 +31,7 @@ from phrod.analysis.image import (
     resolution,
     sample_target,
     siemens_star,
+    star_mtf,
 )
 from phrod.cli import main
 from phrod.scenarios.image import run_image
@@ -171,3 +175,49 @@ def test_image_command_json_contract(capsys, tmp_path):
     assert "no such file" in capsys.readouterr().err
     assert main(["image", "--pattern", "lissajous", "--turns", "3"]) == 2
     assert "for --pattern spiral" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sigma_pixels", [2.0, 4.0])
+def test_star_mtf_of_a_gaussian_blur_is_its_transform(sigma_pixels):
+    target = siemens_star(FOV)
+    blurred = ndimage.gaussian_filter(target.image, sigma_pixels)
+    mtf = star_mtf(blurred, target, FOV)
+    sigma = sigma_pixels * target.pixel_m
+    expected = np.sqrt(np.log(2.0) / (2.0 * np.pi ** 2 * sigma ** 2)) * 1e-6  # cycles/µm
+    assert mtf["mtf50_cycles_per_um"] == pytest.approx(expected, rel=0.03)
+    assert mtf["mtf50_period_um"] == pytest.approx(1.0 / mtf["mtf50_cycles_per_um"])
+    # The whole curve, not only its 0.5 crossing, where the ring reads above the noise floor.
+    frequency = mtf["frequency_cycles_per_um"] * 1e6
+    analytic = np.exp(-2.0 * np.pi ** 2 * sigma ** 2 * frequency ** 2)
+    readable = analytic > 0.1
+    assert np.max(np.abs(mtf["mtf"][readable] - analytic[readable])) < 0.05
+
+
+def test_star_mtf_refusals():
+    star = siemens_star(FOV)
+    with pytest.raises(ValueError, match="not a Siemens star"):
+        star_mtf(star.image, bar_chart(FOV), FOV)
+    with pytest.raises(ValueError, match="non-finite"):
+        star_mtf(np.full((64, 64), np.nan), star, FOV)
+    with pytest.raises(ValueError, match="too coarse"):
+        star_mtf(np.ones((8, 8)), star, FOV)
+    with pytest.raises(ValueError, match="spokes"):
+        siemens_star(FOV, spokes=2)
+
+
+def test_compare_controllers_images(capsys, tmp_path):
+    figure = tmp_path / "images.png"
+    assert main(["compare-controllers", "--images", "--controllers", "collocated",
+                 "--patterns", "lissajous", "--target", "star", "--json",
+                 "--plot", str(figure)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(row["controller"], row["pattern"]) for row in rows] == [("collocated", "lissajous")]
+    row = rows[0]
+    for key in ("ssim", "psnr_db", "distortion_rms_um", "fill_factor", "mtf50_cycles_per_um"):
+        assert np.isfinite(row[key]), key
+    assert row["ssim"] >= 0.9  # the simulation loop's aim (issue 18)
+    # The MTF50 is limited by the spot (FWHM 0.5 µm: 0.88 cycles/µm) and the pixels.
+    assert 0.2 < row["mtf50_cycles_per_um"] < 0.88
+    assert figure.stat().st_size > 10_000
+    with pytest.raises(SystemExit):
+        main(["compare-controllers", "--images", "--patterns", "resonant"])

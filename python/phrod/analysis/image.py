@@ -27,7 +27,7 @@ from scipy import ndimage
 
 __all__ = ["TARGETS", "Reconstruction", "Target", "bar_chart", "distortion", "dot_grid",
            "fill_factor", "image_metrics", "load_target", "make_target", "reconstruct",
-           "resolution", "sample_target", "siemens_star"]
+           "resolution", "sample_target", "siemens_star", "star_mtf"]
 
 #: The generated targets of ``make_target`` (a file path is the other choice).
 TARGETS = ("usaf", "star", "grid")
@@ -37,6 +37,10 @@ TARGET_PIXELS = 512
 #: Rayleigh criterion's dip between two points is 26 %: 0.15 in Michelson contrast; we take a
 #: stricter 0.2).
 RESOLVED_CONTRAST = 0.2
+#: A Siemens star's outer radius, of the field of view.
+STAR_RADIUS = 0.48
+#: Samples per ring of ``star_mtf`` (many per spoke pair at every radius it reads).
+MTF_RING_SAMPLES = 2048
 
 
 @dataclass
@@ -49,6 +53,9 @@ class Target:
     field_of_view_m: float
     name: str
     elements: list = field(default_factory=list)
+    #: A Siemens star's spoke count and outer radius (m); None for other targets.
+    spokes: Optional[int] = None
+    star_radius_m: Optional[float] = None
 
     @property
     def pixel_m(self) -> float:
@@ -104,8 +111,10 @@ def siemens_star(field_of_view_m: float, spokes: int = 36,
     fov = _check_fov(field_of_view_m)
     x, y = _coordinates(pixels, fov)
     theta = np.arctan2(y, x)
-    image = ((np.sin(spokes * theta) > 0) & (np.hypot(x, y) < 0.48 * fov)).astype(float)
-    return Target(image, fov, "star")
+    if not (isinstance(spokes, (int, np.integer)) and 4 <= spokes <= 720):
+        raise ValueError(f"spokes = {spokes!r} is invalid: must be an integer in 4..720")
+    image = ((np.sin(spokes * theta) > 0) & (np.hypot(x, y) < STAR_RADIUS * fov)).astype(float)
+    return Target(image, fov, "star", spokes=int(spokes), star_radius_m=STAR_RADIUS * fov)
 
 
 def dot_grid(field_of_view_m: float, spacing_fraction: float = 0.1,
@@ -329,3 +338,77 @@ def image_metrics(image: np.ndarray, ideal: np.ndarray, mask: Optional[np.ndarra
     else:
         psnr = float(peak_signal_noise_ratio(ideal, image, data_range=1.0))
     return {"ssim": ssim, "psnr_db": psnr}
+
+
+def star_mtf(image: np.ndarray, target: Target, field_of_view_m: float, *,
+             mask: Optional[np.ndarray] = None, rings: int = 64) -> dict:
+    """The modulation transfer function read off an image of a Siemens star (ISO 12233's
+    star method, simplified): along a ring of radius r the star is a square wave of ``spokes``
+    periods, spatial frequency f = spokes / (2 pi r); the image's modulation there is its
+    fundamental's amplitude over its mean (the ring's Fourier coefficient at ``spokes``
+    cycles, bilinear samples), divided by the target's own, 4 / pi (a 0-1 square wave's
+    fundamental 2 / pi over its mean 1/2). Rings run from two image pixels per spoke period
+    (Nyquist) out to 95 % of the star's radius, kept where the ring lies inside ``mask`` (the
+    pattern's field).
+
+    Returns ``frequency_cycles_per_um`` and ``mtf`` (ascending frequency), ``mtf50_cycles_per_um``
+    (the lowest frequency where the MTF falls to 0.5, interpolated linearly; None when it stays
+    above 0.5 up to the highest frequency read) and ``mtf50_period_um`` (its period 1 / f)."""
+    if target.spokes is None or target.star_radius_m is None:
+        raise ValueError(f"target {target.name!r} is not a Siemens star: the MTF is read off "
+                         "the 'star' target")
+    image = np.asarray(image, float)
+    if image.ndim != 2 or image.shape[0] != image.shape[1] or image.shape[0] < 8:
+        raise ValueError(f"image of shape {image.shape} is invalid: must be square, >= 8 px")
+    if not np.all(np.isfinite(image)):
+        raise ValueError("image has non-finite pixels")
+    if not (isinstance(rings, (int, np.integer)) and 4 <= rings <= 4096):
+        raise ValueError(f"rings = {rings!r} is invalid: must be an integer in 4..4096")
+    fov = _check_fov(field_of_view_m)
+    pixels = image.shape[0]
+    pixel = fov / pixels
+    spokes = target.spokes
+    inner = 2.0 * pixel * spokes / (2.0 * np.pi)  # two pixels per spoke period
+    outer = 0.95 * target.star_radius_m
+    if not inner < outer:
+        raise ValueError(f"the image's pixel ({pixel * 1e6:.3g} µm) is too coarse for a "
+                         f"{spokes}-spoke star of radius {target.star_radius_m * 1e6:.3g} µm: "
+                         "no ring has two pixels per spoke period")
+    angles = 2.0 * np.pi * np.arange(MTF_RING_SAMPLES) / MTF_RING_SAMPLES
+    fundamental = np.exp(-1j * spokes * angles)
+    frequencies, values = [], []
+    for radius in np.linspace(inner, outer, rings):
+        x, y = radius * np.cos(angles), radius * np.sin(angles)
+        # Pixel coordinates of (x, y): column from the left, row from the top (centres at +0.5).
+        columns = (x + fov / 2) / pixel - 0.5
+        rows = (fov / 2 - y) / pixel - 0.5
+        if mask is not None:
+            inside = np.asarray(mask, bool)[np.clip(np.round(rows).astype(int), 0, pixels - 1),
+                                            np.clip(np.round(columns).astype(int), 0,
+                                                    pixels - 1)]
+            if not inside.all():
+                continue
+        ring = ndimage.map_coordinates(image, [rows, columns], order=1, mode="nearest")
+        mean = float(ring.mean())
+        if mean <= 0:
+            continue
+        amplitude = 2.0 * abs(np.mean(ring * fundamental))
+        frequencies.append(spokes / (2.0 * np.pi * radius))
+        values.append(amplitude / mean / (4.0 / np.pi))
+    if not frequencies:
+        raise ValueError("no ring of the star lies inside the image's field")
+    order = np.argsort(frequencies)
+    frequency = np.asarray(frequencies)[order]
+    mtf = np.asarray(values)[order]
+    mtf50 = None
+    below = np.flatnonzero(mtf < 0.5)
+    if below.size and below[0] > 0:
+        k = below[0]
+        # Linear between the last ring above 0.5 and the first below it.
+        f0, f1, m0, m1 = frequency[k - 1], frequency[k], mtf[k - 1], mtf[k]
+        mtf50 = float(f0 + (m0 - 0.5) * (f1 - f0) / (m0 - m1))
+    elif below.size:
+        mtf50 = float(frequency[0])
+    return {"frequency_cycles_per_um": frequency * 1e-6, "mtf": mtf,
+            "mtf50_cycles_per_um": None if mtf50 is None else mtf50 * 1e-6,
+            "mtf50_period_um": None if mtf50 is None else 1e6 / mtf50}

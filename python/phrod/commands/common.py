@@ -26,7 +26,8 @@ from ..io import check_writable
 from ..records import write_provenance
 from ..robot import PRESET_FOLDER, PRESETS, Robot
 
-__all__ = ["LONG_RUN_SECONDS", "OutputFile", "add_actuator_arguments", "add_robot_arguments",
+__all__ = ["LONG_RUN_SECONDS", "OutputFile", "add_actuator_arguments", "add_output_arguments",
+           "add_robot_arguments",
            "announce_work", "check_outputs", "compensation_model", "figure_file", "load_robot",
            "output_file", "record_outputs", "robot_file_argument"]
 
@@ -56,6 +57,22 @@ def figure_file(text: str) -> OutputFile:
                 f"{text!r}: a figure cannot be written as .{suffix}: use one of "
                 f"{', '.join('.' + name for name in sorted(formats))}")
     return OutputFile(text)
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, *, json: bool = True,
+                         summary: Optional[str] = None, plot: Optional[str] = None,
+                         csv: Optional[str] = None) -> None:
+    """The result flags, spelled and typed one way in every command: ``--json`` (print one
+    JSON object), and, for each of ``summary``, ``plot`` and ``csv`` given, that flag with the
+    text as its help (``--plot`` a figure_file, the others output_file)."""
+    if json:
+        parser.add_argument("--json", action="store_true", help="print one JSON object")
+    if summary is not None:
+        parser.add_argument("--summary", type=output_file, metavar="FILE", help=summary)
+    if plot is not None:
+        parser.add_argument("--plot", type=figure_file, metavar="FILE", help=plot)
+    if csv is not None:
+        parser.add_argument("--csv", type=output_file, metavar="FILE", help=csv)
 
 
 def check_outputs(args: argparse.Namespace) -> None:

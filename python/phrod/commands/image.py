@@ -12,10 +12,9 @@ from ..io import atomic_write_text
 from ..scenarios.image import POSITIONS, plot_image, run_image
 from ..scenarios.patterns import PATTERNS
 from .common import (
+    add_output_arguments,
     add_robot_arguments,
-    figure_file,
     load_robot,
-    output_file,
     record_outputs,
 )
 
@@ -59,11 +58,8 @@ def register(subparsers) -> None:
     parser.add_argument("--no-feedforward", action="store_true",
                         help="give the loop the pattern itself, not the shaped reference")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--plot", type=figure_file, metavar="FILE",
-                        help="target, image, distortion, tip path")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--summary", type=output_file, metavar="FILE",
-                        help="write the JSON object to FILE")
+    add_output_arguments(parser, plot="target, image, distortion, tip path",
+                         summary="write the JSON object to FILE")
     parser.set_defaults(handler=run)
 
 

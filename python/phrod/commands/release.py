@@ -17,11 +17,11 @@ from ..analysis.signals import damping_ratio, first_frequency
 from ..io import atomic_write, save_figure
 from ..model import cosserat_dynamics, phs_rod
 from .common import (
+    add_output_arguments,
     add_robot_arguments,
     announce_work,
     figure_file,
     load_robot,
-    output_file,
     record_outputs,
 )
 
@@ -65,14 +65,12 @@ def register(subparsers) -> None:
     parser.add_argument("--damping", choices=DAMPING, default=None,
                         help="phs: 'identified' (Table 6 velocity damping, the phs default) or "
                         "'none'; cosserat: only 'none' (no identified Kelvin-Voigt values exist)")
-    parser.add_argument("--csv", type=output_file, metavar="FILE",
-                        help="write t_s,tip_x_m,tip_y_m,tip_z_m")
-    parser.add_argument("--plot", type=figure_file, metavar="FILE",
-                        help="tip position against time (Fig. 8)")
+    add_output_arguments(parser, json=False, csv="write t_s,tip_x_m,tip_y_m,tip_z_m",
+                         plot="tip position against time (Fig. 8)")
     parser.add_argument("--animate", type=figure_file, metavar="FILE",
                         help="centreline frames (Fig. 7): a PNG frame strip, or a GIF when "
                         "pillow is installed")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_output_arguments(parser)
     parser.set_defaults(handler=run)
 
 

@@ -10,11 +10,10 @@ from ..io import atomic_write_text
 from ..scenarios import resonant, scan
 from ..scenarios.closed_loop import check_output_grid
 from .common import (
+    add_output_arguments,
     add_robot_arguments,
     announce_work,
-    figure_file,
     load_robot,
-    output_file,
     record_outputs,
 )
 from .stability import add_gain_arguments, resolve_controller
@@ -92,13 +91,9 @@ def _register_resonant(kinds) -> None:
 
 def _outputs(parser: argparse.ArgumentParser) -> None:
     """--json, --summary, --plot, --csv: the result flags every scan has."""
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--summary", type=output_file, metavar="FILE",
-                        help="write the JSON summary to FILE")
-    parser.add_argument("--plot", type=figure_file, metavar="FILE",
-                        help="write the figure (.png/.pdf)")
-    parser.add_argument("--csv", type=output_file, metavar="FILE",
-                        help="write the time series (units in headers)")
+    add_output_arguments(parser, summary="write the JSON summary to FILE",
+                         plot="write the figure (.png/.pdf)",
+                         csv="write the time series (units in headers)")
 
 
 def _common(parser: argparse.ArgumentParser) -> None:

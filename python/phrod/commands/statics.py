@@ -8,7 +8,7 @@ import json
 import numpy as np
 
 from ..model.statics import plot_centreline, solve_statics
-from .common import add_robot_arguments, figure_file, load_robot
+from .common import add_output_arguments, add_robot_arguments, load_robot
 
 
 def register(subparsers) -> None:
@@ -28,9 +28,7 @@ def register(subparsers) -> None:
                         default=[0.0, 0.0, 0.0], help="gravitational acceleration, m/s^2")
     parser.add_argument("--points", type=int, default=100,
                         help="grid points along the rod, both ends included (default 100)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--plot", type=figure_file, metavar="FILE",
-                        help="write the centreline figure (.png/.pdf)")
+    add_output_arguments(parser, plot="write the centreline figure (.png/.pdf)")
     parser.set_defaults(handler=run)
 
 

@@ -29,6 +29,7 @@ from ..analysis.image import (
     reconstruct,
     resolution,
     sample_target,
+    star_mtf,
 )
 from ..controllers import controller_named
 from ..io import save_figure
@@ -140,6 +141,17 @@ def run_image(robot: Optional[Robot] = None, *, pattern: str = "spiral",
         best = resolution(ideal.image, chart, fov)
         metrics["resolved_bar_width_um"] = found["resolved_bar_width_um"]
         metrics["ideal_resolved_bar_width_um"] = best["resolved_bar_width_um"]
+    if chart.spokes is not None:
+        # The MTF of the scanned image and of the ideal one (the same spot, samples and
+        # pixels, the tip where commanded): what the tracking costs in resolution.
+        for key, picture in (("", image.image), ("ideal_", ideal.image)):
+            try:
+                mtf = star_mtf(picture, chart, fov, mask=mask)
+            except ValueError as error:
+                metrics[key + "mtf50_note"] = str(error)
+                continue
+            metrics[key + "mtf50_cycles_per_um"] = mtf["mtf50_cycles_per_um"]
+            metrics[key + "mtf50_period_um"] = mtf["mtf50_period_um"]
     return ImageRun(scan, chart, controller, tuple(float(g) for g in gains), positions,
                     true_positions, commanded, assumed, image, ideal, metrics,
                     time.perf_counter() - started)

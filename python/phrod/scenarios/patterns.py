@@ -135,6 +135,15 @@ def _ramp(times: np.ndarray, lead_in: float) -> np.ndarray:
     return 0.5 - 0.5 * np.cos(np.pi * x)
 
 
+def _frame_envelope(times: np.ndarray, lead_in: float, duration: float,
+                    settle: float) -> np.ndarray:
+    """The amplitude envelope of a frame: a raised-cosine ramp up over ``lead_in``, 1 over the
+    frame's ``duration``, a ramp back down to rest over ``settle``."""
+    end = lead_in + duration
+    return _ramp(times, lead_in) * np.where(times <= end, 1.0,
+                                            _ramp(end + settle - times, settle))
+
+
 def _repeat_period(fx: float, fy: float) -> Optional[float]:
     """1 / gcd(fx, fy) for frequencies that are rational with small denominators (Hz)."""
     a, b = Fraction(fx).limit_denominator(1000), Fraction(fy).limit_denominator(1000)
@@ -158,9 +167,7 @@ def lissajous_pattern(*, radius: float = 8e-6, frequency_x_hz: float = 10.0,
     if not (np.isfinite(phase) and np.isfinite(lead_in) and lead_in >= 0):
         raise ValueError("phase must be finite and lead_in finite and >= 0")
     times = _grid(lead_in + duration + settle, sample_rate_hz)
-    envelope = _ramp(times, lead_in) * np.where(times <= lead_in + duration, 1.0,
-                                                _ramp(lead_in + duration + settle - times,
-                                                      settle))
+    envelope = _frame_envelope(times, lead_in, duration, settle)
     phase_time = times - lead_in
     positions = radius * envelope[:, None] * np.column_stack([
         np.sin(2 * np.pi * frequency_x_hz * phase_time + phase),
@@ -188,9 +195,7 @@ def raster_pattern(*, radius: float = 8e-6, lines: int = 32, duration: float = 1
     times = _grid(lead_in + duration + settle, sample_rate_hz)
     phase_time = times - lead_in
     slow = np.clip(phase_time / duration, 0.0, 1.0)
-    envelope = _ramp(times, lead_in) * np.where(times <= lead_in + duration, 1.0,
-                                                _ramp(lead_in + duration + settle - times,
-                                                      settle))
+    envelope = _frame_envelope(times, lead_in, duration, settle)
     if flyback:
         cycle = np.mod(phase_time * line_rate, 1.0)
         trace = 0.75
