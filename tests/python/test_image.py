@@ -39,6 +39,7 @@ from phrod.scenarios.patterns import (
     check_pattern,
     lissajous_pattern,
     raster_pattern,
+    resonant_pattern,
     spiral_pattern,
 )
 
@@ -216,8 +217,36 @@ def test_compare_controllers_images(capsys, tmp_path):
     for key in ("ssim", "psnr_db", "distortion_rms_um", "fill_factor", "mtf50_cycles_per_um"):
         assert np.isfinite(row[key]), key
     assert row["ssim"] >= 0.9  # the simulation loop's aim (issue 18)
-    # The MTF50 is limited by the spot (FWHM 0.5 µm: 0.88 cycles/µm) and the pixels.
+    # The MTF50 is limited by the spot (FWHM 0.5 µm: 0.88 cycles/µm) and the pixels (44 px
+    # over 16 µm: a 0.36 µm box, whose own MTF50 is 1.66 cycles/µm).
     assert 0.2 < row["mtf50_cycles_per_um"] < 0.88
     assert figure.stat().st_size > 10_000
     with pytest.raises(SystemExit):
         main(["compare-controllers", "--images", "--patterns", "resonant"])
+
+
+def test_resonant_pattern_geometry_and_frame():
+    pattern = resonant_pattern(frequency_hz=30.0, radius=8e-6, duration=0.5, lead_in=0.1,
+                               sample_rate_hz=1e4)
+    frame = pattern.in_frame(pattern.times)
+    radius = np.hypot(*pattern.positions.T)
+    # The radius ramps linearly over the frame, R at its end; at rest before and at the end.
+    local = pattern.times[frame] - 0.1
+    assert np.max(np.abs(radius[frame] - 8e-6 * local / 0.5)) < 1e-12
+    assert np.all(radius[pattern.times < 0.1] == 0.0) and radius[-1] < 1e-15
+    # f_r turns per second: the unwrapped angle over the frame.
+    angle = np.unwrap(np.arctan2(pattern.positions[frame, 1], pattern.positions[frame, 0])[1:])
+    turns = (angle[-1] - angle[0]) / (2 * np.pi)
+    assert turns == pytest.approx(30.0 * (local[-1] - local[1]), rel=1e-9)
+    with pytest.raises(ValueError, match="frequency_hz"):
+        resonant_pattern(frequency_hz=0.0)
+
+
+def test_a_resonant_frame_images_the_star():
+    run = run_image(pattern="resonant", controller="collocated", target="star", duration=0.5,
+                    elements=10)
+    metrics = run.metrics
+    # f_r from the loop's eigenvalues: the fibre's first bending mode near 30 Hz.
+    assert 25.0 < run.pattern.highest_frequency_hz < 35.0
+    assert metrics["ssim"] >= 0.9 and metrics["distortion_rms_um"] < metrics["pixel_um"]
+    assert 0.3 < metrics["mtf50_cycles_per_um"] < 0.88  # below the spot's own 0.88

@@ -105,9 +105,11 @@ def bar_chart(field_of_view_m: float, pixels: int = TARGET_PIXELS) -> Target:
     return Target(image, fov, "usaf", elements)
 
 
-def siemens_star(field_of_view_m: float, spokes: int = 36,
+def siemens_star(field_of_view_m: float, spokes: int = 16,
                  pixels: int = TARGET_PIXELS) -> Target:
-    """A Siemens star of ``spokes`` bright spokes filling the field's inscribed disc."""
+    """A Siemens star of ``spokes`` bright spokes filling the field's inscribed disc. 16 by
+    default: over a 16 µm field its rings span 0.35 cycles/µm (the rim) up to the pixels'
+    Nyquist, so a 0.5 µm spot's MTF50 (0.88 cycles/µm) lies inside the range it reads."""
     fov = _check_fov(field_of_view_m)
     x, y = _coordinates(pixels, fov)
     theta = np.arctan2(y, x)
@@ -353,7 +355,9 @@ def star_mtf(image: np.ndarray, target: Target, field_of_view_m: float, *,
 
     Returns ``frequency_cycles_per_um`` and ``mtf`` (ascending frequency), ``mtf50_cycles_per_um``
     (the lowest frequency where the MTF falls to 0.5, interpolated linearly; None when it stays
-    above 0.5 up to the highest frequency read) and ``mtf50_period_um`` (its period 1 / f)."""
+    above 0.5 up to the highest frequency read, or is below 0.5 already at the lowest, then
+    given as the bound ``mtf50_below_cycles_per_um``) and ``mtf50_period_um`` (its period
+    1 / f)."""
     if target.spokes is None or target.star_radius_m is None:
         raise ValueError(f"target {target.name!r} is not a Siemens star: the MTF is read off "
                          "the 'star' target")
@@ -407,8 +411,10 @@ def star_mtf(image: np.ndarray, target: Target, field_of_view_m: float, *,
         # Linear between the last ring above 0.5 and the first below it.
         f0, f1, m0, m1 = frequency[k - 1], frequency[k], mtf[k - 1], mtf[k]
         mtf50 = float(f0 + (m0 - 0.5) * (f1 - f0) / (m0 - m1))
-    elif below.size:
-        mtf50 = float(frequency[0])
+    # Below 0.5 from the lowest frequency read on: MTF50 lies below the star's range (a
+    # bound, not a value: None, and the bound reported).
+    below_range = bool(below.size and below[0] == 0)
     return {"frequency_cycles_per_um": frequency * 1e-6, "mtf": mtf,
             "mtf50_cycles_per_um": None if mtf50 is None else mtf50 * 1e-6,
-            "mtf50_period_um": None if mtf50 is None else 1e6 / mtf50}
+            "mtf50_period_um": None if mtf50 is None else 1e6 / mtf50,
+            "mtf50_below_cycles_per_um": float(frequency[0]) * 1e-6 if below_range else None}

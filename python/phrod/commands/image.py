@@ -29,7 +29,9 @@ def register(subparsers) -> None:
         "compared with the ideal image (a perfect tip): SSIM, PSNR, distortion, fill factor, "
         "frame rate, resolution.")
     add_robot_arguments(parser)
-    parser.add_argument("--pattern", choices=PATTERNS + ("resonant",), default="spiral")
+    parser.add_argument("--pattern", choices=PATTERNS, default="spiral",
+                        help="spiral, lissajous, raster, or resonant (a spiral at the loop's "
+                        "first lateral mode, its radius ramped over the frame)")
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default=None,
                         help="the law (default: the robot's)")
     parser.add_argument("--gains", nargs=2, type=float, metavar=("KT", "BT"), default=None)
@@ -94,9 +96,6 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--rig is not available yet: the simulated rig drives one axis and "
                          "does not report the tip's true position; image in the simulation "
                          "loop (without --rig)")
-    if args.pattern == "resonant":
-        raise ValueError("--pattern resonant is not available in phrod image yet: use "
-                         "`phrod scan resonant` for the resonant spiral")
     for name, value in (("--duration", args.duration), ("--radius-um", args.radius_um),
                         ("--spot-um", args.spot_um)):
         if not (math.isfinite(value) and value > 0):

@@ -19,6 +19,7 @@ from typing import Optional
 
 import numpy as np
 
+from .. import _core
 from ..analysis.image import (
     Reconstruction,
     Target,
@@ -35,13 +36,18 @@ from ..controllers import controller_named
 from ..io import save_figure
 from ..robot import Robot, robot_or_preset
 from .closed_loop import run_closed_loop
+from .feedforward import shaped_reference_2d
 from .patterns import ScanPattern, check_pattern, make_pattern
+from .resonant import first_lateral_mode
 from .scan import INVERSION_ELEMENTS, shaped_trajectory
 
 __all__ = ["POSITIONS", "ImageRun", "plot_image", "run_image"]
 
 #: Where the scanner assumes the tip is.
 POSITIONS = ("commanded", "measured")
+#: The resonant pattern's feedforward inverts the loop up to this multiple of f_r (as
+#: phrod.scenarios.resonant's default cutoff_factor).
+RESONANT_CUTOFF = 1.5
 
 
 @dataclass
@@ -96,14 +102,30 @@ def run_image(robot: Optional[Robot] = None, *, pattern: str = "spiral",
     gains = robot.gains_for(controller, gains)
     elements = robot.rod.elements if elements is None else elements
     rate = robot.sensors.sample_rate_hz
-    scan = make_pattern(pattern, duration, rate, **(pattern_options or {}))
+    options = dict(pattern_options or {})
+    linear = None
+    if pattern == "resonant":
+        # The resonance of the loop that runs: its first lateral mode, from the eigenvalues.
+        linear = robot.make_loop(gains[0], gains[1], elements=elements, feedback=law.feedback)
+        options.setdefault("frequency_hz",
+                           first_lateral_mode(linear, robot.first_mode_band_hz())[0])
+    scan = make_pattern(pattern, duration, rate, **options)
     checks = check_pattern(scan, robot)
     pixels = scan.suggested_pixels if pixels is None else pixels
     chart = make_target(target, 2.0 * scan.radius)
     desired = scan.trajectory()
-    given = (shaped_trajectory(scan.times, scan.positions, gains=gains, feedback=law.feedback,
-                               elements=min(elements, INVERSION_ELEMENTS), robot=robot)
-             if feedforward else desired)
+    if not feedforward:
+        given = desired
+    elif linear is not None:
+        # At resonance the two axes' damping differs and the peak is sharp: the 2 x 2 inverse at
+        # the plant's own resolution, cut off at 1.5 f_r (phrod.scenarios.resonant).
+        given = _core.Trajectory.from_samples(
+            scan.times, shaped_reference_2d(linear, scan.times, scan.positions,
+                                            cutoff_hz=RESONANT_CUTOFF * scan.highest_frequency_hz),
+            _core.Interpolation.CUBIC)
+    else:
+        given = shaped_trajectory(scan.times, scan.positions, gains=gains, feedback=law.feedback,
+                                  elements=min(elements, INVERSION_ELEMENTS), robot=robot)
     run = run_closed_loop("image", given, float(scan.times[-1]), gains=gains,
                           feedback=law.feedback, elements=elements, integrator="radau",
                           rtol=1e-6, output_dt=1.0 / rate, trajectory_end=scan.frame[1],
@@ -152,6 +174,7 @@ def run_image(robot: Optional[Robot] = None, *, pattern: str = "spiral",
                 continue
             metrics[key + "mtf50_cycles_per_um"] = mtf["mtf50_cycles_per_um"]
             metrics[key + "mtf50_period_um"] = mtf["mtf50_period_um"]
+            metrics[key + "mtf50_below_cycles_per_um"] = mtf["mtf50_below_cycles_per_um"]
     return ImageRun(scan, chart, controller, tuple(float(g) for g in gains), positions,
                     true_positions, commanded, assumed, image, ideal, metrics,
                     time.perf_counter() - started)

@@ -21,13 +21,14 @@ import numpy as np
 
 from .. import _core
 from ..robot import Robot, robot_or_preset
+from .resonant import resonant_path
 from .scan import eased_progress, spiral_options
 
 __all__ = ["PATTERNS", "ScanPattern", "check_pattern", "lissajous_pattern", "make_pattern",
            "raster_pattern", "spiral_pattern"]
 
 #: The patterns ``make_pattern`` builds.
-PATTERNS = ("spiral", "lissajous", "raster")
+PATTERNS = ("spiral", "lissajous", "raster", "resonant")
 #: A pattern may not ask for frequencies above this multiple of the loop's first bending mode.
 MAX_FREQUENCY_OVER_FIRST_MODE = 3.0
 #: The ramp before a Lissajous or raster frame, s.
@@ -214,9 +215,37 @@ def raster_pattern(*, radius: float = 8e-6, lines: int = 32, duration: float = 1
                        float(lines))
 
 
+def resonant_pattern(*, frequency_hz: float, radius: float = 8e-6, duration: float = 1.0,
+                     lead_in: float = DEFAULT_LEAD_IN, brake_periods: float = 5.0,
+                     settle: float = 0.1, sample_rate_hz: float = 1e4) -> ScanPattern:
+    """The resonant spiral of phrod.scenarios.resonant as a frame: a circle at the loop's first
+    lateral mode ``frequency_hz`` (from its eigenvalues: the caller's, never typed in) whose
+    radius ramps linearly from 0 to ``radius`` over ``duration`` s after ``lead_in`` s at rest,
+    then brakes over ``brake_periods`` periods (raised cosine) and rests ``settle`` s. The frame
+    is the outward ramp: f_r ``duration`` turns."""
+    _positive("frequency_hz", frequency_hz, "Hz")
+    _positive("radius", radius, "m")
+    _positive("duration", duration, "s")
+    _positive("brake_periods", brake_periods, "")
+    if not (np.isfinite(lead_in) and lead_in >= 0 and np.isfinite(settle) and settle >= 0):
+        raise ValueError(f"lead_in = {lead_in} s and settle = {settle} s are invalid: must be "
+                         "finite and >= 0")
+    brake_time = brake_periods / frequency_hz
+    times = _grid(lead_in + duration + brake_time + settle, sample_rate_hz)
+    positions, _, _ = resonant_path(times, frequency_hz=frequency_hz, radius=radius,
+                                    scan_time=duration, brake_time=brake_time, start=lead_in)
+    turns = frequency_hz * duration
+    return ScanPattern("resonant", times, positions, (lead_in, lead_in + duration),
+                       float(radius), "disc", float(frequency_hz), None,
+                       f"resonant spiral at {frequency_hz:.4g} Hz, {turns:.3g} turns to "
+                       f"{radius * 1e6:g} µm", 4.0 * turns)
+
+
 def make_pattern(name: str, duration: float, sample_rate_hz: float, **options) -> ScanPattern:
+    """The pattern ``name`` (one of PATTERNS) over a frame of ``duration`` s; ``options``: its
+    builder's keywords (``resonant`` needs ``frequency_hz``)."""
     builders = {"spiral": spiral_pattern, "lissajous": lissajous_pattern,
-                "raster": raster_pattern}
+                "raster": raster_pattern, "resonant": resonant_pattern}
     if name not in builders:
         raise ValueError(f"pattern {name!r} is invalid: use one of {', '.join(PATTERNS)}")
     return builders[name](duration=duration, sample_rate_hz=sample_rate_hz, **options)
