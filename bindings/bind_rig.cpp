@@ -142,6 +142,20 @@ void bind_rig(py::module_& module) {
         return py::make_tuple(Eigen::MatrixXd(d.Ad), Eigen::VectorXd(d.Bd));
       });
 
+  // The status bits of a step, by name, and the mask of every fault (EmbeddedStatus).
+  py::dict status_bits;
+  status_bits["saturated"] = static_cast<std::uint32_t>(kStatusSaturated);
+  status_bits["nonfinite_sample"] = static_cast<std::uint32_t>(kFaultNonFiniteSample);
+  status_bits["sample_out_of_range"] = static_cast<std::uint32_t>(kFaultSampleOutOfRange);
+  status_bits["stale_sample"] = static_cast<std::uint32_t>(kFaultStaleSample);
+  status_bits["latched"] = static_cast<std::uint32_t>(kFaultLatched);
+  status_bits["frozen_sample"] = static_cast<std::uint32_t>(kFaultFrozenSample);
+  status_bits["actuator"] = static_cast<std::uint32_t>(kFaultActuator);
+  status_bits["log_write"] = static_cast<std::uint32_t>(kFaultLogWrite);
+  status_bits["nonfinite_force"] = static_cast<std::uint32_t>(kFaultNonFiniteForce);
+  module.attr("STATUS_BITS") = status_bits;
+  module.attr("FAULT_MASK") = static_cast<std::uint32_t>(kFaultMask);
+
   py::enum_<SensorFaultKind>(module, "SensorFaultKind")
       .value("NONE", SensorFaultKind::kNone)
       .value("DROPOUT", SensorFaultKind::kDropout, "conversions flagged invalid")

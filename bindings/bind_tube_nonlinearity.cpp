@@ -48,6 +48,17 @@ Eigen::VectorXd checked_series(const Eigen::VectorXd& values, const char* name) 
   return values;
 }
 
+// One value per sample of `series` from a tube map stepped from rest: `per_sample(tube, x)`.
+template <typename PerSample>
+Eigen::VectorXd tube_series(const TubeNonlinearityParams& params, double sample_period,
+                            const Eigen::VectorXd& series, const char* name, PerSample per_sample) {
+  checked_series(series, name);
+  TubeNonlinearity tube(params, sample_period);
+  Eigen::VectorXd out(series.size());
+  for (Eigen::Index k = 0; k < series.size(); ++k) out[k] = per_sample(tube, series[k]);
+  return out;
+}
+
 }  // namespace
 
 void bind_tube_nonlinearity(py::module_& module) {
@@ -184,11 +195,10 @@ void bind_tube_nonlinearity(py::module_& module) {
       "tube_nonlinearity_response",
       [](const TubeNonlinearityParams& params, double sample_period,
          const Eigen::VectorXd& voltages) {
-        checked_series(voltages, "tube_nonlinearity_response voltages");
-        TubeNonlinearity tube(params, sample_period);
-        Eigen::VectorXd effective(voltages.size());
-        for (Eigen::Index k = 0; k < voltages.size(); ++k) effective[k] = tube.step(voltages[k]);
-        return effective;
+        return tube_series(params, sample_period, voltages, "tube_nonlinearity_response voltages",
+                           [](TubeNonlinearity& tube, double voltage) {
+                             return tube.step(voltage);
+                           });
       },
       py::arg("params"), py::arg("sample_period"), py::arg("voltages"),
       "The effective voltage held over each period for a voltage sequence, from rest.");
@@ -196,14 +206,13 @@ void bind_tube_nonlinearity(py::module_& module) {
       "tube_nonlinearity_inverse_response",
       [](const TubeNonlinearityParams& params, double sample_period,
          const Eigen::VectorXd& effective) {
-        checked_series(effective, "tube_nonlinearity_inverse_response effective");
-        TubeNonlinearity tube(params, sample_period);
-        Eigen::VectorXd voltages(effective.size());
-        for (Eigen::Index k = 0; k < effective.size(); ++k) {
-          voltages[k] = tube.inverse(effective[k]);
-          tube.step(voltages[k]);
-        }
-        return voltages;
+        return tube_series(params, sample_period, effective,
+                           "tube_nonlinearity_inverse_response effective",
+                           [](TubeNonlinearity& tube, double wanted) {
+                             const double voltage = tube.inverse(wanted);
+                             tube.step(voltage);  // the model follows the voltage sent
+                             return voltage;
+                           });
       },
       py::arg("params"), py::arg("sample_period"), py::arg("effective"),
       "The voltages that give an effective-voltage sequence (the exact inverse), from rest.");

@@ -15,6 +15,18 @@ struct phrod_controller {
   bool owns_memory;
 };
 
+// The C names of the status bits are the C++ ones (EmbeddedStatus), one by one.
+static_assert(PHROD_STATUS_SATURATED == phrod::kStatusSaturated, "status bit");
+static_assert(PHROD_FAULT_NONFINITE_SAMPLE == phrod::kFaultNonFiniteSample, "status bit");
+static_assert(PHROD_FAULT_SAMPLE_OUT_OF_RANGE == phrod::kFaultSampleOutOfRange, "status bit");
+static_assert(PHROD_FAULT_STALE_SAMPLE == phrod::kFaultStaleSample, "status bit");
+static_assert(PHROD_FAULT_LATCHED == phrod::kFaultLatched, "status bit");
+static_assert(PHROD_FAULT_FROZEN_SAMPLE == phrod::kFaultFrozenSample, "status bit");
+static_assert(PHROD_FAULT_ACTUATOR == phrod::kFaultActuator, "status bit");
+static_assert(PHROD_FAULT_LOG_WRITE == phrod::kFaultLogWrite, "status bit");
+static_assert(PHROD_FAULT_NONFINITE_FORCE == phrod::kFaultNonFiniteForce, "status bit");
+static_assert(PHROD_FAULT_MASK == phrod::kFaultMask, "every fault bit");
+
 namespace {
 
 thread_local const char* last_error = "";

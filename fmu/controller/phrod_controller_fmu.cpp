@@ -33,9 +33,8 @@ using phrod::fmu::Variable;
 namespace vr = phrod::fmu;
 
 constexpr int kAxes = 2;
-constexpr std::uint32_t kFaultBits = PHROD_FAULT_NONFINITE_SAMPLE |
-                                     PHROD_FAULT_SAMPLE_OUT_OF_RANGE | PHROD_FAULT_STALE_SAMPLE |
-                                     PHROD_FAULT_LATCHED;
+// Every fault bit (frozen samples and a non-finite force included), not only the first four.
+constexpr std::uint32_t kFaultBits = PHROD_FAULT_MASK;
 
 enum class Mode { kInstantiated, kInitialization, kStepping, kTerminated };
 

@@ -324,6 +324,18 @@ def test_an_inconsistent_configuration_is_refused_at_initialisation(unzipped, de
         Controller(unzipped, description, {"law": 2})  # the observer without its model
 
 
+def test_a_non_finite_force_is_a_fault_output(unzipped, description):
+    # Gains and a setpoint beyond any physical range overflow the law: the FMU's fault output
+    # carries that bit (0x100), not only the first four.
+    fmu = Controller(unzipped, description, {"Kt": 1e300, "bt": 0.1})
+    fmu.set("ref_x", 1e300)
+    fmu.step()
+    fault = fmu.integer("fault")
+    assert fault & 0x100, hex(fault)
+    assert fault == (fmu.integer("status_x") | fmu.integer("status_y")) & 0x1FE
+    fmu.close()
+
+
 def test_a_nan_sample_latches_the_fault(unzipped, description):
     fmu = Controller(unzipped, description, {"Kt": 1.0, "bt": 0.1})
     fmu.set("ref_x", 2e-6)

@@ -22,6 +22,26 @@ def test_rigid_fiber_rig_run_returns_its_log(tmp_path):
     assert 10e-9 < np.std(tail) < 40e-9
 
 
+def test_every_fault_bit_counts_in_the_rig_metrics(tmp_path):
+    # The mask is the union of the named fault bits (every status bit but the saturation's),
+    # and a run whose tip sensor drops out reports its faults through rig_metrics.
+    bits = _core.STATUS_BITS
+    assert _core.FAULT_MASK == sum(value for name, value in bits.items() if name != "saturated")
+    assert len(set(bits.values())) == len(bits) and bits["saturated"] == 1
+    assert rig.FAULT_BITS == _core.FAULT_MASK
+    sensor = _core.SensorModel()
+    sensor.fault = _core.SensorFault(kind=_core.SensorFaultKind.DROPOUT, start=0.05,
+                                     duration=0.01)
+    log_path = tmp_path / "rig.csv"
+    stats = _core.run_rigid_fiber_rig(target=_core.Trajectory.setpoint([2e-6, 0.0]),
+                                      duration=0.1, tip_sensor=sensor, log_path=str(log_path))
+    run = rig.RigRun("step", (500.0, 1.0), {key: np.asarray(value) for key, value in
+                                            _core.read_sample_log(str(log_path)).items()},
+                     stats, 1.0, 0.08, "ida-pbc")
+    faults = rig.rig_metrics(run)["faults"]
+    assert faults & bits["nonfinite_sample"] and faults & bits["latched"]
+
+
 def test_rig_configuration_errors_name_the_field(tmp_path):
     with pytest.raises(ValueError, match="EmbeddedControllerConfig.velocity_cutoff_hz"):
         _core.EmbeddedControllerConfig(velocity_cutoff_hz=1e6)

@@ -42,6 +42,8 @@ enum {
 #define PHROD_FAULT_ACTUATOR 0x40u      /* set by a C++ loop around (amplifier overload) */
 #define PHROD_FAULT_LOG_WRITE 0x80u     /* set by a C++ loop around (the sample log failed) */
 #define PHROD_FAULT_NONFINITE_FORCE 0x100u /* the law overflowed (absurd gains and setpoint) */
+/* Every PHROD_FAULT_* bit: status & PHROD_FAULT_MASK is nonzero when any fault is raised. */
+#define PHROD_FAULT_MASK 0x1FEu
 
 typedef struct {
   double sample_period;      /* s */

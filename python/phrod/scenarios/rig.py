@@ -33,9 +33,9 @@ from .scan import run_spiral_reference
 __all__ = ["LOG_BYTES_PER_SAMPLE", "RIG_SCENARIOS", "RigRun", "plot_rig", "rig_metrics",
            "rig_samples", "run_rig"]
 
-#: The embedded controller's fault bits (EmbeddedStatus: every bit but kStatusSaturated, 0x1):
-#: non-finite, out of range, stale, latched, frozen, actuator, log write, non-finite force.
-FAULT_BITS = 0x1FE
+#: The embedded controller's fault bits (EmbeddedStatus::kFaultMask, every bit but the
+#: saturation's; their names: _core.STATUS_BITS).
+FAULT_BITS = _core.FAULT_MASK
 
 #: The rig's scenarios (``phrod rig KIND``).
 RIG_SCENARIOS = ("step", "push", "track", "spiral")
