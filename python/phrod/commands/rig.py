@@ -18,6 +18,7 @@ from .common import (
     output_file,
     record_outputs,
 )
+from .learning import load_plant
 
 
 def register(subparsers) -> None:
@@ -62,12 +63,18 @@ def register(subparsers) -> None:
             sub.add_argument("--no-feedforward", action="store_true")
             sub.add_argument("--voltage-limit", type=float, default=None,
                              help="tube and amplifier limit, +-V (default: the robot's, 200)")
+        sub.add_argument("--plant", metavar="FILE", default=None,
+                         help="the true plant the rig simulates (a robot file: its rod, tube "
+                         "and amplifier; default: the robot's own)")
         sub.add_argument("--log", type=output_file, metavar="FILE",
                          help="keep the sample log (CSV)")
         sub.add_argument("--json", action="store_true")
         sub.add_argument("--plot", type=figure_file, metavar="FILE")
         sub.set_defaults(handler=run)
     _register_actuator_experiments(kinds)
+    from .learning import register_learning
+
+    register_learning(kinds)
 
 
 def _register_actuator_experiments(kinds) -> None:
@@ -186,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
                          elements=args.elements, noise_um=args.noise_um,
                          target_um=args.target_um, log_path=args.log,
                          controller=args.controller, robot=robot,
-                         compensate=args.compensate, compensation_model=model, **extra)
+                         compensate=args.compensate, compensation_model=model,
+                         plant_robot=load_plant(args), **extra)
     record_outputs(args, robot, [args.log],
                    integrator={"integrator": "implicit midpoint between ticks",
                                "sample_rate_hz": robot.sensors.sample_rate_hz,

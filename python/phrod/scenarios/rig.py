@@ -83,7 +83,9 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
             ease: float = 0.1, feedforward: bool = True,
             voltage_limit: Optional[float] = None,
             robot: Optional[Robot] = None, compensate: Optional[bool] = None,
-            compensation_model: Optional[_core.TubeNonlinearityParams] = None) -> RigRun:
+            compensation_model: Optional[_core.TubeNonlinearityParams] = None,
+            plant_robot: Optional[Robot] = None,
+            reference: Optional[_core.Trajectory] = None) -> RigRun:
     """Runs one rig scenario (``step``, ``push``, ``track`` or ``spiral``: the x component of
     the thesis spiral over ``duration`` s, default 1, with ``ease`` and reference shaping as in
     phrod.scenarios.scan.run_spiral) and returns its log as arrays. ``gains`` None: the
@@ -99,8 +101,15 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
     The robot's tube nonlinearity ([actuator.hysteresis], [actuator.creep]) and amplifier
     dynamics are the rig's; ``compensate`` (default: the robot's
     ``controller.compensate_actuator``) makes the embedded controller invert
-    ``compensation_model`` (default: the robot's own tube map)."""
+    ``compensation_model`` (default: the robot's own tube map).
+
+    ``plant_robot`` (default: ``robot``) is the true plant the rig simulates: its rod, tube,
+    tube nonlinearity and amplifier; the controller, the feedforward and the sensors stay
+    ``robot``'s (what the model believes). ``reference`` (spiral only): the reference given to
+    the controller instead of the shaped one (iterative learning control feeds its learned
+    reference here); the desired path and the scan window stay the spiral's."""
     robot = robot_or_preset(robot)
+    plant_robot = robot if plant_robot is None else plant_robot
     sample_rate_hz = robot.sensors.sample_rate_hz if sample_rate_hz is None else sample_rate_hz
     sample_rate_hz = check_number("sample_rate_hz", sample_rate_hz, "Hz", low=0.0,
                                   low_open=True)
@@ -111,6 +120,10 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
 
     if kind not in RIG_SCENARIOS:
         raise ValueError(f"rig scenario {kind!r} is unknown: use step, push, track or spiral")
+    if reference is not None and (kind != "spiral" or
+                                  not isinstance(reference, _core.Trajectory)):
+        raise ValueError(f"reference = {reference!r} is invalid for the {kind} scenario: only "
+                         "the spiral takes a reference, a phrod._core.Trajectory")
     # Every argument checked whatever the scenario (one check per argument, as scan's), and
     # the log's size, before any work.
     elements = check_elements(elements)
@@ -149,14 +162,14 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
         controller = robot.embedded_config(name, gains, sample_rate_hz=sample_rate_hz,
                                            latency_periods=latency_periods, elements=elements,
                                            compensate=compensate)
-    limits = robot.actuator.amplifier
+    limits = plant_robot.actuator.amplifier
     output = (limits.output_min_v, limits.output_max_v)
     if voltage_limit is None:
         voltage_limit = robot.actuator.voltage_limit_v
     else:
         output = (-float(voltage_limit), float(voltage_limit))
     controller.voltage_min, controller.voltage_max = -float(voltage_limit), float(voltage_limit)
-    amplifier = robot.amplifier_model()
+    amplifier = plant_robot.amplifier_model()
     amplifier.output_min, amplifier.output_max = output
     desired_trajectory = None
     sensors = []
@@ -185,10 +198,11 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
         settle_from = 0.8 * duration
     elif kind == "spiral":
         scan_duration = duration
+        given = reference
         reference, desired_trajectory, window = run_spiral_reference(
             scan_duration, feedback=law.feedback, gains=gains, ease=ease,
-            feedforward=feedforward, robot=robot)
-        target = reference
+            feedforward=feedforward and given is None, robot=robot)
+        target = reference if given is None else given
         duration = window[1] + 0.3
         settle_from = window[0]
     else:
@@ -203,12 +217,12 @@ def run_rig(kind: str, *, duration: Optional[float] = None, gains=None,
         common = dict(target=target, duration=duration, controller=controller,
                       tip_sensor=sensors[0], actuator_sensor=sensors[1],
                       disturbance=disturbance, log_path=str(path), amplifier=amplifier,
-                      tube=robot.tube_nonlinearity())
+                      tube=plant_robot.tube_nonlinearity())
         if plant == "fiber":
-            statistics = _core.run_fiber_rig(elements=elements, rod=robot.rod_params(),
-                                             piezo=robot.piezo_params(), **common)
+            statistics = _core.run_fiber_rig(elements=elements, rod=plant_robot.rod_params(),
+                                             piezo=plant_robot.piezo_params(), **common)
         elif plant == "rigid":
-            statistics = _core.run_rigid_fiber_rig(piezo=robot.piezo_params(), **common)
+            statistics = _core.run_rigid_fiber_rig(piezo=plant_robot.piezo_params(), **common)
         else:
             raise ValueError(f"plant = {plant!r} is invalid: use 'fiber' or 'rigid'")
         wall = time.perf_counter() - started
