@@ -69,6 +69,9 @@ def register_learning(kinds) -> None:
     add_robot_arguments(learn)
     learn.add_argument("--plant", metavar="FILE", default=None,
                        help="the true plant the rig simulates (default: the robot)")
+    learn.add_argument("--learning-model", metavar="FILE", default=None,
+                       help="the plant model L inverts (a robot file, e.g. written by "
+                       "frequency-response --update-model; default: the robot)")
     learn.add_argument("--controller", choices=sorted(CONTROLLERS), default=None,
                        help="the embedded law (default: the robot's)")
     learn.add_argument("--frames", type=int, default=10)
@@ -93,7 +96,12 @@ def run_frequency_response(args: argparse.Namespace) -> int:
         plant_first_mode,
         plot_frequency_response,
     )
-    from ..identification.model_update import model_response, update_comment, update_model
+    from ..identification.model_update import (
+        initial_from_mode,
+        model_response,
+        update_comment,
+        update_model,
+    )
 
     robot = load_robot(args)
     plant = load_plant(args) or robot
@@ -119,7 +127,9 @@ def run_frequency_response(args: argparse.Namespace) -> int:
     outputs = []
     models = {"model (before)": model_response(robot, response, elements)}
     if args.update_model:
-        result, updated = update_model(response, robot, elements=elements)
+        result, updated = update_model(response, robot, elements=elements,
+                                       initial=initial_from_mode(robot, mode, elements,
+                                                                 args.axis))
         atomic_write_text(args.update_model, update_comment(result) + "\n" + updated.to_toml())
         outputs.append(args.update_model)
         models["model (updated)"] = model_response(updated, response, elements)
@@ -163,7 +173,9 @@ def run_learn(args: argparse.Namespace) -> int:
     measured = None
     if plant is not None:
         measured = _true_loop_response(robot, plant, controller, elements)
+    learning_model = Robot.load(Path(args.learning_model)) if args.learning_model else None
     options = dict(plant=plant, controller=controller, frames=args.frames,
+                   learning_model=learning_model,
                    duration=args.duration, ease=args.ease, q_cutoff_hz=args.q_cutoff_hz,
                    measured=measured, elements=min(elements, 10) if args.simulation
                    else elements)
@@ -175,6 +187,7 @@ def run_learn(args: argparse.Namespace) -> int:
                       f"{args.frames} frames of rig", elements=elements)
         run = learn_on_rig(robot, **options)
     summary = {"robot": robot.name, "plant": plant.name if plant is not None else robot.name,
+               "learning_model": args.learning_model or robot.name,
                **run.summary(), "q_cutoff_hz": args.q_cutoff_hz}
     if args.plot:
         plot_learning([run], args.plot)

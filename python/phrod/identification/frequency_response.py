@@ -296,19 +296,22 @@ def fit_first_mode(response: FrequencyResponse, *, guess_hz: Optional[float] = N
     s^2 + a1 s + a0 (the tube, a real or complex pair); the numerator and c enter linearly
     (variable projection), lambda, a1, a0 by least squares in their logarithms, weighted by
     the standard errors; the standard errors of the frequency and the damping ratio follow from
-    the sensitivity (phrod.identification.fits.uncertainty). The tube's response is then fitted
-    with the same poles (linear) and evaluated at z = 1. ``guess_hz``: the mode's starting
-    frequency (default: the peak of |tip / tube|); ``tube_guess``: (frequency Hz, damping
-    ratio) of the tube's pair to start from (default (26, 0.85): the PT230.94's)."""
+    the sensitivity (phrod.identification.fits.uncertainty). The tube's static gain: 1 / G_tube
+    fitted by (1 + c1 s + c2 s^2) / g on the lines below 0.4 times the mode. ``guess_hz``: a
+    starting frequency for the mode, tried besides the peak of |tip / tube| (the better fit is
+    kept); ``tube_guess``: (frequency Hz, damping ratio) of the tube's pair to start from
+    (default (26, 0.85): the PT230.94's)."""
     frequencies = response.frequencies_hz
     tip = response.without_latency(response.tip)
     tube = response.without_latency(response.tube)
-    if guess_hz is None:
-        ratio = np.abs(tip / tube)
-        guess_hz = float(frequencies[np.argmax(ratio)])
-    guess_hz = check_number("guess_hz", guess_hz, "Hz", low=0.0, low_open=True)
+    # Starting frequencies: the peak of |tip / tube| (the fibre's transmissibility) and the
+    # guess given; the fit with the lower cost is kept.
+    peak_hz = float(frequencies[np.argmax(np.abs(tip / tube))])
+    guesses = [peak_hz]
+    if guess_hz is not None:
+        guesses.append(check_number("guess_hz", guess_hz, "Hz", low=0.0, low_open=True))
     if band_hz is None:
-        band_hz = (frequencies[0], 2.5 * guess_hz)
+        band_hz = (frequencies[0], 2.5 * max(guesses))
     chosen = (frequencies >= band_hz[0]) & (frequencies <= band_hz[1])
     if np.count_nonzero(chosen) < 12:
         raise ValueError(f"band_hz = {tuple(band_hz)} is invalid: it holds "
@@ -331,15 +334,15 @@ def fit_first_mode(response: FrequencyResponse, *, guess_hz: Optional[float] = N
         _, residual, _ = _solve_linear(_basis(z, poles_of(parameters)), data, weights)
         return residual
 
-    start = np.log([guess_hz, 0.02, 2 * tube_damping * omega_tube, omega_tube**2])
     best = None
     # A few starting dampings: the residual is multimodal in the damping ratio far from it.
-    for damping0 in (0.005, 0.02, 0.08):
-        start[1] = np.log(damping0)
-        solution = least_squares(residuals, start, method="trf", x_scale=1.0, xtol=1e-12,
-                                 ftol=1e-12, gtol=1e-12, max_nfev=2000)
-        if best is None or solution.cost < best.cost:
-            best = solution
+    for start_hz in guesses:
+        for damping0 in (0.005, 0.02, 0.08):
+            start = np.log([start_hz, damping0, 2 * tube_damping * omega_tube, omega_tube**2])
+            solution = least_squares(residuals, start, method="trf", x_scale=1.0, xtol=1e-12,
+                                     ftol=1e-12, gtol=1e-12, max_nfev=2000)
+            if best is None or solution.cost < best.cost:
+                best = solution
     values = np.exp(best.x)
     jacobian = sensitivity(residuals, best.x, 4)
     errors, _, _, _, rank, _ = uncertainty(jacobian, best.fun, values)
@@ -347,17 +350,21 @@ def fit_first_mode(response: FrequencyResponse, *, guess_hz: Optional[float] = N
     coefficients, _, _ = _solve_linear(_basis(z, poles), data, weights)
     model = _basis(z, poles) @ coefficients
     nrmse = float(np.sqrt(np.mean(np.abs(model - data) ** 2)) / np.sqrt(np.mean(np.abs(data)**2)))
-    # The tube's static gain: its response on the same poles, at z = 1 (0 Hz).
-    tube_data = tube[chosen]
-    tube_weights = 1.0 / np.maximum(response.tube_standard_error[chosen],
-                                    1e-9 * np.abs(tube_data))
-    tube_coefficients, tube_residual, matrix = _solve_linear(_basis(z, poles), tube_data,
-                                                             tube_weights)
-    at_zero = _basis(np.array([1.0 + 0j]), poles)[0].real
-    gain = float(at_zero @ tube_coefficients)
+    # The tube's static gain: below the mode the tube's own second order dominates (the
+    # fibre's pole-zero pair near the mode hardly shows there), so 1 / G = (1 + c1 s + c2 s^2)
+    # / g is fitted, linear in (1 / g, c1 / g, c2 / g), on the lines below 0.4 times the mode
+    # (at least 3), weighted by sigma(1 / G) = sigma_G / |G|^2; g = 1 / its constant term.
+    low = frequencies <= max(0.4 * values[0], frequencies[min(2, frequencies.size - 1)])
+    s = 1j * response.omega[low]
+    inverse = 1.0 / tube[low]
+    inverse_weights = np.abs(tube[low]) ** 2 / np.maximum(response.tube_standard_error[low],
+                                                         1e-9 * np.abs(tube[low]))
+    basis = np.column_stack([np.ones_like(s), s, s**2])
+    terms, residual, matrix = _solve_linear(basis, inverse, inverse_weights)
+    gain = float(1.0 / terms[0])
     dof = max(matrix.shape[0] - matrix.shape[1], 1)
-    covariance = (float(tube_residual @ tube_residual) / dof) * np.linalg.pinv(matrix.T @ matrix)
-    gain_error = float(np.sqrt(max(at_zero @ covariance @ at_zero, 0.0)))
+    covariance = (float(residual @ residual) / dof) * np.linalg.pinv(matrix.T @ matrix)
+    gain_error = float(np.sqrt(max(covariance[0, 0], 0.0)) * gain**2)
     return ModeFit(float(values[0]), float(errors[0]), float(values[1]), float(errors[1]),
                    gain, gain_error, float(np.sqrt(values[3]) / (2 * np.pi)),
                    float(values[2] / (2 * np.sqrt(values[3]))),

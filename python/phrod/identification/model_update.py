@@ -99,11 +99,13 @@ def model_response(robot: Robot, response: FrequencyResponse, elements: int) -> 
 
 def update_model(response: FrequencyResponse, robot: Robot, *,
                  parameters: Sequence[str] = DEFAULT_UPDATE, elements: Optional[int] = None,
-                 max_frequency_hz: Optional[float] = None) -> tuple:
+                 max_frequency_hz: Optional[float] = None,
+                 initial: Optional[Dict[str, float]] = None) -> tuple:
     """(FitResult, updated Robot): ``parameters`` (names of UPDATE_PARAMETERS) of ``robot``
     fitted to ``response`` (lines up to ``max_frequency_hz``, default all), starting from the
-    robot's values; the rod of ``elements`` elements (default the robot's). The updated robot
-    has the fitted values whatever their verdict (read ``identifiable``)."""
+    robot's values or ``initial`` (name -> value, e.g. initial_from_mode); the rod of
+    ``elements`` elements (default the robot's). The updated robot has the fitted values
+    whatever their verdict (read ``identifiable``)."""
     parameters = list(parameters)
     if not parameters:
         raise ValueError("parameters is empty: give at least one of "
@@ -128,7 +130,12 @@ def update_model(response: FrequencyResponse, robot: Robot, *,
     errors = np.concatenate([response.tip_standard_error[chosen],
                              response.tube_standard_error[chosen]])
     errors = np.maximum(errors, 1e-9 * np.abs(measured))
-    initial = {name: _initial(robot, name) for name in parameters}
+    start = {name: _initial(robot, name) for name in parameters}
+    for name, value in (initial or {}).items():
+        if name in start:
+            start[name] = check_number(f"initial[{name!r}]", value, UPDATE_UNITS[name],
+                                       low=0.0, low_open=True)
+    initial = start
     evaluations = [0, 0.0]
 
     def predicted(values: Dict[str, float]) -> np.ndarray:
@@ -159,6 +166,21 @@ def update_model(response: FrequencyResponse, robot: Robot, *,
                        wall_time_s=time.perf_counter() - started,
                        simulation_time_s=evaluations[1])
     return result, robot_with(robot, fitted)
+
+
+def initial_from_mode(robot: Robot, mode, elements: int, axis: str = "x") -> Dict[str, float]:
+    """A start for update_model from a fitted first mode (frequency_response.fit_first_mode):
+    E scaled by (f_fit / f_model)^2 (f ~ sqrt(E)), the damping factor by zeta_fit / zeta_model
+    (the rod's damping sets it), K = 1 / (force factor x static gain); b the robot's. Far from
+    the model (a fibre 20 % longer: the first mode 30 % lower) the fit from the robot's own
+    values can stop in a local minimum; from here it does not (benchmarks/ilc_robustness.py)."""
+    from .frequency_response import plant_first_mode
+
+    model_hz, model_damping = plant_first_mode(robot, elements, axis)
+    return {"youngs_modulus": robot.rod.youngs_modulus_pa * (mode.frequency_hz / model_hz) ** 2,
+            "rod_damping_factor": mode.damping_ratio / model_damping,
+            "stiffness": 1.0 / (robot.actuator.force_factor_v_per_n * mode.static_gain_m_per_v),
+            "damping": robot.actuator.damping_n_s_per_m}
 
 
 def update_comment(result: FitResult) -> str:

@@ -52,10 +52,11 @@ class FrameResult:
     frame: int
     max_error_um: float
     rms_error_um: float
+    saturated: bool = False  # the rig's output hit its voltage limit during the frame
 
     def as_dict(self) -> dict:
         return {"frame": self.frame, "max_error_um": self.max_error_um,
-                "rms_error_um": self.rms_error_um}
+                "rms_error_um": self.rms_error_um, "saturated": self.saturated}
 
 
 @dataclass
@@ -181,9 +182,9 @@ def _frame_record(name: str, values, samples: int) -> np.ndarray:
 
 def _measured_pairs(measured):
     """(frequencies Hz, complex response) of an FRD or a pair."""
-    if hasattr(measured, "omega") and hasattr(measured, "fresp"):
+    if hasattr(measured, "omega") and hasattr(measured, "frdata"):
         frequencies = np.asarray(measured.omega, dtype=float) / (2 * np.pi)
-        values = np.asarray(measured.fresp).reshape(-1)
+        values = np.asarray(measured.frdata).reshape(-1)
     else:
         try:
             frequencies, values = measured
@@ -202,11 +203,21 @@ def _measured_pairs(measured):
 
 def design_for(robot: Robot, controller: str, samples: int, *, q_cutoff_hz: Optional[float],
                learning: str = "inverse", lead_gain: float = 1.0, lead_s: float = 0.0,
-               elements: int = 10, gains=None) -> IlcDesign:
-    """The design on ``robot``'s nominal loop under ``controller`` (its gains, modal gain)."""
+               elements: int = 10, gains=None,
+               learning_model: Optional[Robot] = None) -> IlcDesign:
+    """The design on ``robot``'s loop under ``controller`` (its gains, modal gain): the
+    controller believes ``robot``; the plant of the loop L inverts is ``learning_model``'s
+    (default: ``robot``'s; e.g. the model updated on a measured frequency response,
+    phrod.identification.model_update)."""
     law = controller_named(controller)
     kt, bt = robot.gains_for(controller, gains)
-    loop = robot.make_loop(kt, bt, elements=check_elements(elements), feedback=law.feedback)
+    elements = check_elements(elements)
+    if learning_model is None:
+        loop = robot.make_loop(kt, bt, elements=elements, feedback=law.feedback)
+    else:
+        loop = robot.make_loop(kt, bt, elements=elements, feedback=law.feedback,
+                               plant_rod=learning_model.rod_params(),
+                               plant_piezo=learning_model.piezo_params())
     return IlcDesign(loop, samples, q_cutoff_hz=q_cutoff_hz, learning=learning,
                      lead_gain=lead_gain, lead_s=lead_s)
 
@@ -287,14 +298,17 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
                  q_cutoff_hz: Optional[float] = 40.0, learning: str = "inverse",
                  lead_gain: float = 1.0, lead_s: float = 0.0, measured=None,
                  feedforward: bool = True, noise_um: Optional[float] = None,
-                 seed: Optional[int] = None, gains=None) -> LearningRun:
+                 seed: Optional[int] = None, gains=None,
+                 learning_model: Optional[Robot] = None,
+                 voltage_limit: Optional[float] = None) -> LearningRun:
     """``frames`` frames of the rig's 1 s spiral (x axis, ``duration`` s, ``ease``) on the
     simulated rig around ``plant`` (default: ``robot``) with the embedded ``controller`` of
     ``robot`` (default: the robot's law); frame 0 runs the model's shaped reference
     (``feedforward``) or the path itself, each later one the learned reference. Frame k's
     sensor noise has seed ``seed + 2 k`` (the default seed: the robot's). The tip is
     averaged over the frame step (10 samples at 10 kHz, centred: zero phase) and judged at the
-    time it was true (the sensors' latency removed). ``q_cutoff_hz`` etc.: IlcDesign."""
+    time it was true (the sensors' latency removed). ``q_cutoff_hz`` etc.: IlcDesign;
+    ``learning_model``: design_for; ``voltage_limit``: the rig's +- limit, V (run_rig)."""
     import time
 
     robot = robot_or_preset(robot)
@@ -308,7 +322,8 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
     times, reference, desired, window = _spiral_frame(robot, controller, duration, ease, gains,
                                                       feedforward)
     design = design_for(robot, controller, times.size, q_cutoff_hz=q_cutoff_hz,
-                        learning=learning, lead_gain=lead_gain, lead_s=lead_s, gains=gains)
+                        learning=learning, lead_gain=lead_gain, lead_s=lead_s, gains=gains,
+                        learning_model=learning_model)
     report = design.check(measured)
     rate = robot.sensors.sample_rate_hz
     latency = robot.sensors.latency_periods
@@ -319,13 +334,14 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
         result = run_rig("spiral", duration=duration, elements=elements, controller=controller,
                          ease=ease, robot=robot, plant_robot=plant, gains=gains,
                          reference=_trajectory(times, reference), noise_um=noise_um,
-                         seed=seed + 2 * frame)
+                         seed=seed + 2 * frame, voltage_limit=voltage_limit)
         log = result.log
         smoothed = np.convolve(log["tip_m"], np.ones(width) / width, mode="same")
         measured_tip = np.interp(times + latency / rate, log["t_s"], smoothed)
         error = desired - measured_tip
         metrics = rig_metrics(result)
-        run.frames.append(FrameResult(frame, metrics["max_error_um"], metrics["rms_error_um"]))
+        run.frames.append(FrameResult(frame, metrics["max_error_um"], metrics["rms_error_um"],
+                                      metrics["saturated"]))
         run.references.append(reference.copy())
         run.errors.append(error)
         if frame + 1 < frames:
@@ -340,7 +356,8 @@ def learn_in_simulation(robot: Optional[Robot] = None, *, plant: Optional[Robot]
                         q_cutoff_hz: Optional[float] = None, learning: str = "inverse",
                         lead_gain: float = 1.0, lead_s: float = 0.0, measured=None,
                         feedforward: bool = False, rtol: float = 1e-8,
-                        gains=None, pattern=None) -> LearningRun:
+                        gains=None, pattern=None,
+                        learning_model: Optional[Robot] = None) -> LearningRun:
     """As learn_on_rig in the continuous simulation loop (phrod.scenarios.closed_loop: the
     controller's continuous law, Radau at ``rtol``), for design: no noise, no sampling.
     ``pattern``: a ScanPattern of phrod.scenarios.patterns to learn instead of the spiral (its
@@ -362,7 +379,7 @@ def learn_in_simulation(robot: Optional[Robot] = None, *, plant: Optional[Robot]
                                                           gains, feedforward)
     design = design_for(robot, controller, times.size, q_cutoff_hz=q_cutoff_hz,
                         learning=learning, lead_gain=lead_gain, lead_s=lead_s,
-                        elements=elements, gains=gains)
+                        elements=elements, gains=gains, learning_model=learning_model)
     report = design.check(measured)
     started = time.perf_counter()
     run = LearningRun(controller, "simulation", [], times, desired, [], [], window,
