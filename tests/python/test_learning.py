@@ -129,3 +129,16 @@ def test_cli_learn_on_the_rig_reduces_the_error(capsys, tmp_path):
     assert frames[1]["max_error_um"] < 0.7 * frames[0]["max_error_um"]
     assert frames[1]["rms_error_um"] < frames[0]["rms_error_um"]
     assert (tmp_path / "learn.png").stat().st_size > 0
+
+
+def test_a_phase_lead_filter_is_checked_on_the_model_itself():
+    # L = gain exp(i w lead): the model check is not trivial. Gain 0.5: |1 - 0.5 T| < 1
+    # where T is near 1; gain 3 overshoots at low frequency (|1 - 3| = 2): refused.
+    gentle = design_for(NOMINAL, "collocated", 801, q_cutoff_hz=10.0, learning="lead",
+                        lead_gain=0.5, lead_s=0.002, elements=ELEMENTS)
+    report = gentle.check()
+    assert 0.0 < report["model_contraction"] < 1.0
+    greedy = design_for(NOMINAL, "collocated", 801, q_cutoff_hz=10.0, learning="lead",
+                        lead_gain=3.0, elements=ELEMENTS)
+    with pytest.raises(ValueError, match="cannot converge.*model"):
+        greedy.check()
