@@ -9,9 +9,26 @@ import json
 from pathlib import Path
 from typing import Optional
 
-from ..controllers import CONTROLLERS
+import numpy as np
+
+from ..analysis.linearization import tip_transfer
+from ..controllers import CONTROLLERS, controller_named
+from ..identification.frequency_response import (
+    fit_first_mode,
+    measure_frequency_response,
+    plant_first_mode,
+    plot_frequency_response,
+)
+from ..identification.model_update import (
+    initial_from_mode,
+    model_response,
+    update_comment,
+    update_model,
+)
 from ..io import atomic_write_text
 from ..robot import Robot
+from ..scenarios.learning import learn_in_simulation, learn_on_rig, plot_learning
+from ..scenarios.rig import rig_samples
 from .common import (
     add_robot_arguments,
     announce_work,
@@ -90,19 +107,6 @@ def register_learning(kinds) -> None:
 
 
 def run_frequency_response(args: argparse.Namespace) -> int:
-    from ..identification.frequency_response import (
-        fit_first_mode,
-        measure_frequency_response,
-        plant_first_mode,
-        plot_frequency_response,
-    )
-    from ..identification.model_update import (
-        initial_from_mode,
-        model_response,
-        update_comment,
-        update_model,
-    )
-
     robot = load_robot(args)
     plant = load_plant(args) or robot
     elements = args.elements if args.elements is not None else plant.rod.elements
@@ -163,9 +167,6 @@ def run_frequency_response(args: argparse.Namespace) -> int:
 
 
 def run_learn(args: argparse.Namespace) -> int:
-    from ..scenarios.learning import learn_in_simulation, learn_on_rig, plot_learning
-    from ..scenarios.rig import rig_samples
-
     robot = load_robot(args)
     plant = load_plant(args)
     controller = args.controller or robot.controller.law
@@ -207,11 +208,6 @@ def run_learn(args: argparse.Namespace) -> int:
 def _true_loop_response(robot: Robot, plant: Robot, controller: str, elements: int):
     """The simulated rig's true closed loop (plant under the robot's controller), linearised:
     its tip per reference on 1 to 500 Hz, the response the check is given as measured."""
-    import numpy as np
-
-    from ..analysis.linearization import tip_transfer
-    from ..controllers import controller_named
-
     law = controller_named(controller)
     kt, bt = robot.gains_for(controller)
     loop = robot.make_loop(kt, bt, elements=min(elements, 10), feedback=law.feedback,

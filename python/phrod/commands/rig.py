@@ -18,7 +18,7 @@ from .common import (
     output_file,
     record_outputs,
 )
-from .learning import load_plant
+from .learning import load_plant, register_learning
 
 
 def register(subparsers) -> None:
@@ -72,8 +72,6 @@ def register(subparsers) -> None:
         sub.add_argument("--plot", type=figure_file, metavar="FILE")
         sub.set_defaults(handler=run)
     _register_actuator_experiments(kinds)
-    from .learning import register_learning
-
     register_learning(kinds)
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "fiber_damping",
     "fit_comment",
     "fit_fiber",
+    "fit_log_parameters",
     "fit_piezo",
     "fitted_robot",
     "simulate_fiber_record",
@@ -197,6 +198,14 @@ def _fit(names: Sequence[str], initial: Dict[str, float], residual_of: Callable,
     errors, _, correlations, singular, rank, condition = uncertainty(
         sensitivity(residuals, solution.x, count, step=sensitivity_step), solution.fun, values)
     return solution, values, errors, correlations, singular, rank, condition
+
+
+def fit_log_parameters(names: Sequence[str], initial: Dict[str, float], residual_of: Callable,
+                       **solver_options) -> tuple:
+    """The fit of ``names`` in their logarithms from ``initial`` (no nuisance parameters;
+    ``residual_of(values, nuisance)`` as for the fits here): (least_squares solution, values,
+    standard errors, correlations, singular values, rank, condition number)."""
+    return _fit(names, initial, residual_of, np.zeros(0), (), **solver_options)
 
 
 def verdicts(names, values, errors) -> dict:

@@ -19,6 +19,7 @@ exp(lambda T) of the continuous ones (the ZOH maps poles exactly).
 from __future__ import annotations
 
 import copy
+import time
 from dataclasses import dataclass, field
 from typing import Dict, Optional, Sequence
 
@@ -26,8 +27,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .. import _core
+from ..analysis.state_space import linearize
 from ..checks import MAX_SEED, check_integer, check_number, check_samples, describe_rate
 from ..controllers import check_elements
+from ..io import save_figure
 from ..robot import Robot, robot_or_preset
 from .fits import sensitivity, uncertainty
 
@@ -139,8 +142,6 @@ def measure_frequency_response(plant: Optional[Robot] = None, *, robot: Optional
     (default: the plant; rate, noise, quantisation, latency, seed). ``axis`` "y" drives the
     rod turned by 90 degrees (rotated_rod). ``rigid``: the tube alone (a massless rigid fibre,
     advanced exactly): a known linear system for tests."""
-    import time
-
     plant = robot_or_preset(plant)
     robot = plant if robot is None else robot
     _check_axis(axis)
@@ -375,8 +376,6 @@ def plant_first_mode(robot: Robot, elements: int, axis: str = "x") -> tuple:
     """(frequency Hz, damping ratio) of the first bending mode of ``robot``'s open-loop plant
     as its model predicts: the least-damped eigenvalue in the robot's first-mode band among the
     modes the axis's voltage drives and its tip sensor sees (largest modal residue)."""
-    from ..analysis.state_space import linearize
-
     _check_axis(axis)
     model = linearize(robot, elements=elements, inputs=[f"voltage_{axis}"],
                       outputs=[f"tip_{axis}"])
@@ -399,8 +398,6 @@ def plot_frequency_response(response: FrequencyResponse, path, *, models=None,
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ..io import save_figure
 
     figure, axes = plt.subplots(2, 2, figsize=(12, 7), sharex=True, constrained_layout=True)
     frequencies = response.frequencies_hz

@@ -22,8 +22,8 @@ from ..analysis.state_space import linearize
 from ..checks import check_number
 from ..controllers import check_elements
 from ..robot import Robot
-from .fits import FitResult, _fit, verdicts
-from .frequency_response import FrequencyResponse
+from .fits import FitResult, fit_log_parameters, verdicts
+from .frequency_response import FrequencyResponse, plant_first_mode
 
 __all__ = [
     "UPDATE_PARAMETERS",
@@ -150,8 +150,8 @@ def update_model(response: FrequencyResponse, robot: Robot, *,
         return np.concatenate([difference.real, difference.imag])
 
     started = time.perf_counter()
-    solution, values, standard_errors, correlations, singular, rank, condition = _fit(
-        parameters, initial, residual_of, np.zeros(0), (), max_nfev=200)
+    solution, values, standard_errors, correlations, singular, rank, condition = \
+        fit_log_parameters(parameters, initial, residual_of, max_nfev=200)
     fitted = dict(zip(parameters, values))
     final = predicted(fitted)
     before = predicted(initial)
@@ -174,8 +174,6 @@ def initial_from_mode(robot: Robot, mode, elements: int, axis: str = "x") -> Dic
     (the rod's damping sets it), K = 1 / (force factor x static gain); b the robot's. Far from
     the model (a fibre 20 % longer: the first mode 30 % lower) the fit from the robot's own
     values can stop in a local minimum; from here it does not (benchmarks/ilc_robustness.py)."""
-    from .frequency_response import plant_first_mode
-
     model_hz, model_damping = plant_first_mode(robot, elements, axis)
     return {"youngs_modulus": robot.rod.youngs_modulus_pa * (mode.frequency_hz / model_hz) ** 2,
             "rod_damping_factor": mode.damping_ratio / model_damping,

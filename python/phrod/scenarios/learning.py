@@ -23,6 +23,7 @@ controller at the sensors' rate, noise, latency) or in the continuous simulation
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import List, Optional
 
@@ -309,8 +310,6 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
     averaged over the frame step (10 samples at 10 kHz, centred: zero phase) and judged at the
     time it was true (the sensors' latency removed). ``q_cutoff_hz`` etc.: IlcDesign;
     ``learning_model``: design_for; ``voltage_limit``: the rig's +- limit, V (run_rig)."""
-    import time
-
     robot = robot_or_preset(robot)
     plant = robot if plant is None else plant
     controller = controller or robot.controller.law
@@ -362,8 +361,6 @@ def learn_in_simulation(robot: Optional[Robot] = None, *, plant: Optional[Robot]
     controller's continuous law, Radau at ``rtol``), for design: no noise, no sampling.
     ``pattern``: a ScanPattern of phrod.scenarios.patterns to learn instead of the spiral (its
     x axis; pattern_frame; frame 0 given the path itself)."""
-    import time
-
     robot = robot_or_preset(robot)
     plant = robot if plant is None else plant
     controller = controller or robot.controller.law
