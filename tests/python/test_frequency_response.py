@@ -35,16 +35,17 @@ def off_response(off_plant):
                                       period_s=0.5, periods=3, transient_periods=2)
 
 
-def true_first_mode(plant, elements):
-    """The first bending mode of the plant's linearisation, x axis: the least-damped
-    eigenvalue between 10 and 100 Hz that the x voltage drives and the x tip sees (the
-    eigenvalues of the analytic Jacobian, independent of the experiment and of the fit)."""
+def true_first_mode(plant, elements, axis="x"):
+    """The first bending mode of the plant's linearisation: the least-damped eigenvalue
+    between 10 and 100 Hz that the axis's voltage drives and its tip sees (the eigenvalues of
+    the analytic Jacobian, independent of the experiment and of the fit)."""
     kt, bt = plant.controller_gains()
     loop = plant.make_loop(kt, bt, elements=elements)
     A = np.asarray(loop.plant_linearization())
     B = np.zeros(A.shape[0])
-    B[loop.rod_state_size + 2] = 1.0  # the x force on the tube's momentum
-    model = linearize(plant, elements=elements, inputs=["voltage_x"], outputs=["tip_x"])
+    B[loop.rod_state_size + 2 + "xy".index(axis)] = 1.0  # the force on the tube's momentum
+    model = linearize(plant, elements=elements, inputs=[f"voltage_{axis}"],
+                      outputs=[f"tip_{axis}"])
     values, vectors = np.linalg.eig(A)
     seen = np.abs((model.C @ vectors)[0] * np.linalg.solve(vectors, B))
     band = ((np.abs(values) > 2 * np.pi * 10) & (np.abs(values) < 2 * np.pi * 100) &
@@ -94,6 +95,20 @@ def test_first_mode_and_damping_of_a_plant_off_the_model(off_plant, off_response
     summary = mode.summary()
     for key in ("first_mode_hz", "first_mode_damping_ratio", "static_gain_um_per_v"):
         assert np.isfinite(summary[key])
+
+
+def test_the_y_axis_is_the_turned_rod_s_x_axis(off_plant):
+    # The fibre's damping differs between its bending planes (Table 6): the y axis's mode
+    # is damped differently from the x axis's, and the experiment on the turned rod sees it.
+    response = measure_frequency_response(off_plant, robot=NOMINAL, elements=ELEMENTS,
+                                          axis="y", period_s=0.5, periods=3,
+                                          transient_periods=2)
+    frequency, damping = true_first_mode(off_plant, ELEMENTS, "y")
+    _, damping_x = true_first_mode(off_plant, ELEMENTS, "x")
+    assert abs(damping / damping_x - 1) > 0.1
+    mode = fit_first_mode(response)
+    assert mode.frequency_hz == pytest.approx(frequency, rel=0.005)
+    assert mode.damping_ratio == pytest.approx(damping, rel=0.10)
 
 
 def test_the_update_moves_the_model_to_the_plant(off_response, tmp_path):

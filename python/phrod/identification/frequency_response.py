@@ -64,13 +64,14 @@ def rotated_rod(rod: _core.RodParams) -> _core.RodParams:
     """The rod turned by -90 degrees about its axis: its x axis is the original's y axis (the
     simulated rig drives x only; the y axis of a rod whose damping differs between the planes
     is the x axis of the turned rod). Damping matrices R B R^T, rest strain and curvature R v,
-    with R mapping (x, y, z) to (y, -x, z)."""
+    with R mapping (x, y, z) to (y, -x, z); the section is round (its stiffness the same in
+    both planes, as every robot file's solid circular section)."""
     rotation = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     turned = copy.copy(rod)
     turned.Bse = rotation @ np.asarray(rod.Bse) @ rotation.T
     turned.Bbt = rotation @ np.asarray(rod.Bbt) @ rotation.T
-    turned.rest_strain = rotation @ np.asarray(rod.rest_strain)
-    turned.rest_curvature = rotation @ np.asarray(rod.rest_curvature)
+    turned.v_star = rotation @ np.asarray(rod.v_star)
+    turned.u_star = rotation @ np.asarray(rod.u_star)
     return turned
 
 
