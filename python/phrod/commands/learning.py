@@ -30,6 +30,7 @@ from ..robot import Robot
 from ..scenarios.learning import learn_in_simulation, learn_on_rig, plot_learning
 from ..scenarios.rig import rig_samples
 from .common import (
+    add_actuator_arguments,
     add_robot_arguments,
     announce_work,
     figure_file,
@@ -84,8 +85,13 @@ def register_learning(kinds) -> None:
         "|Q (1 - L T)| < 1 is checked first, from the model and, with --plant, from the true "
         "plant's loop; the command refuses when it fails.")
     add_robot_arguments(learn)
+    add_actuator_arguments(learn, compensation=False)
+    learn.add_argument("--compensate", action="store_true",
+                       help="the embedded controller inverts the tube's hysteresis and creep "
+                       "(rig only)")
     learn.add_argument("--plant", metavar="FILE", default=None,
-                       help="the true plant the rig simulates (default: the robot)")
+                       help="the true plant the rig simulates (default: the robot; "
+                       "--actuator applies to it too)")
     learn.add_argument("--learning-model", metavar="FILE", default=None,
                        help="the plant model L inverts (a robot file, e.g. written by "
                        "frequency-response --update-model; default: the robot)")
@@ -169,6 +175,10 @@ def run_frequency_response(args: argparse.Namespace) -> int:
 def run_learn(args: argparse.Namespace) -> int:
     robot = load_robot(args)
     plant = load_plant(args)
+    if plant is not None and args.actuator:
+        plant = plant.with_actuator(args.actuator)
+    if args.compensate and args.simulation:
+        raise ValueError("--compensate is for the rig: the simulation loop has a linear tube")
     controller = args.controller or robot.controller.law
     elements = args.elements if args.elements is not None else robot.rod.elements
     measured = None
@@ -186,9 +196,11 @@ def run_learn(args: argparse.Namespace) -> int:
         ticks = rig_samples("spiral", args.duration, robot.sensors.sample_rate_hz)
         announce_work(args, "rig tick", ticks * args.frames,
                       f"{args.frames} frames of rig", elements=elements)
-        run = learn_on_rig(robot, **options)
+        run = learn_on_rig(robot, compensate=True if args.compensate else None, **options)
     summary = {"robot": robot.name, "plant": plant.name if plant is not None else robot.name,
                "learning_model": args.learning_model or robot.name,
+               "nonlinear_tube": robot.actuator.is_nonlinear,
+               "compensated": bool(args.compensate),
                **run.summary(), "q_cutoff_hz": args.q_cutoff_hz}
     if args.plot:
         plot_learning([run], args.plot)

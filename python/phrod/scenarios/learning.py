@@ -301,7 +301,8 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
                  feedforward: bool = True, noise_um: Optional[float] = None,
                  seed: Optional[int] = None, gains=None,
                  learning_model: Optional[Robot] = None,
-                 voltage_limit: Optional[float] = None) -> LearningRun:
+                 voltage_limit: Optional[float] = None,
+                 compensate: Optional[bool] = None) -> LearningRun:
     """``frames`` frames of the rig's 1 s spiral (x axis, ``duration`` s, ``ease``) on the
     simulated rig around ``plant`` (default: ``robot``) with the embedded ``controller`` of
     ``robot`` (default: the robot's law); frame 0 runs the model's shaped reference
@@ -309,7 +310,9 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
     sensor noise has seed ``seed + 2 k`` (the default seed: the robot's). The tip is
     averaged over the frame step (10 samples at 10 kHz, centred: zero phase) and judged at the
     time it was true (the sensors' latency removed). ``q_cutoff_hz`` etc.: IlcDesign;
-    ``learning_model``: design_for; ``voltage_limit``: the rig's +- limit, V (run_rig)."""
+    ``learning_model``: design_for; ``voltage_limit``: the rig's +- limit, V, and
+    ``compensate``: the embedded controller inverts the robot's tube nonlinearity (run_rig;
+    default the robot's ``controller.compensate_actuator``)."""
     robot = robot_or_preset(robot)
     plant = robot if plant is None else plant
     controller = controller or robot.controller.law
@@ -333,7 +336,8 @@ def learn_on_rig(robot: Optional[Robot] = None, *, plant: Optional[Robot] = None
         result = run_rig("spiral", duration=duration, elements=elements, controller=controller,
                          ease=ease, robot=robot, plant_robot=plant, gains=gains,
                          reference=_trajectory(times, reference), noise_um=noise_um,
-                         seed=seed + 2 * frame, voltage_limit=voltage_limit)
+                         seed=seed + 2 * frame, voltage_limit=voltage_limit,
+                         compensate=compensate)
         log = result.log
         smoothed = np.convolve(log["tip_m"], np.ones(width) / width, mode="same")
         measured_tip = np.interp(times + latency / rate, log["t_s"], smoothed)
