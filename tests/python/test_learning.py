@@ -142,3 +142,21 @@ def test_a_phase_lead_filter_is_checked_on_the_model_itself():
                         lead_gain=3.0, elements=ELEMENTS)
     with pytest.raises(ValueError, match="cannot converge.*model"):
         greedy.check()
+
+
+def test_the_rig_simulates_the_plant_not_the_model():
+    # Eq. (61) cancels the tube's spring with the K it believes: on a tube 20 % stiffer the
+    # collocated law's effective stiffness is Kt + (K - K_model), so a 4 µm step settles
+    # short by 4 µm (K - K_model) / (Kt + K - K_model) (docs/validation.md, robustness).
+    from phrod.scenarios.rig import rig_metrics, run_rig
+
+    stiffer = robot_with(NOMINAL, {"stiffness": 27.5713 * 1.2})
+    kt, _ = NOMINAL.gains_for("collocated")
+    extra = 27.5713 * 0.2
+    expected = 4.0 * extra / (kt + extra)
+    nominal = rig_metrics(run_rig("step", duration=1.0, elements=ELEMENTS,
+                                  controller="collocated", robot=NOMINAL))
+    off = rig_metrics(run_rig("step", duration=1.0, elements=ELEMENTS, controller="collocated",
+                              robot=NOMINAL, plant_robot=stiffer))
+    assert nominal["final_error_um"] < 0.05
+    assert off["final_error_um"] == pytest.approx(expected, rel=0.1)
