@@ -222,7 +222,7 @@ def test_compare_controllers_images(capsys, tmp_path):
     assert 0.2 < row["mtf50_cycles_per_um"] < 0.88
     assert figure.stat().st_size > 10_000
     with pytest.raises(SystemExit):
-        main(["compare-controllers", "--images", "--patterns", "resonant"])
+        main(["compare-controllers", "--images", "--patterns", "zigzag"])
 
 
 def test_resonant_pattern_geometry_and_frame():
