@@ -414,6 +414,27 @@ void ClosedLoop::jacobian(const Eigen::Ref<const Eigen::VectorXd>& state,
   }
 }
 
+ClosedLoopSample ClosedLoop::sample(const Eigen::Ref<const Eigen::VectorXd>& state,
+                                    const Eigen::Vector2d& target) const {
+  ClosedLoopSample out;
+  out.tip = tip_position(state);
+  const int n_rod = rod_.state_size();
+  const Eigen::Vector2d fed_back = options_.feedback == Feedback::kTip
+                                       ? Eigen::Vector2d(out.tip.head<2>())
+                                       : actuator_position(state);
+  // As actuator_force and feedback_position, with the tip computed above.
+  const Eigen::Vector2d force = options_.feedback == Feedback::kObserver
+                                    ? actuator_force(state, target)
+                                    : controller_.force(fed_back, target, actuator_position(state),
+                                                        actuator_velocity(state));  // Eq. (61)
+  out.voltage = tube_.voltage_from_force(force);
+  const double rod_energy = rod_.hamiltonian(state.head(n_rod));
+  out.energy = rod_energy + tube_.energy(actuator_position(state), state.segment<2>(n_rod + 2));
+  out.desired_energy = controller_.desired_hamiltonian(rod_energy, state.segment<2>(n_rod + 2),
+                                                       fed_back, target);  // Eq. (58)
+  return out;
+}
+
 double ClosedLoop::energy(const Eigen::Ref<const Eigen::VectorXd>& state) const {
   const int n_rod = rod_.state_size();
   return rod_.hamiltonian(state.head(n_rod)) +
@@ -598,8 +619,9 @@ ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& 
   result.final_state = solver.integrate(
       0.0, start, times, [&](double t, const Eigen::VectorXd& x, const Eigen::VectorXd& q) {
         const Eigen::Vector2d goal = target.position(t);
+        const ClosedLoopSample sample = loop.sample(x, goal);
         result.time[row] = t;
-        result.tip.row(row) = loop.tip_position(x).head<2>().transpose();
+        result.tip.row(row) = sample.tip.head<2>().transpose();
         const double error = (result.tip.row(row).transpose() - goal).norm();
         if (!(error <= divergence_radius)) {
           throw std::runtime_error(
@@ -610,9 +632,9 @@ ClosedLoopResult simulate_closed_loop(const ClosedLoop& loop, const Trajectory& 
         result.target.row(row) = goal.transpose();
         result.actuator_position.row(row) = loop.actuator_position(x).transpose();
         result.actuator_velocity.row(row) = loop.actuator_velocity(x).transpose();
-        result.voltage.row(row) = loop.voltage(x, goal).transpose();
-        result.energy[row] = loop.energy(x);
-        result.desired_energy[row] = loop.desired_energy(x, goal);
+        result.voltage.row(row) = sample.voltage.transpose();
+        result.energy[row] = sample.energy;
+        result.desired_energy[row] = sample.desired_energy;
         result.dissipated[row] = q.size() > 0 ? q[0] : 0.0;
         result.supplied[row] = q.size() > 1 ? q[1] : 0.0;
         ++row;

@@ -17,21 +17,37 @@ namespace {
 using Eigen::Matrix3d;
 using Eigen::Vector3d;
 
-// Gamma(theta) = int_0^1 exp(tau hat(theta)) d tau: the SE(3) translation integral of a
-// constant strain over a cell.
-Matrix3d se3_translation_integral(const Vector3d& theta) {
-  const double angle = theta.norm();
-  double a, b;
-  if (angle < 1e-3) {
-    const double a2 = angle * angle;
-    a = 0.5 - a2 / 24.0 + a2 * a2 / 720.0;
-    b = 1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0;
+// One cell of the centreline: p += R Gamma(theta) w and R <- R exp(theta^), with
+// exp(theta^) = I + s K + c K^2 and Gamma(theta) = I + c K + g K^2 (K = theta^, angle |theta|):
+// s = sin/angle, c = (1 - cos)/angle^2, g = (angle - sin)/angle^3, by their series below 1e-3
+// rad (where the closed forms lose digits to cancellation). Gamma(theta) = int_0^1
+// exp(tau theta^) d tau is the SE(3) translation integral of a constant strain over a cell.
+inline void se3_step(const Vector3d& theta, const Vector3d& w, Vector3d& p, Matrix3d& R) {
+  const double a2 = theta.squaredNorm();
+  double s, c, g;
+  if (a2 < 1e-6) {
+    s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0;
+    c = 0.5 - a2 / 24.0 + a2 * a2 / 720.0;
+    g = 1.0 / 6.0 - a2 / 120.0 + a2 * a2 / 5040.0;
   } else {
-    a = (1.0 - std::cos(angle)) / (angle * angle);
-    b = (angle - std::sin(angle)) / (angle * angle * angle);
+    const double angle = std::sqrt(a2);
+    const double sine = std::sin(angle);
+    s = sine / angle;
+    c = (1.0 - std::cos(angle)) / a2;
+    g = (angle - sine) / (a2 * angle);
   }
-  const Matrix3d skew = hat(theta);
-  return Matrix3d::Identity() + a * skew + b * skew * skew;
+  const Vector3d tw = theta.cross(w);
+  p += R * (w + c * tw + g * theta.cross(tw));
+  // exp(theta^) = (1 - c a2) I + s K + c theta theta' (K^2 = theta theta' - a2 I).
+  Matrix3d E = c * theta * theta.transpose();
+  E.diagonal().array() += 1.0 - c * a2;
+  E(0, 1) -= s * theta[2];
+  E(0, 2) += s * theta[1];
+  E(1, 0) += s * theta[2];
+  E(1, 2) -= s * theta[0];
+  E(2, 0) -= s * theta[1];
+  E(2, 1) += s * theta[0];
+  R = (R * E).eval();
 }
 
 }  // namespace
@@ -460,9 +476,10 @@ void PhsRod::integrate_centreline(const Eigen::Ref<const Eigen::VectorXd>& x, co
                            : Vector3d(rod_.v_star + x.segment<3>(index(k, 0)));
     const Vector3d c = tip ? Vector3d(rod_.u_star + Kbt_inverse_ * u.segment<3>(9))
                            : Vector3d(rod_.u_star + x.segment<3>(index(k, 2)));
-    const Vector3d theta = length * c;
-    p += R * se3_translation_integral(theta) * (length * v);  // p_s = R v (eq. 17)
-    R = R * exp_so3(theta);                                   // R_s = R u^ (eq. 17)
+    // One cell of constant strain (eq. 17): p += R Gamma(theta) (length v), R = R exp(theta^),
+    // with the two SE(3) factors sharing their coefficients and Gamma applied by cross
+    // products (se3_step; the centreline is reconstructed in every closed-loop rhs).
+    se3_step(length * c, length * v, p, R);
     // Back onto SO(3) (so3.hpp): the product of exact rotations drifts by ~1e-16 per cell.
     orthonormalize(R);
     sink(k, tip ? rod_.length : k * h_, p, R);

@@ -1,6 +1,7 @@
 // The banded LU behind Radau IIA (cpp/integrators/band_factorization.hpp, internal): solutions
 // against Eigen's dense LU, pivoting, singular input, the reordering, and the integrator on the
-// rod with the band against KLU.
+// rod with the band against KLU; the band with a dense border (bordered_band_factorization.hpp)
+// against the dense LU and, on the closed loop, against KLU.
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -10,6 +11,7 @@
 #include <random>
 
 #include "../../cpp/integrators/band_factorization.hpp"
+#include "../../cpp/integrators/bordered_band_factorization.hpp"
 #include "phrod/integrators/integrator.hpp"
 #include "phrod/loop/closed_loop.hpp"
 #include "phrod/rod/phs_rod.hpp"
@@ -258,3 +260,102 @@ TEST(BandFactorization, RadauWithTheBandMatchesRadauWithKlu) {
 }
 
 }  // namespace
+
+namespace {
+
+// A banded matrix of size n - border (random_band) with `border` dense trailing rows and
+// columns; the border's diagonal dominates its rows so the Schur complement is regular.
+template <typename Scalar>
+Eigen::SparseMatrix<Scalar> random_bordered(int n, int border, std::mt19937& rng) {
+  const int core = n - border;
+  const auto band = random_band<Scalar>(core, 5, 7, 0.8, 4.0, identity_order(core), rng);
+  std::uniform_real_distribution<double> value(-1.0, 1.0);
+  auto draw = [&]() -> Scalar {
+    if constexpr (std::is_same<Scalar, double>::value) {
+      return value(rng);
+    } else {
+      return Scalar(value(rng), value(rng));
+    }
+  };
+  std::vector<Eigen::Triplet<Scalar>> entries;
+  for (int col = 0; col < core; ++col) {
+    for (typename Eigen::SparseMatrix<Scalar>::InnerIterator it(band, col); it; ++it) {
+      entries.emplace_back(it.row(), col, it.value());
+    }
+  }
+  for (int b = core; b < n; ++b) {
+    for (int i = 0; i < n; ++i) {
+      entries.emplace_back(b, i, i == b ? Scalar(3.0 * n) : draw());   // dense border row
+      if (i < core && i % 3 == 0) entries.emplace_back(i, b, draw());  // sparse border column
+    }
+  }
+  Eigen::SparseMatrix<Scalar> matrix(n, n);
+  matrix.setFromTriplets(entries.begin(), entries.end());
+  matrix.makeCompressed();
+  return matrix;
+}
+
+template <typename Scalar>
+double bordered_solve_error(const Eigen::SparseMatrix<Scalar>& matrix, int border) {
+  using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+  using Dense = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  const Eigen::SparseMatrix<double> pattern = matrix.real();
+  phrod::internal::BorderedBandFactorization<Scalar> lu(pattern, border);
+  EXPECT_TRUE(lu.factor(matrix));
+  const Vector rhs = Vector::Random(matrix.rows());
+  Vector solution = rhs;
+  lu.solve(solution.data());
+  const Vector reference = Dense(matrix).partialPivLu().solve(rhs);
+  return (solution - reference).norm() / reference.norm();
+}
+
+}  // namespace
+
+TEST(BorderedBandFactorization, SolvesBandedMatricesWithADenseBorderLikeADenseLu) {
+  std::mt19937 rng(13);
+  for (const int border : {1, 4, 12}) {
+    const auto real = random_bordered<double>(150, border, rng);
+    // The smallest border that leaves a narrow band is found from the pattern.
+    EXPECT_EQ(phrod::internal::bordered_band_border(real), border);
+    EXPECT_LT(bordered_solve_error(real, border), 1e-11) << border;
+    const auto complex = random_bordered<Complex>(150, border, rng);
+    EXPECT_LT(bordered_solve_error(complex, border), 1e-11) << border;
+  }
+  // A singular border (a zero border row and column apart from a zero diagonal) is reported.
+  Eigen::SparseMatrix<double> singular = random_bordered<double>(40, 2, rng);
+  for (int col = 0; col < 40; ++col) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(singular, col); it; ++it) {
+      if (it.row() == 39 || col == 39) it.valueRef() = 0.0;
+    }
+  }
+  phrod::internal::BorderedBandFactorization<double> lu(singular, 2);
+  EXPECT_FALSE(lu.factor(singular));
+}
+
+TEST(BorderedBandFactorization, TheClosedLoopTakesItAndRadauMatchesKlu) {
+  // The closed loop's pattern: the rod's band plus the tube's states. With tip feedback the
+  // rows of the tube's two momenta depend on every strain: they are the border (the tube's
+  // positions couple only to their momenta and stay in the banded block).
+  phrod::ClosedLoopOptions options;
+  options.elements = 10;
+  options.gains.Kt.setConstant(1.0);  // the stable default gains of the scans
+  options.gains.bt.setConstant(0.1);
+  const phrod::ClosedLoop loop(phrod::RodParams::fiber(), options);
+  EXPECT_EQ(phrod::internal::bordered_band_border(loop.jacobian_pattern()), 2);
+  // A 0.3 s spiral with Radau: the bordered band (automatic) and KLU take the same steps and
+  // agree far below the tolerance (the linear solver changes only round-off).
+  phrod::SpiralOptions spiral;
+  spiral.duration = 0.3;
+  phrod::IntegratorOptions integrator;
+  integrator.method = phrod::IntegratorMethod::kRadau;
+  integrator.max_step = 5e-3;
+  const auto automatic =
+      phrod::simulate_closed_loop(loop, phrod::Trajectory::spiral(spiral), 0.3, 1e-3, integrator);
+  integrator.linear_solver = phrod::LinearSolverKind::kKlu;
+  const auto klu =
+      phrod::simulate_closed_loop(loop, phrod::Trajectory::spiral(spiral), 0.3, 1e-3, integrator);
+  EXPECT_EQ(automatic.stats.steps, klu.stats.steps);
+  const double amplitude = klu.tip.cwiseAbs().maxCoeff();
+  ASSERT_GT(amplitude, 0.0);
+  EXPECT_LT((automatic.tip - klu.tip).cwiseAbs().maxCoeff(), 1e-8 * amplitude);
+}

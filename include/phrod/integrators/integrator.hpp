@@ -65,7 +65,9 @@ enum class IntegratorMethod {
 enum class LinearSolverKind {
   /// The default: KLU for CVODE and IDA; for Radau IIA and the implicit midpoint rule phrod's
   /// banded LU when the pattern has a narrow band (natural or reverse Cuthill-McKee order, band
-  /// storage at most 4x the pattern's nonzeros, as on the rod), KLU otherwise.
+  /// storage at most 4x the pattern's nonzeros, as on the rod), else the band with a dense
+  /// border when at most 16 trailing states widen it (the closed loop's tube and observer:
+  /// Schur complement), KLU otherwise.
   kAuto,
   kKlu,  ///< SuiteSparse KLU on the CSC Jacobian (symbolic analysis reused).
   /// A banded LU: SUNLinSol_Band for CVODE and IDA (natural order, bandwidths from the

@@ -89,6 +89,14 @@ struct StabilityReport {
   bool stable = false;               ///< max_real_part < -1e-9 * spectral radius.
 };
 
+/// What simulate_closed_loop records at an output time (ClosedLoop::sample).
+struct ClosedLoopSample {
+  Eigen::Vector3d tip;          ///< p(L), m.
+  Eigen::Vector2d voltage;      ///< V.
+  double energy = 0.0;          ///< H_rod + H_pzt, J.
+  double desired_energy = 0.0;  ///< H_d, J.
+};
+
 class ClosedLoop {
  public:
   /// Throws std::invalid_argument for an invalid rod or options.
@@ -143,6 +151,11 @@ class ClosedLoop {
   Eigen::Vector2d voltage(const Eigen::Ref<const Eigen::VectorXd>& state,
                           const Eigen::Vector2d& target) const;
 
+  /// tip_position, voltage, energy and desired_energy at once, with the centreline
+  /// reconstructed and H_rod evaluated once (the separate calls do each two or three times);
+  /// the same arithmetic, so the same values bit for bit.
+  ClosedLoopSample sample(const Eigen::Ref<const Eigen::VectorXd>& state,
+                          const Eigen::Vector2d& target) const;
   /// H_rod + H_pzt, J.
   double energy(const Eigen::Ref<const Eigen::VectorXd>& state) const;
   /// H_d of eq. (58) with the fed-back position, J.
