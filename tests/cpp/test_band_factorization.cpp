@@ -342,6 +342,11 @@ TEST(BorderedBandFactorization, TheClosedLoopTakesItAndRadauMatchesKlu) {
   options.gains.bt.setConstant(0.1);
   const phrod::ClosedLoop loop(phrod::RodParams::fiber(), options);
   EXPECT_EQ(phrod::internal::bordered_band_border(loop.jacobian_pattern()), 2);
+  // With the observer, its 8 states (rows on every strain through y_tip) join the border.
+  phrod::ClosedLoopOptions observed = options;
+  observed.feedback = phrod::Feedback::kObserver;
+  const phrod::ClosedLoop observer_loop(phrod::RodParams::fiber(), observed);
+  EXPECT_EQ(phrod::internal::bordered_band_border(observer_loop.jacobian_pattern()), 10);
   // A 0.3 s spiral with Radau: the bordered band (automatic) and KLU take the same steps and
   // agree far below the tolerance (the linear solver changes only round-off).
   phrod::SpiralOptions spiral;
