@@ -158,3 +158,24 @@ def test_default_integrator_resolves_the_small_tracking_error_of_an_eased_fast_s
     default = scan.tracking_metrics(scan.run_spiral(**kwargs))["max_error_um"]
     tight = scan.tracking_metrics(scan.run_spiral(rtol=1e-9, **kwargs))["max_error_um"]
     assert default == pytest.approx(tight, rel=0.05)
+
+
+def test_gain_map_shares_one_decomposition_per_point_and_equals_the_point_functions():
+    # The map computes each point's linearisation and eigen-decomposition once (bending modes
+    # and step response) and the gain-independent tip map once per map (issue 22); the
+    # per-point functions compute them independently, per call: the values must be the same.
+    from phrod.analysis import stability
+    from phrod.robot import robot_or_preset
+
+    kt, bt = np.array([0.5, 50.0]), np.array([0.1, 1.0])
+    result = stability.gain_map(kt, bt, elements=6)
+    assert result.stable.any() and not result.stable.all()
+    robot = robot_or_preset(None)
+    for i in range(kt.size):
+        for j in range(bt.size):
+            loop = robot.make_loop(kt[i], bt[j], elements=6, feedback="tip")
+            real, frequency = stability.least_damped_bending_mode(loop)
+            assert result.bending_real_part[i, j] == real
+            assert result.bending_frequency_hz[i, j] == frequency
+            expected = stability.step_settling_time(loop) if result.stable[i, j] else np.inf
+            assert result.settling_time_s[i, j] == expected

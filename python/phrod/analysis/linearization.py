@@ -10,8 +10,9 @@ import numpy as np
 from .. import _core
 from ..checks import check_dense_states
 
-__all__ = ["check_dense", "first_mode", "first_mode_eigenvalue", "linear_step_response",
-           "output_and_input_maps", "tip_transfer", "tip_transfer_matrix"]
+__all__ = ["check_dense", "energy_scaled_linearization", "first_mode", "first_mode_eigenvalue",
+           "linear_step_response", "output_and_input_maps", "setpoint_input_map",
+           "step_response_from", "tip_output_map", "tip_transfer", "tip_transfer_matrix"]
 
 
 def check_dense(loop: _core.ClosedLoop) -> _core.ClosedLoop:
@@ -28,6 +29,12 @@ def output_and_input_maps(loop: _core.ClosedLoop, target=None):
     check_dense(loop)
     target = np.zeros(2) if target is None else np.array(target, dtype=float)
     state = np.asarray(loop.equilibrium(target))
+    return tip_output_map(loop, state), setpoint_input_map(loop, state, target)
+
+
+def tip_output_map(loop: _core.ClosedLoop, state: np.ndarray) -> np.ndarray:
+    """C of output_and_input_maps at ``state``: it depends on the state and the rod, not on
+    the gains (a gain map computes it once)."""
     size = loop.state_size
     C = np.zeros((2, size))
     step = 1e-10  # strains, momenta and tube states alike: the tip is linear at this scale
@@ -37,13 +44,28 @@ def output_and_input_maps(loop: _core.ClosedLoop, target=None):
         minus[column] -= step
         C[:, column] = (np.asarray(loop.tip_position(plus))[:2] -
                         np.asarray(loop.tip_position(minus))[:2]) / (2 * step)
-    B = np.zeros((size, 2))
+    return C
+
+
+def setpoint_input_map(loop: _core.ClosedLoop, state: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """B of output_and_input_maps at ``state``."""
+    B = np.zeros((loop.state_size, 2))
     for axis in range(2):
         plus, minus = target.copy(), target.copy()
         plus[axis] += 1e-9
         minus[axis] -= 1e-9
         B[:, axis] = (np.asarray(loop.rhs(state, plus)) - np.asarray(loop.rhs(state, minus))) / 2e-9
-    return C, B
+    return B
+
+
+def energy_scaled_linearization(loop: _core.ClosedLoop):
+    """(scaling, A, eigenvalues, eigenvectors): the linearisation about rest in energy
+    coordinates (states scaled by loop.energy_scaling()) and its eigen-decomposition, the one
+    decomposition linear_step_response and stability.bending_modes start from."""
+    scaling = np.asarray(loop.energy_scaling())
+    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
+    values, vectors = np.linalg.eig(A)
+    return scaling, A, values, vectors
 
 
 def linear_step_response(loop: _core.ClosedLoop, times: np.ndarray, axis: int = 0) -> np.ndarray:
@@ -53,17 +75,26 @@ def linear_step_response(loop: _core.ClosedLoop, times: np.ndarray, axis: int = 
     check_dense(loop)
     if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)) or axis not in (0, 1):
         raise ValueError(f"axis = {axis!r} is invalid: use 0 (x) or 1 (y)")
-    scaling = np.asarray(loop.energy_scaling())
-    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
     C, B = output_and_input_maps(loop)
+    return step_response_from(energy_scaled_linearization(loop), C, B, times, axis)
+
+
+def step_response_from(decomposition, C, B, times, axis: int) -> np.ndarray:
+    """linear_step_response from energy_scaled_linearization's result and the maps."""
+    scaling, A, values, vectors = decomposition
     C = C / scaling[None, :]
     b = scaling * B[:, axis]
     steady = -np.linalg.solve(A, b)
-    values, vectors = np.linalg.eig(A)
     coefficients = np.linalg.solve(vectors, -steady)  # x(0) = 0
     modal_output = C @ vectors  # (2, S)
-    exponentials = np.exp(np.outer(times, values))  # (T, S)
-    response = (exponentials * coefficients[None, :]) @ modal_output.T
+    # Modes the step does not reach (the other axis, axial and torsional waves: weights ~1e-16
+    # of the largest) left out: they change the response by ~1e-13 of the step (measured
+    # 1.7e-13 at n = 10, the default gains, with the re-associated products) and
+    # cost two thirds of the exponentials (issue 22).
+    weights = np.abs(coefficients) * np.abs(modal_output).max(axis=0)
+    kept = weights > 1e-13 * weights.sum()
+    exponentials = np.exp(np.outer(times, values[kept]))  # (T, S kept)
+    response = exponentials @ (coefficients[kept, None] * modal_output[:, kept].T)
     return np.real(response) + C @ steady
 
 

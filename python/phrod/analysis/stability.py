@@ -18,7 +18,15 @@ from ..checks import check_cases, check_integer, check_number
 from ..controllers import check_elements, check_gains, controller_named
 from ..io import save_figure
 from ..robot import Robot, robot_or_preset
-from .linearization import check_dense, linear_step_response, output_and_input_maps
+from .linearization import (
+    check_dense,
+    energy_scaled_linearization,
+    linear_step_response,
+    output_and_input_maps,
+    setpoint_input_map,
+    step_response_from,
+    tip_output_map,
+)
 from .signals import settling_time
 
 __all__ = ["GainMap", "bending_modes", "check_map_axes", "embedded_step_matrices", "gain_map",
@@ -46,11 +54,13 @@ def bending_modes(loop: _core.ClosedLoop) -> np.ndarray:
     components of the rod's four blocks, x[12 (k - 1) + 3 b + c] with c = 0, 1, and every
     state after the rod's)."""
     check_dense(loop)
-    scaling = np.asarray(loop.energy_scaling())
-    A = scaling[:, None] * np.asarray(loop.linearization(np.zeros(2))) / scaling[None, :]
-    values, vectors = np.linalg.eig(A)
-    lateral = np.ones(A.shape[0], dtype=bool)
-    rod = loop.rod_state_size
+    _, _, values, vectors = energy_scaled_linearization(loop)
+    return _bending_modes(values, vectors, loop.rod_state_size)
+
+
+def _bending_modes(values: np.ndarray, vectors: np.ndarray, rod: int) -> np.ndarray:
+    """bending_modes from the eigen-decomposition (energy_scaled_linearization)."""
+    lateral = np.ones(vectors.shape[0], dtype=bool)
     lateral[2:rod:3] = False  # the z components: extension, axial momentum, torsion, spin
     energy = np.abs(vectors) ** 2
     share = energy[lateral].sum(axis=0) / energy.sum(axis=0)
@@ -131,15 +141,29 @@ def gain_map(kt: Sequence[float], bt: Sequence[float], *, elements: int = 10,
     bending_frequency = np.zeros(shape)
     times = settling_times_grid(horizon)
     cells = [(i, j) for i in range(kt.size) for j in range(bt.size)]
+    # Per point one linearisation and one eigen-decomposition, shared by the bending modes and
+    # the step response (issue 22: they were computed twice, and the tip map C, which does not
+    # depend on the gains, once per point); the same arithmetic, so the same map bit for bit.
+    output_map = None
     for i, j in tqdm(cells, disable=not progress, desc="gain map", unit="point"):
         loop = check_dense(robot.make_loop(kt[i], bt[j], elements=elements, feedback=feedback))
         report = loop.stability()
         max_real[i, j] = report.max_real_part
         frequency[i, j] = report.dominant_frequency_hz
         stable[i, j] = report.stable
-        bending_real[i, j], bending_frequency[i, j] = least_damped_bending_mode(loop)
+        decomposition = energy_scaled_linearization(loop)
+        modes = _bending_modes(decomposition[2], decomposition[3], loop.rod_state_size)
+        if modes.size:
+            bending_real[i, j] = float(modes[0].real)
+            bending_frequency[i, j] = float(abs(modes[0].imag) / (2 * np.pi))
+        else:
+            bending_real[i, j] = bending_frequency[i, j] = float("nan")
         if report.stable:
-            response = linear_step_response(loop, times)[:, 0]
+            rest = np.asarray(loop.equilibrium(np.zeros(2)))
+            if output_map is None:
+                output_map = tip_output_map(loop, rest)
+            response = step_response_from(decomposition, output_map,
+                                      setpoint_input_map(loop, rest, np.zeros(2)), times, 0)[:, 0]
             settling[i, j] = settling_time(times, response, 1.0)
     return GainMap(kt, bt, max_real, frequency, stable, settling, feedback, elements,
                    bending_real, bending_frequency)
