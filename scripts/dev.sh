@@ -55,7 +55,7 @@ if [ ! -f "$deps_stamp" ]; then
   $python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" cmake ninja \
     "numpy>=1.22" "scipy>=1.9" "matplotlib>=3.5" "tqdm>=4.60" "pytest>=7" \
     "dask[distributed]>=2023.1" "ruff>=0.5" "control>=0.9" "hypothesis>=6" \
-    "scikit-image>=0.19" "fmpy>=0.3"
+    "scikit-image>=0.19" "fmpy>=0.3" "threadpoolctl>=3"
   rm -f .venv/.phrod-deps-*
   touch "$deps_stamp"
 fi

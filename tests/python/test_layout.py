@@ -18,7 +18,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[2] / "python" / "phrod"
 
 LAYERS = [
-    {"phrod._core", "phrod.checks", "phrod.io", "phrod.records", "phrod.version"},
+    {"phrod._core", "phrod.checks", "phrod.io", "phrod.records", "phrod.threads",
+     "phrod.version"},
     {"phrod.controllers", "phrod.robot"},
     {"phrod.model"},
     {"phrod.analysis"},

@@ -179,3 +179,28 @@ def test_gain_map_shares_one_decomposition_per_point_and_equals_the_point_functi
             assert result.bending_frequency_hz[i, j] == frequency
             expected = stability.step_settling_time(loop) if result.stable[i, j] else np.inf
             assert result.settling_time_s[i, j] == expected
+
+
+def test_gain_map_runs_with_one_blas_thread_and_restores_the_pool(monkeypatch):
+    # Many small eigen-decompositions: one BLAS thread each (phrod.threads; issue 22), the
+    # caller's thread count back afterwards.
+    import threadpoolctl
+
+    from phrod.analysis import stability
+
+    def blas_threads():
+        return {info["num_threads"] for info in threadpoolctl.threadpool_info()
+                if info["user_api"] == "blas"}
+
+    before = blas_threads()
+    seen = []
+    original = stability.energy_scaled_linearization
+
+    def spy(loop):
+        seen.append(blas_threads())
+        return original(loop)
+
+    monkeypatch.setattr(stability, "energy_scaled_linearization", spy)
+    stability.gain_map([1.0, 10.0], [0.1], elements=4)
+    assert seen and all(threads == {1} for threads in seen)
+    assert blas_threads() == before

@@ -18,6 +18,7 @@ from ..checks import check_cases, check_integer, check_number
 from ..controllers import check_elements, check_gains, controller_named
 from ..io import save_figure
 from ..robot import Robot, robot_or_preset
+from ..threads import with_single_threaded_blas
 from .linearization import (
     check_dense,
     energy_scaled_linearization,
@@ -112,6 +113,7 @@ class GainMap:
     bending_frequency_hz: Optional[np.ndarray] = None
 
 
+@with_single_threaded_blas
 def gain_map(kt: Sequence[float], bt: Sequence[float], *, elements: int = 10,
              feedback: str = "tip", horizon: float = 60.0, progress: bool = False,
              robot: Optional[Robot] = None) -> GainMap:
@@ -311,6 +313,7 @@ def sampled_data_eigenvalues(controller: str = "observer", gains=None, *, elemen
     return eigenvalues, float(np.max(np.abs(eigenvalues)))
 
 
+@with_single_threaded_blas
 def stability_margins(controller: str = "observer", gains=None, *, elements: int = 10,
                       sample_rate_hz: Optional[float] = None,
                       latency_periods: Optional[int] = None,
