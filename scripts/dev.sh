@@ -22,7 +22,7 @@ shift || true
 say() { printf '== %s\n' "$*" >&2; }
 
 # ---- 1. System packages (Debian) ------------------------------------------------------------
-apt_packages=(libsundials-dev libeigen3-dev libgtest-dev clang-format)
+apt_packages=(libsundials-dev libeigen3-dev libgtest-dev clang-format chromium)
 command -v g++ >/dev/null 2>&1 || apt_packages+=(g++)
 command -v python3 >/dev/null 2>&1 || apt_packages+=(python3 python3-dev)
 python3 -m venv --help >/dev/null 2>&1 || apt_packages+=(python3-venv)
@@ -55,7 +55,8 @@ if [ ! -f "$deps_stamp" ]; then
   $python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" cmake ninja \
     "numpy>=1.22" "scipy>=1.9" "matplotlib>=3.5" "tqdm>=4.60" "pytest>=7" \
     "dask[distributed]>=2023.1" "ruff>=0.5" "control>=0.9" "hypothesis>=6" \
-    "scikit-image>=0.19" "fmpy>=0.3"
+    "scikit-image>=0.19" "fmpy>=0.3" "fastapi>=0.110" "uvicorn>=0.30" "websockets>=13" \
+    "httpx2" "plotly>=5" "playwright>=1.40"
   rm -f .venv/.phrod-deps-*
   touch "$deps_stamp"
 fi

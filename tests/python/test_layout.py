@@ -25,6 +25,7 @@ LAYERS = [
     {"phrod.scenarios"},
     {"phrod.identification"},
     {"phrod.sweep"},
+    {"phrod.desk"},
     {"phrod.commands", "phrod.cli"},
 ]
 

@@ -19,4 +19,5 @@ COMMAND_MODULES = [
     "replay",
     "export-model",
     "image",
+    "desk",
 ]
