@@ -72,6 +72,67 @@ class LatencyMeter:
                 "p95_ms": float(np.percentile(v, 95) * 1e3), "max_ms": float(v.max() * 1e3)}
 
 
+class Channel:
+    """One WebSocket client's outbox: the samples not yet sent, merged into its next frame.
+    A client that acknowledges frames gets at most WINDOW unacknowledged ones, so a slow page
+    receives fewer, larger frames instead of a backlog in the socket's buffers (which would
+    delay what it shows by seconds); a client that never acknowledges gets every frame."""
+
+    WINDOW = 2
+    MAX_SAMPLES = 5000  # a stalled client keeps the newest 50 s (100 samples/s)
+
+    def __init__(self):
+        self.samples = None
+        self.state = None
+        self.messages = []
+        self.wake = asyncio.Event()
+        self.seq = 0
+        self.acked = 0
+        self.acknowledges = False
+        self.sent = {}  # seq -> the newest sample's monotonic stamp in that frame
+
+    def add(self, samples: dict, state: dict) -> None:
+        if self.samples is None:
+            self.samples = {key: list(value) for key, value in samples.items()}
+        else:
+            for key, value in samples.items():
+                merged = self.samples[key]
+                merged.extend(value)
+                del merged[:max(0, len(merged) - self.MAX_SAMPLES)]
+        self.state = state
+        self.wake.set()
+
+    def say(self, message: dict) -> None:
+        self.messages.append(json.dumps(message))
+        self.wake.set()
+
+    def frame_due(self) -> bool:
+        return self.state is not None and (not self.acknowledges or
+                                           self.seq - self.acked < self.WINDOW)
+
+    def frame(self) -> str:
+        self.seq += 1
+        stamps = self.samples["monotonic_s"]
+        if stamps:
+            self.sent[self.seq] = stamps[-1]
+            for old in [key for key in self.sent if key < self.seq - 100]:
+                del self.sent[old]
+        text = json.dumps({"type": "frame", "seq": self.seq,
+                           "sent_monotonic_s": time.monotonic(), "samples": self.samples,
+                           "state": self.state})
+        self.samples, self.state = None, None
+        return text
+
+    def acknowledge(self, seq) -> Optional[float]:
+        """The sample-to-ack time of frame ``seq``, s (None for an unknown frame)."""
+        self.acknowledges = True
+        if isinstance(seq, int):
+            self.acked = max(self.acked, seq)
+        self.wake.set()
+        stamp = self.sent.pop(seq, None) if isinstance(seq, int) else None
+        return None if stamp is None else time.monotonic() - stamp
+
+
 def make_app(desk: Desk, *, frame_rate_hz: float = 50.0):
     """The FastAPI application over ``desk``; frames at up to ``frame_rate_hz`` (1-200)."""
     # Imported here: phrod's command line loads without the desk's optional dependencies.
@@ -80,34 +141,21 @@ def make_app(desk: Desk, *, frame_rate_hz: float = 50.0):
 
     if not (1.0 <= float(frame_rate_hz) <= 200.0):
         raise ValueError(f"frame_rate_hz = {frame_rate_hz} is invalid: must be in [1, 200]")
-    clients = {}  # client id -> asyncio.Queue of frames
-    sent = {}     # seq -> newest sample's monotonic time in that frame
+    clients = {}  # client id -> Channel
     latency = LatencyMeter()
     counter = itertools.count(1)
     frame_stats = {"frames": 0, "started": time.monotonic()}
 
     async def broadcaster():
         interval = 1.0 / frame_rate_hz
-        seq = 0
         while True:
             began = time.monotonic()
             # Wait (in a worker thread, the GIL released) for a sample, at most a frame.
             await asyncio.to_thread(desk.rig.wait_for_samples, 1, interval)
             samples = desk.drain()
-            seq += 1
             state = desk.state()
-            frame = {"type": "frame", "seq": seq, "sent_monotonic_s": time.monotonic(),
-                     "samples": samples, "state": state}
-            if samples["monotonic_s"]:
-                sent[seq] = samples["monotonic_s"][-1]
-                for old in [key for key in sent if key < seq - 500]:
-                    del sent[old]
-            text = json.dumps(frame)
-            for queue in list(clients.values()):
-                if queue.full():
-                    with contextlib.suppress(asyncio.QueueEmpty):
-                        queue.get_nowait()  # a slow page drops its oldest frame
-                queue.put_nowait(text)
+            for channel in list(clients.values()):
+                channel.add(samples, state)
             frame_stats["frames"] += 1
             await asyncio.sleep(max(0.0, interval - (time.monotonic() - began)))
 
@@ -245,29 +293,34 @@ def make_app(desk: Desk, *, frame_rate_hz: float = 50.0):
     async def websocket(socket: WebSocket):
         await socket.accept()
         client = f"ws-{next(counter)}"
-        queue: asyncio.Queue = asyncio.Queue(maxsize=8)
-        clients[client] = queue
+        channel = Channel()
+        clients[client] = channel
         token = desk.take_control(client)
-        await socket.send_text(json.dumps({"type": "hello", "client": client,
-                                           "role": "control" if token else "read-only",
-                                           "token": token}))
+        channel.say({"type": "hello", "client": client,
+                     "role": "control" if token else "read-only", "token": token})
 
         async def sender():
             while True:
-                await socket.send_text(await queue.get())
+                await channel.wake.wait()
+                channel.wake.clear()
+                while channel.messages:
+                    await socket.send_text(channel.messages.pop(0))
+                if channel.frame_due():
+                    await socket.send_text(channel.frame())
 
         async def receiver():
             nonlocal token
             while True:
                 message = json.loads(await socket.receive_text())
                 kind = message.get("type") if isinstance(message, dict) else None
-                if kind == "ack" and message.get("seq") in sent:
-                    latency.add(time.monotonic() - sent[message["seq"]])
+                if kind == "ack":
+                    delay = channel.acknowledge(message.get("seq"))
+                    if delay is not None:
+                        latency.add(delay)
                 elif kind == "take_control":
                     token = desk.take_control(client) or token
-                    await socket.send_text(json.dumps({
-                        "type": "hello", "client": client,
-                        "role": "control" if token else "read-only", "token": token}))
+                    channel.say({"type": "hello", "client": client,
+                                 "role": "control" if token else "read-only", "token": token})
 
         tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
         try:
@@ -283,12 +336,11 @@ def make_app(desk: Desk, *, frame_rate_hz: float = 50.0):
             clients.pop(client, None)
             if desk.release_control(client):
                 # The oldest page still open becomes the controller; it learns from a hello.
-                for other, other_queue in list(clients.items()):
+                for other, other_channel in list(clients.items()):
                     promoted = desk.take_control(other)
                     if promoted:
-                        other_queue.put_nowait(json.dumps({"type": "hello", "client": other,
-                                                           "role": "control",
-                                                           "token": promoted}))
+                        other_channel.say({"type": "hello", "client": other,
+                                           "role": "control", "token": promoted})
                         break
 
     return app

@@ -7,26 +7,43 @@ const desk = { token: null, role: "read-only", frames: 0, lastTip: [NaN, NaN], p
 window.desk = desk;
 
 const $ = (id) => document.getElementById(id);
-const layout = (title, xtitle, ytitle) => ({
-  title: { text: title, font: { size: 13 } }, margin: { l: 55, r: 10, t: 30, b: 40 },
-  xaxis: { title: xtitle }, yaxis: { title: ytitle }, legend: { orientation: "h", y: -0.25 },
-});
-const line = (name) => ({ x: [], y: [], mode: "lines", name });
+// One Plotly figure with five subplots: one update call per render (each call costs a
+// layout pass, ~0.1 s in a software-rendered headless browser on a loaded machine).
+const TRACES = [
+  ["p (tip) x", 1], ["p_pzt (tube) x", 1], ["p* x", 1],
+  ["p (tip) y", 2], ["p_pzt (tube) y", 2], ["p* y", 2],
+  ["tip path", 3], ["p* now", 3],
+  ["voltage x", 4], ["voltage y", 4],
+  ["error x (p* - p)", 5], ["error y (p* - p)", 5],
+];
+const INDICES = TRACES.map((_, k) => k);
+const MAX_POINTS = TRACES.map(([name]) => (name === "p* now" ? 1 : WINDOW_POINTS));
+const PLOT_X = 0, PLOT_Y = 3;
 
 function makePlots() {
-  for (const axis of ["x", "y"]) {
-    Plotly.newPlot(`plot-${axis}`, [line(`p (tip) ${axis}`), line(`p_pzt (tube) ${axis}`),
-                                    line(`p* ${axis}`)],
-                   layout(`${axis} axis`, "t (s)", `${axis} (µm)`), { responsive: true });
-  }
-  Plotly.newPlot("plot-xy", [line("tip path"),
-                             { x: [], y: [], mode: "markers", name: "p*", marker: { size: 9 } }],
-                 { ...layout("x-y path of the tip", "x (µm)", "y (µm)"),
-                   yaxis: { title: "y (µm)", scaleanchor: "x" } }, { responsive: true });
-  Plotly.newPlot("plot-v", [line("voltage x"), line("voltage y")],
-                 layout("tube voltages", "t (s)", "V"), { responsive: true });
-  Plotly.newPlot("plot-e", [line("error x (p* - p)"), line("error y (p* - p)")],
-                 layout("error", "t (s)", "µm"), { responsive: true });
+  const axis = (k) => (k === 1 ? "" : String(k));
+  const traces = TRACES.map(([name, k]) => {
+    const trace = { x: [], y: [], name, xaxis: `x${axis(k)}`, yaxis: `y${axis(k)}`,
+                    mode: "lines" };
+    if (name === "p* now") Object.assign(trace, { mode: "markers", marker: { size: 10 } });
+    return trace;
+  });
+  const titles = [["t (s)", "x (µm)"], ["t (s)", "y (µm)"], ["x (µm)", "y (µm)"],
+                  ["t (s)", "tube voltage (V)"], ["t (s)", "error (µm)"]];
+  const heads = ["x axis: p, p_pzt, p*", "y axis: p, p_pzt, p*", "x-y path of the tip",
+                 "tube voltages", "errors p* - p"];
+  const layout = { grid: { rows: 3, columns: 2, pattern: "independent", ygap: 0.45 },
+                   margin: { l: 55, r: 10, t: 30, b: 40 }, legend: { x: 0.56, y: 0.27, yanchor: "top" },
+                   annotations: [] };
+  titles.forEach(([xt, yt], k) => {
+    layout[`xaxis${axis(k + 1)}`] = { title: { text: xt } };
+    layout[`yaxis${axis(k + 1)}`] = { title: { text: yt } };
+  });
+  layout.yaxis3.scaleanchor = "x3";
+  heads.forEach((text, k) => layout.annotations.push({
+    text, showarrow: false, xref: `x${axis(k + 1)} domain`, yref: `y${axis(k + 1)} domain`,
+    x: 0.5, y: 1.12, font: { size: 13 } }));
+  Plotly.newPlot("plots", traces, layout, { responsive: true, displaylogo: false });
 }
 
 function show(text, ok) {
@@ -121,11 +138,30 @@ function updateState(s) {
   $("state").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td id="state-${k.split(" ")[0]}">${v}</td></tr>`).join("");
 }
 
+// Renders are spaced by at least their own cost (the page stays responsive and leaves the
+// machine's other core to the loop); the frames received meanwhile are drawn together.
+function scheduleRender() {
+  if (desk.scheduled) return;
+  desk.scheduled = true;
+  const since = performance.now() - (desk.lastRender || 0);
+  const gap = Math.max(30, desk.renderMs || 0);
+  setTimeout(() => requestAnimationFrame(render), Math.max(0, gap - since));
+}
+
 function render() {
-  desk.scheduled = false;
+  const began = performance.now();
+  try { draw(); } finally {
+    desk.scheduled = false;
+    desk.lastRender = performance.now();
+    desk.renders = (desk.renders || 0) + 1;
+    desk.renderMs = desk.lastRender - began;  // the last render's cost (diagnostics)
+    if (desk.pending.length) scheduleRender();
+  }
+}
+
+function draw() {
   const batch = desk.pending;
   desk.pending = [];
-  if (batch.length === 0) return;
   const t = [], px = [], py = [], ax = [], ay = [], tx = [], ty = [], vx = [], vy = [];
   for (const s of batch) {
     for (let k = 0; k < s.t_s.length; k++) {
@@ -137,21 +173,24 @@ function render() {
     }
   }
   if (t.length === 0) return;
-  const n = WINDOW_POINTS;
-  Plotly.extendTraces("plot-x", { x: [t, t, t], y: [px, ax, tx] }, [0, 1, 2], n);
-  Plotly.extendTraces("plot-y", { x: [t, t, t], y: [py, ay, ty] }, [0, 1, 2], n);
-  Plotly.extendTraces("plot-xy", { x: [px], y: [py] }, [0], n);
-  Plotly.restyle("plot-xy", { x: [[tx[tx.length - 1]]], y: [[ty[ty.length - 1]]] }, [1]);
-  Plotly.extendTraces("plot-v", { x: [t, t], y: [vx, vy] }, [0, 1], n);
-  Plotly.extendTraces("plot-e", { x: [t, t], y: [tx.map((v, k) => v - px[k]),
-                                                  ty.map((v, k) => v - py[k])] }, [0, 1], n);
+  const last = (values) => [values[values.length - 1]];
+  const ex = tx.map((v, k) => v - px[k]), ey = ty.map((v, k) => v - py[k]);
+  Plotly.extendTraces("plots", {
+    x: [t, t, t, t, t, t, px, last(tx), t, t, t, t],
+    y: [px, ax, tx, py, ay, ty, py, last(ty), vx, vy, ex, ey],
+  }, INDICES, { x: MAX_POINTS, y: MAX_POINTS });
   desk.lastTip = [px[px.length - 1], py[py.length - 1]];
 }
 
-// What the plot shows as the last tip position (x, y), µm: read back from the plot's data.
+// What the plot shows as the last `count` tip positions, x and y, µm (read back from the
+// plot's own data).
+desk.plottedTips = (count) => {
+  const data = document.getElementById("plots").data;
+  return [data[PLOT_X].y.slice(-count), data[PLOT_Y].y.slice(-count)];
+};
 desk.plottedTip = () => {
-  const x = $("plot-x").data[0].y, y = $("plot-y").data[0].y;
-  return [x.length ? x[x.length - 1] : NaN, y.length ? y[y.length - 1] : NaN];
+  const [x, y] = desk.plottedTips(1);
+  return [x.length ? x[0] : NaN, y.length ? y[0] : NaN];
 };
 
 function connect() {
@@ -166,7 +205,7 @@ function connect() {
       socket.send(JSON.stringify({ type: "ack", seq: message.seq }));
       desk.pending.push(message.samples);
       updateState(message.state);
-      if (!desk.scheduled) { desk.scheduled = true; requestAnimationFrame(render); }
+      scheduleRender();
     }
   };
   socket.onclose = () => { $("role").textContent = "(disconnected)"; setTimeout(connect, 1000); };
