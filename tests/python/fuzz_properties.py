@@ -48,7 +48,7 @@ def _reached(*args, **kwargs):
 #: The compiled entry points that do a run's work; the fuzz replaces them with _reached.
 HEAVY = ["simulate_closed_loop", "run_fiber_rig", "run_rigid_fiber_rig", "run_open_loop_rig",
          "simulate_phs_release", "simulate_cosserat_release", "CosseratDynamics", "ClosedLoop",
-         "StaticsSolver", "PhsRod", "reduce_plant"]
+         "StaticsSolver", "PhsRod", "reduce_plant", "LiveRig"]  # LiveRig: phrod desk serves
 
 
 @contextlib.contextmanager

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from ..checks import check_integer
+from ..checks import check_integer, check_number
 from ..desk import Desk
 from ..desk import server as desk_server
 from .common import add_robot_arguments, load_robot, robot_file_argument
@@ -46,6 +46,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     port = check_integer("port", args.port, low=1, high=65535)
+    frame_rate = check_number("frame_rate", args.frame_rate, "Hz", low=1.0, high=200.0)
     robot = load_robot(args)
     warning = desk_server.bind_warning(args.host)
     if warning:
@@ -56,5 +57,5 @@ def run(args) -> int:
     host = f"[{args.host}]" if ":" in args.host else args.host
     print(f"phrod desk: http://{host}:{port}/ (law {desk.law}, n = {desk.elements} per axis, "
           f"{desk.sample_rate_hz:g} Hz; Ctrl-C to stop)", flush=True)
-    desk_server.serve(desk, host=args.host, port=port, frame_rate_hz=args.frame_rate)
+    desk_server.serve(desk, host=args.host, port=port, frame_rate_hz=frame_rate)
     return 0
