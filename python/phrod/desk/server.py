@@ -358,7 +358,9 @@ def serve(desk: Desk, *, host: str = "127.0.0.1", port: int = 8765,
 
     app = make_app(desk, frame_rate_hz=frame_rate_hz)
     try:
-        uvicorn.run(app, host=host, port=port, log_level=log_level, ws=WS_IMPLEMENTATION)
+        # A bounded graceful shutdown: Ctrl-C must stop the desk even with pages open.
+        uvicorn.run(app, host=host, port=port, log_level=log_level, ws=WS_IMPLEMENTATION,
+                    timeout_graceful_shutdown=1.0)
     finally:
         desk.close()
 
