@@ -26,6 +26,7 @@ LAYERS = [
     {"phrod.scenarios"},
     {"phrod.identification"},
     {"phrod.sweep"},
+    {"phrod.desk"},
     {"phrod.commands", "phrod.cli"},
 ]
 
