@@ -313,11 +313,11 @@ void bind_rig(py::module_& module) {
          const SensorModel& actuator_sensor, const AmplifierModel& amplifier,
          const TubeNonlinearityParams& tube, const Disturbance& disturbance,
          const std::string& log_path, int elements, long long log_max_bytes,
-         long long log_failure_after_bytes) {
+         long long log_failure_after_bytes, int axis) {
         FiberRigPlant plant(rod, piezo, elements, controller.sample_period);
         const RigRunOptions options =
             rig_options(duration, controller, tip_sensor, actuator_sensor, amplifier, tube,
-                        disturbance, log_path, 0, log_max_bytes, log_failure_after_bytes);
+                        disturbance, log_path, axis, log_max_bytes, log_failure_after_bytes);
         Interruptible interruptible;  // Ctrl-C polled every tick; the GIL released
         return run_simulated_rig(plant, target, options);
       },
@@ -328,8 +328,10 @@ void bind_rig(py::module_& module) {
       py::arg("disturbance") = Disturbance{}, py::arg("log_path"), py::arg("elements") = 20,
       py::arg("log_max_bytes") = run_defaults.log_max_bytes,
       py::arg("log_failure_after_bytes") = run_defaults.log_failure_after_bytes,
+      py::arg("axis") = run_defaults.axis,
       "The embedded controller on a simulated rig around the port-Hamiltonian fibre on the "
-      "tube (x axis), integrated by the implicit midpoint rule between ticks.");
+      "tube, integrated by the implicit midpoint rule between ticks. axis: the trajectory's "
+      "component followed (0 x, 1 y), the plant the same for both (the axes decouple).");
 
   module.def(
       "run_open_loop_rig",

@@ -1,14 +1,15 @@
-# The controller FMU (FMI 2.0 Co-Simulation, issue 19): phrod_controller.fmu in the build
-# directory, a zip of
-#   modelDescription.xml                      written by phrod_fmu_model_description from the
-#                                             table fmu/controller/variables.hpp
-#   binaries/<platform>/phrod_controller.so   the FMI functions over the C API (phrod_embedded:
-#                                             Eigen only, no SUNDIALS, no Python)
-#   sources/                                  the sources it builds from (a source FMU; Eigen and
-#                                             the FMI 2.0 headers come from the importer)
+# phrod's FMUs (FMI 2.0 Co-Simulation, issue 19), each NAME.fmu in the build directory (its
+# sources in fmu/DIR), a zip of
+#   modelDescription.xml               written by phrod_fmu_NAME_description from the table
+#                                      fmu/DIR/variables.hpp (fmu/common/model_description.cpp)
+#   binaries/<platform>/NAME.so        the FMI functions (fmu/DIR/NAME_fmu.cpp, fmu/common/
+#                                      fmi2_instance.cpp) over the library it links
+#   sources/                           the sources it builds from (a source FMU; Eigen, the FMI 2.0
+#                                      headers and, for the plant, SUNDIALS come from the importer)
+#   phrod_controller  the embedded controller: phrod_embedded (Eigen only, no SUNDIALS)
+#   phrod_plant       the fibre on the tube: phrod_core (SUNDIALS' shared libraries at run time);
+#                     not in PHROD_EMBEDDED_ONLY
 # The FMI 2.0 headers are the importer's, found through PHROD_FMI_INCLUDE_DIR (top CMakeLists).
-set(_fmu_src ${CMAKE_CURRENT_SOURCE_DIR}/controller)
-set(_fmu_stage ${CMAKE_CURRENT_BINARY_DIR}/phrod_controller)
 if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
   set(_fmu_os linux)
 elseif(CMAKE_SYSTEM_NAME STREQUAL "Darwin")
@@ -24,58 +25,81 @@ else()
   set(PHROD_FMU_PLATFORM ${_fmu_os}32)
 endif()
 
-# The shared library: exactly the fmi2* functions exported (phrod_embedded's symbols stay
-# inside, so a host that also loads phrod._core never binds one to the other's copy).
-add_library(phrod_controller_fmu SHARED ${_fmu_src}/phrod_controller_fmu.cpp)
-target_include_directories(phrod_controller_fmu PRIVATE ${PHROD_FMI_INCLUDE_DIR} ${_fmu_src})
-target_link_libraries(phrod_controller_fmu PRIVATE phrod_embedded)
-set_target_properties(phrod_controller_fmu PROPERTIES
-  OUTPUT_NAME phrod_controller PREFIX ""
-  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON
-  LIBRARY_OUTPUT_DIRECTORY ${_fmu_stage}/binaries/${PHROD_FMU_PLATFORM}
-  RUNTIME_OUTPUT_DIRECTORY ${_fmu_stage}/binaries/${PHROD_FMU_PLATFORM})
-if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(phrod_controller_fmu PRIVATE -Wall -Wextra -Wpedantic)
+set(_fmu_common ${CMAKE_CURRENT_SOURCE_DIR}/common)
+set(_fmu_common_files fmu/common/fmi2_instance.cpp fmu/common/fmi2_instance.hpp
+  fmu/common/variable_table.hpp)
+set(PHROD_FMU_FILES)
+
+# phrod_add_fmu(NAME DIR LIBRARY LAYERS...): the FMU NAME.fmu from fmu/DIR/NAME_fmu.cpp (its
+# table fmu/DIR/variables.hpp, its writer fmu/DIR/model_description.cpp) linked with LIBRARY,
+# its source FMU holding the .cpp and .hpp/.h files of the cpp/ and include/phrod/ LAYERS.
+# Targets NAME_fmu (the binary) and phrod_fmu_NAME_description (the XML writer).
+function(phrod_add_fmu name dir library)
+  set(_src ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
+  set(_stage ${CMAKE_CURRENT_BINARY_DIR}/${name})
+  # The shared library: exactly the fmi2* functions exported (the library's symbols stay
+  # inside, so a host that also loads phrod._core never binds one to the other's copy).
+  add_library(${name}_fmu SHARED ${_src}/${name}_fmu.cpp ${_fmu_common}/fmi2_instance.cpp)
+  target_include_directories(${name}_fmu PRIVATE ${PHROD_FMI_INCLUDE_DIR} ${_src} ${_fmu_common})
+  target_link_libraries(${name}_fmu PRIVATE ${library})
+  set_target_properties(${name}_fmu PROPERTIES
+    OUTPUT_NAME ${name} PREFIX ""
+    CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON
+    LIBRARY_OUTPUT_DIRECTORY ${_stage}/binaries/${PHROD_FMU_PLATFORM}
+    RUNTIME_OUTPUT_DIRECTORY ${_stage}/binaries/${PHROD_FMU_PLATFORM})
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${name}_fmu PRIVATE -Wall -Wextra -Wpedantic)
+  endif()
+  if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+    target_link_options(${name}_fmu PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+  endif()
+
+  # The source FMU's files, under sources/ as in the repository; the .cpp ones are listed in
+  # the model description's <SourceFiles>.
+  set(_cpp_globs)
+  set(_header_globs)
+  foreach(_layer ${ARGN})
+    list(APPEND _cpp_globs ${PROJECT_SOURCE_DIR}/cpp/${_layer}/*.cpp)
+    list(APPEND _header_globs ${PROJECT_SOURCE_DIR}/cpp/${_layer}/*.hpp
+      ${PROJECT_SOURCE_DIR}/include/phrod/${_layer}/*.h
+      ${PROJECT_SOURCE_DIR}/include/phrod/${_layer}/*.hpp)
+  endforeach()
+  file(GLOB _cpp RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS ${_cpp_globs})
+  file(GLOB _headers RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS ${_header_globs})
+  set(_compiled fmu/${dir}/${name}_fmu.cpp fmu/common/fmi2_instance.cpp ${_cpp})
+  set(_sources ${_compiled} fmu/${dir}/variables.hpp fmu/${dir}/SOURCES.md
+    fmu/common/fmi2_instance.hpp fmu/common/variable_table.hpp ${_headers})
+  set(_staged_sources)
+  foreach(_file ${_sources})
+    set(_staged ${_stage}/sources/${_file})
+    add_custom_command(OUTPUT ${_staged}
+      COMMAND ${CMAKE_COMMAND} -E copy ${PROJECT_SOURCE_DIR}/${_file} ${_staged}
+      DEPENDS ${PROJECT_SOURCE_DIR}/${_file} VERBATIM)
+    list(APPEND _staged_sources ${_staged})
+  endforeach()
+
+  set(_writer phrod_fmu_${name}_description)
+  add_executable(${_writer} ${_src}/model_description.cpp ${_fmu_common}/model_description.cpp)
+  target_include_directories(${_writer} PRIVATE ${_src} ${_fmu_common})
+  target_compile_definitions(${_writer} PRIVATE PHROD_VERSION="${PROJECT_VERSION}")
+  add_custom_command(OUTPUT ${_stage}/modelDescription.xml
+    COMMAND ${_writer} ${_stage}/modelDescription.xml ${_compiled}
+    DEPENDS ${_writer} VERBATIM)
+
+  set(_fmu ${CMAKE_BINARY_DIR}/${name}.fmu)
+  add_custom_command(OUTPUT ${_fmu}
+    COMMAND ${CMAKE_COMMAND} -E tar cf ${_fmu} --format=zip modelDescription.xml binaries sources
+    WORKING_DIRECTORY ${_stage}
+    DEPENDS ${name}_fmu ${_stage}/modelDescription.xml ${_staged_sources}
+    COMMENT "Zipping ${name}.fmu" VERBATIM)
+  set(PHROD_FMU_FILES ${PHROD_FMU_FILES} ${_fmu} PARENT_SCOPE)
+endfunction()
+
+phrod_add_fmu(phrod_controller controller phrod_embedded control core)
+if(TARGET phrod_core)
+  phrod_add_fmu(phrod_plant plant phrod_core core control rod integrators actuator loop rig)
 endif()
-if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
-  target_link_options(phrod_controller_fmu PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
-endif()
-
-# The source FMU's files, under sources/ as in the repository; the .cpp ones are listed in the
-# model description's <SourceFiles>.
-file(GLOB _fmu_cpp RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS
-  ${PROJECT_SOURCE_DIR}/cpp/control/*.cpp ${PROJECT_SOURCE_DIR}/cpp/core/*.cpp)
-file(GLOB _fmu_headers RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS
-  ${PROJECT_SOURCE_DIR}/cpp/control/*.hpp ${PROJECT_SOURCE_DIR}/cpp/core/*.hpp
-  ${PROJECT_SOURCE_DIR}/include/phrod/control/*.h ${PROJECT_SOURCE_DIR}/include/phrod/control/*.hpp
-  ${PROJECT_SOURCE_DIR}/include/phrod/core/*.hpp)
-set(_fmu_compiled fmu/controller/phrod_controller_fmu.cpp ${_fmu_cpp})
-set(_fmu_sources ${_fmu_compiled} fmu/controller/variables.hpp fmu/controller/SOURCES.md
-  ${_fmu_headers})
-set(_fmu_staged_sources)
-foreach(_file ${_fmu_sources})
-  set(_staged ${_fmu_stage}/sources/${_file})
-  add_custom_command(OUTPUT ${_staged}
-    COMMAND ${CMAKE_COMMAND} -E copy ${PROJECT_SOURCE_DIR}/${_file} ${_staged}
-    DEPENDS ${PROJECT_SOURCE_DIR}/${_file} VERBATIM)
-  list(APPEND _fmu_staged_sources ${_staged})
-endforeach()
-
-add_executable(phrod_fmu_model_description ${_fmu_src}/model_description.cpp)
-target_compile_definitions(phrod_fmu_model_description PRIVATE
-  PHROD_VERSION="${PROJECT_VERSION}")
-add_custom_command(OUTPUT ${_fmu_stage}/modelDescription.xml
-  COMMAND phrod_fmu_model_description ${_fmu_stage}/modelDescription.xml ${_fmu_compiled}
-  DEPENDS phrod_fmu_model_description VERBATIM)
-
-set(PHROD_CONTROLLER_FMU ${CMAKE_BINARY_DIR}/phrod_controller.fmu)
-add_custom_command(OUTPUT ${PHROD_CONTROLLER_FMU}
-  COMMAND ${CMAKE_COMMAND} -E tar cf ${PHROD_CONTROLLER_FMU} --format=zip
-    modelDescription.xml binaries sources
-  WORKING_DIRECTORY ${_fmu_stage}
-  DEPENDS phrod_controller_fmu ${_fmu_stage}/modelDescription.xml ${_fmu_staged_sources}
-  COMMENT "Zipping phrod_controller.fmu" VERBATIM)
-add_custom_target(phrod_fmus ALL DEPENDS ${PHROD_CONTROLLER_FMU})
+add_custom_target(phrod_fmus ALL DEPENDS ${PHROD_FMU_FILES})
 
 # A C host with no Python: loads the binary with dlopen and drives it (tests/cpp/fmu_host.c).
 if(PHROD_BUILD_TESTS AND CMAKE_SYSTEM_NAME STREQUAL "Linux")
@@ -85,5 +109,6 @@ if(PHROD_BUILD_TESTS AND CMAKE_SYSTEM_NAME STREQUAL "Linux")
   set_target_properties(phrod_fmu_host PROPERTIES LINKER_LANGUAGE CXX)
   add_dependencies(phrod_fmu_host phrod_fmus)
   add_test(NAME fmu_controller_host
-    COMMAND phrod_fmu_host $<TARGET_FILE:phrod_controller_fmu> ${_fmu_stage}/modelDescription.xml)
+    COMMAND phrod_fmu_host $<TARGET_FILE:phrod_controller_fmu>
+      ${CMAKE_CURRENT_BINARY_DIR}/phrod_controller/modelDescription.xml)
 endif()

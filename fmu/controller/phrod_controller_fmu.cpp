@@ -11,25 +11,23 @@
 //
 // Every value set is checked against its row of variables.hpp (fmi2Error and a logged sentence
 // naming the variable, its value and the valid range); Kt and bt are tunable between steps
-// (phrod_controller_set_gains, bumpless); everything else is fixed after initialisation.
+// (phrod_controller_set_gains, bumpless); everything else is fixed after initialisation. The
+// FMI functions every phrod FMU shares (getters, setters, the unsupported ones) are in
+// fmu/common/fmi2_instance.cpp.
 #include <cmath>
-#include <cstdarg>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <cstring>
 
-#include "fmi2Functions.h"
+#include "fmi2_instance.hpp"
 #include "phrod/control/c_api.h"
 #include "variables.hpp"
 
 namespace {
 
-using phrod::fmu::Causality;
-using phrod::fmu::Rule;
-using phrod::fmu::Type;
-using phrod::fmu::Variability;
-using phrod::fmu::Variable;
+using phrod::fmu::fail;
+using phrod::fmu::InstanceBase;
+using phrod::fmu::log_message;
+using phrod::fmu::Mode;
 namespace vr = phrod::fmu;
 
 constexpr int kAxes = 2;
@@ -37,108 +35,14 @@ constexpr std::uint32_t kFaultBits = PHROD_FAULT_NONFINITE_SAMPLE |
                                      PHROD_FAULT_SAMPLE_OUT_OF_RANGE | PHROD_FAULT_STALE_SAMPLE |
                                      PHROD_FAULT_LATCHED;
 
-enum class Mode { kInstantiated, kInitialization, kStepping, kTerminated };
-
 struct Instance {
-  fmi2CallbackFunctions callbacks;
-  char name[128];
-  bool debug_logging;
-  Mode mode;
+  InstanceBase base;  // first: the fmi2Component points at it (fmi2_instance.hpp)
   double reals[vr::kRealCount];
   fmi2Integer integers[vr::kIntegerCount];
   void* memory[kAxes];  // as allocated
   phrod_controller* axis[kAxes];
   std::uint32_t sequence;
-  char message[512];
 };
-
-void log_message(Instance* instance, fmi2Status status, const char* category, const char* format,
-                 ...) {
-  if (!instance->callbacks.logger) return;
-  if (status == fmi2OK && !instance->debug_logging) return;
-  va_list args;
-  va_start(args, format);
-  std::vsnprintf(instance->message, sizeof(instance->message), format, args);
-  va_end(args);
-  // The message goes through "%s": a '%' in it is never read as a format by the host.
-  instance->callbacks.logger(instance->callbacks.componentEnvironment, instance->name, status,
-                             category, "%s", instance->message);
-}
-
-// Logs "function: sentence" as an error and returns fmi2Error.
-fmi2Status fail(Instance* instance, const char* format, const char* function, ...) {
-  if (!instance || !instance->callbacks.logger) return fmi2Error;
-  char text[400];
-  va_list args;
-  va_start(args, function);
-  std::vsnprintf(text, sizeof(text), format, args);
-  va_end(args);
-  log_message(instance, fmi2Error, "logStatusError", "%s: %s", function, text);
-  return fmi2Error;
-}
-
-void* allocate(const fmi2CallbackFunctions* callbacks, std::size_t size) {
-  return callbacks->allocateMemory ? callbacks->allocateMemory(1, size) : std::calloc(1, size);
-}
-
-void release(const fmi2CallbackFunctions* callbacks, void* memory) {
-  if (!memory) return;
-  if (callbacks->freeMemory) {
-    callbacks->freeMemory(memory);
-  } else {
-    std::free(memory);
-  }
-}
-
-void set_starts(Instance* instance) {
-  for (const Variable& v : vr::kVariables) {
-    for (int i = 0; i < v.count; ++i) {
-      const double start = vr::start_value(v, i);
-      if (v.type == Type::kReal) {
-        instance->reals[v.value_reference + i] = start;
-      } else {
-        instance->integers[v.value_reference + i] = static_cast<fmi2Integer>(start);
-      }
-    }
-  }
-}
-
-// The name of element vr of row v ("Kt", "model_a[3]") into buffer.
-const char* element_name(const Variable& v, std::uint32_t reference, char* buffer,
-                         std::size_t size) {
-  if (v.count == 1) return v.name;
-  std::snprintf(buffer, size, "%s[%u]", v.name,
-                static_cast<unsigned>(reference - v.value_reference));
-  return buffer;
-}
-
-// Empty when `value` obeys the row's rule, else the valid range.
-const char* rule_violation(const Variable& v, double value) {
-  switch (v.rule) {
-    case Rule::kAnything:
-      return "";
-    case Rule::kFinite:
-      return std::isfinite(value) ? "" : "finite";
-    case Rule::kPositive:
-      return std::isfinite(value) && value > 0.0 ? "" : "finite and > 0";
-    case Rule::kNonNegative:
-      return std::isfinite(value) && value >= 0.0 ? "" : "finite and >= 0";
-    case Rule::kRange:
-      return value >= v.min && value <= v.max ? "" : "in [min, max]";
-  }
-  return "";
-}
-
-// Whether the variable may be set in the instance's current mode; a sentence if not.
-const char* settable(const Instance* instance, const Variable& v) {
-  if (v.causality == Causality::kOutput) return "it is an output";
-  if (instance->mode == Mode::kTerminated) return "the instance is terminated";
-  if (v.causality == Causality::kParameter && v.variability == Variability::kFixed &&
-      instance->mode == Mode::kStepping) {
-    return "it is a fixed parameter and initialisation has ended";
-  }
-  return "";
-}
 
 phrod_controller_config configuration(const Instance* instance) {
   const double* r = instance->reals;
@@ -204,176 +108,34 @@ void rest_outputs(Instance* instance) {
   instance->integers[vr::kFault] = 0;
 }
 
-Instance* as_instance(fmi2Component component) { return static_cast<Instance*>(component); }
-
-template <typename Value>
-fmi2Status set_values(fmi2Component component, const fmi2ValueReference references[], size_t count,
-                      const Value values[], Type type, const char* function) {
-  Instance* instance = as_instance(component);
-  if (!instance) return fmi2Error;
-  if (count > 0 && (!references || !values)) return fail(instance, "a NULL array", function);
-  // Checked first, then assigned: a refused call changes nothing.
-  for (size_t i = 0; i < count; ++i) {
-    const Variable* v = vr::find_variable(type, references[i]);
-    char name[64];
-    if (!v) {
-      return fail(instance, "value reference %u is not a variable of this type", function,
-                  static_cast<unsigned>(references[i]));
-    }
-    const char* label = element_name(*v, references[i], name, sizeof(name));
-    const char* refusal = settable(instance, *v);
-    if (refusal[0] != '\0') return fail(instance, "%s cannot be set: %s", function, label, refusal);
-    const double value = static_cast<double>(values[i]);
-    const char* range = rule_violation(*v, value);
-    if (range[0] != '\0') {
-      if (v->rule == Rule::kRange) {
-        return fail(instance, "%s = %.17g is invalid: it must lie in %.0f..%.0f", function, label,
-                    value, v->min, v->max);
-      }
-      return fail(instance, "%s = %.17g is invalid: it must be %s", function, label, value, range);
-    }
-  }
-  for (size_t i = 0; i < count; ++i) {
-    if (type == Type::kReal) {
-      instance->reals[references[i]] = static_cast<double>(values[i]);
-    } else {
-      instance->integers[references[i]] = static_cast<fmi2Integer>(values[i]);
-    }
-  }
-  // Kt and bt set between steps take effect at the next step, bumplessly.
-  if (type == Type::kReal && instance->mode == Mode::kStepping) {
-    for (size_t i = 0; i < count; ++i) {
-      if (references[i] != vr::kKt && references[i] != vr::kBt) continue;
-      for (int a = 0; a < kAxes; ++a) {
-        if (phrod_controller_set_gains(instance->axis[a], instance->reals[vr::kKt],
-                                       instance->reals[vr::kBt]) != PHROD_OK) {
-          return fail(instance, "%s", function, phrod_last_error());
-        }
-      }
-      break;
-    }
-  }
-  return fmi2OK;
-}
-
-template <typename Value>
-fmi2Status get_values(fmi2Component component, const fmi2ValueReference references[], size_t count,
-                      Value values[], Type type, const char* function) {
-  Instance* instance = as_instance(component);
-  if (!instance) return fmi2Error;
-  if (count > 0 && (!references || !values)) return fail(instance, "a NULL array", function);
-  for (size_t i = 0; i < count; ++i) {
-    if (!vr::find_variable(type, references[i])) {
-      return fail(instance, "value reference %u is not a variable of this type", function,
-                  static_cast<unsigned>(references[i]));
-    }
-    values[i] = type == Type::kReal ? static_cast<Value>(instance->reals[references[i]])
-                                    : static_cast<Value>(instance->integers[references[i]]);
-  }
-  return fmi2OK;
-}
-
-fmi2Status unsupported(fmi2Component component, const char* function) {
-  Instance* instance = as_instance(component);
-  if (!instance) return fmi2Error;
-  return fail(instance, "not supported by this FMU (see its modelDescription.xml capabilities)",
-              function);
-}
+// The instance an fmi2Component (or its InstanceBase, the first member) points at.
+Instance* as_instance(void* component) { return static_cast<Instance*>(component); }
 
 }  // namespace
 
-extern "C" {
+namespace phrod::fmu {
 
-const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-
-const char* fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t, const fmi2String[]) {
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  instance->debug_logging = loggingOn == fmi2True;
-  return fmi2OK;
-}
-
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String, const fmi2CallbackFunctions* functions, fmi2Boolean,
-                              fmi2Boolean loggingOn) {
-  if (!functions) return nullptr;
-  const auto refuse = [&](const char* text) -> fmi2Component {
-    if (functions->logger) {
-      functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
-                        fmi2Error, "logStatusError", "fmi2Instantiate: %s", text);
+// Kt and bt set between steps take effect at the next step, bumplessly.
+fmi2Status on_reals_set(InstanceBase* base, const fmi2ValueReference references[],
+                        std::size_t count, const char* function) {
+  Instance* instance = as_instance(base);
+  if (instance->base.mode != Mode::kStepping) return fmi2OK;
+  for (std::size_t i = 0; i < count; ++i) {
+    if (references[i] != kKt && references[i] != kBt) continue;
+    for (int a = 0; a < kAxes; ++a) {
+      if (phrod_controller_set_gains(instance->axis[a], instance->reals[kKt],
+                                     instance->reals[kBt]) != PHROD_OK) {
+        return fail(base, "%s", function, phrod_last_error());
+      }
     }
-    return nullptr;
-  };
-  if (fmuType != fmi2CoSimulation) {
-    return refuse("phrod_controller is a Co-Simulation FMU; Model Exchange is not provided");
-  }
-  char guid[39];
-  phrod::fmu::model_guid(guid);
-  if (!fmuGUID || std::strcmp(fmuGUID, guid) != 0) {
-    return refuse("the GUID does not match this binary's modelDescription.xml");
-  }
-  Instance* instance = static_cast<Instance*>(allocate(functions, sizeof(Instance)));
-  if (!instance) return refuse("out of memory");
-  std::memset(instance, 0, sizeof(Instance));
-  instance->callbacks = *functions;
-  std::snprintf(instance->name, sizeof(instance->name), "%s", instanceName ? instanceName : "");
-  instance->debug_logging = loggingOn == fmi2True;
-  instance->mode = Mode::kInstantiated;
-  // Each controller in its own block, aligned by hand to phrod_controller_alignment().
-  const std::size_t alignment = phrod_controller_alignment();
-  for (int a = 0; a < kAxes; ++a) {
-    instance->memory[a] = allocate(functions, phrod_controller_size() + alignment);
-    if (!instance->memory[a]) {
-      for (int b = 0; b < a; ++b) release(functions, instance->memory[b]);
-      release(functions, instance);
-      return refuse("out of memory");
-    }
-  }
-  set_starts(instance);
-  rest_outputs(instance);
-  return instance;
-}
-
-void fmi2FreeInstance(fmi2Component c) {
-  Instance* instance = as_instance(c);
-  if (!instance) return;
-  const fmi2CallbackFunctions callbacks = instance->callbacks;
-  // The controllers live in instance->memory (placed by phrod_controller_init): nothing to free.
-  for (void* memory : instance->memory) release(&callbacks, memory);
-  release(&callbacks, instance);
-}
-
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean,
-                               fmi2Real) {
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  if (instance->mode != Mode::kInstantiated) {
-    return fail(instance, "only allowed right after fmi2Instantiate or fmi2Reset",
-                "fmi2SetupExperiment");
+    break;
   }
   return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  if (instance->mode != Mode::kInstantiated) {
-    return fail(instance, "only allowed right after fmi2Instantiate or fmi2Reset",
-                "fmi2EnterInitializationMode");
-  }
-  instance->mode = Mode::kInitialization;
-  return fmi2OK;
-}
-
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-  constexpr const char* kFunction = "fmi2ExitInitializationMode";
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  if (instance->mode != Mode::kInitialization) {
-    return fail(instance, "only allowed in initialisation mode", kFunction);
-  }
+// Builds both controllers from the parameters (the C API's checks).
+fmi2Status exit_initialization(InstanceBase* base, const char* function) {
+  Instance* instance = as_instance(base);
   const phrod_controller_config config = configuration(instance);
   phrod_tube_model model;
   const bool compensated = compensation(instance, &model);
@@ -383,11 +145,11 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     void* aligned = reinterpret_cast<void*>((address + alignment - 1) / alignment * alignment);
     if (phrod_controller_init(aligned, phrod_controller_size(), &config, &instance->axis[a]) !=
         PHROD_OK) {
-      return fail(instance, "the parameters are not a valid controller: %s", kFunction,
+      return fail(&instance->base, "the parameters are not a valid controller: %s", function,
                   phrod_last_error());
     }
     if (compensated && phrod_controller_set_compensation(instance->axis[a], &model) != PHROD_OK) {
-      return fail(instance, "the compensation parameters are invalid: %s", kFunction,
+      return fail(&instance->base, "the compensation parameters are invalid: %s", function,
                   phrod_last_error());
     }
     const double target = instance->reals[vr::kRefX + a];
@@ -395,128 +157,30 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
   }
   instance->sequence = 0;
   rest_outputs(instance);
-  instance->mode = Mode::kStepping;
-  log_message(instance, fmi2OK, "logAll", "initialised: law %d, sample period %.17g s",
+  log_message(&instance->base, fmi2OK, "logAll", "initialised: law %d, sample period %.17g s",
               static_cast<int>(config.law), config.sample_period);
   return fmi2OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  instance->mode = Mode::kTerminated;
-  return fmi2OK;
-}
-
-fmi2Status fmi2Reset(fmi2Component c) {
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  instance->mode = Mode::kInstantiated;
+// The controllers are re-made at the next initialisation.
+void on_reset(InstanceBase* base) {
+  Instance* instance = as_instance(base);
   for (phrod_controller*& axis : instance->axis) axis = nullptr;
-  set_starts(instance);
   rest_outputs(instance);
-  return fmi2OK;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[]) {
-  return get_values(c, vr, nvr, value, Type::kReal, "fmi2GetReal");
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-  return get_values(c, vr, nvr, value, Type::kInteger, "fmi2GetInteger");
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference[], size_t nvr, fmi2Boolean[]) {
-  if (nvr == 0) return fmi2OK;
-  return fail(as_instance(c), "this FMU has no Boolean variable", "fmi2GetBoolean");
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference[], size_t nvr, fmi2String[]) {
-  if (nvr == 0) return fmi2OK;
-  return fail(as_instance(c), "this FMU has no String variable", "fmi2GetString");
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[]) {
-  return set_values(c, vr, nvr, value, Type::kReal, "fmi2SetReal");
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-  return set_values(c, vr, nvr, value, Type::kInteger, "fmi2SetInteger");
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference[], size_t nvr,
-                          const fmi2Boolean[]) {
-  if (nvr == 0) return fmi2OK;
-  return fail(as_instance(c), "this FMU has no Boolean variable", "fmi2SetBoolean");
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference[], size_t nvr,
-                         const fmi2String[]) {
-  if (nvr == 0) return fmi2OK;
-  return fail(as_instance(c), "this FMU has no String variable", "fmi2SetString");
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate*) {
-  return unsupported(c, "fmi2GetFMUstate");
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate) {
-  return unsupported(c, "fmi2SetFMUstate");
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate*) {
-  return unsupported(c, "fmi2FreeFMUstate");
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate, size_t*) {
-  return unsupported(c, "fmi2SerializedFMUstateSize");
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate, fmi2Byte[], size_t) {
-  return unsupported(c, "fmi2SerializeFMUstate");
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte[], size_t, fmi2FMUstate*) {
-  return unsupported(c, "fmi2DeSerializeFMUstate");
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference[], size_t,
-                                        const fmi2ValueReference[], size_t, const fmi2Real[],
-                                        fmi2Real[]) {
-  return unsupported(c, "fmi2GetDirectionalDerivative");
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference[], size_t,
-                                       const fmi2Integer[], const fmi2Real[]) {
-  return unsupported(c, "fmi2SetRealInputDerivatives");
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference[], size_t,
-                                        const fmi2Integer[], fmi2Real[]) {
-  return unsupported(c, "fmi2GetRealOutputDerivatives");
-}
-
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
-                      fmi2Real communicationStepSize, fmi2Boolean) {
-  constexpr const char* kFunction = "fmi2DoStep";
-  Instance* instance = as_instance(c);
-  if (!instance) return fmi2Error;
-  if (instance->mode != Mode::kStepping) {
-    return fail(instance, "only allowed after fmi2ExitInitializationMode and before fmi2Terminate",
-                kFunction);
-  }
+// One controller step per axis with this period's samples; h must be the sample period.
+fmi2Status do_step(InstanceBase* base, double currentCommunicationPoint,
+                   double communicationStepSize, const char* function) {
+  Instance* instance = as_instance(base);
   double* r = instance->reals;
   const double period = r[vr::kSamplePeriod];
   // The step must be the controller's period (to a few ulps of the host's own arithmetic).
   if (!(std::fabs(communicationStepSize - period) <= 1e-9 * period)) {
-    return fail(instance,
+    return fail(&instance->base,
                 "communicationStepSize = %.17g s at t = %.17g s is refused: this FMU steps only "
                 "at its sample period %.17g s",
-                kFunction, communicationStepSize, currentCommunicationPoint, period);
+                function, communicationStepSize, currentCommunicationPoint, period);
   }
   fmi2Status status = fmi2OK;
   const std::uint32_t sequence = ++instance->sequence;
@@ -524,7 +188,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
   for (int a = 0; a < kAxes; ++a) {
     const double target = r[vr::kRefX + a];
     if (!std::isfinite(target)) {
-      log_message(instance, fmi2Warning, "logStatusWarning",
+      log_message(&instance->base, fmi2Warning, "logStatusWarning",
                   "fmi2DoStep: ref_%c = %g is not finite; the last setpoint is kept", "xy"[a],
                   target);
       status = fmi2Warning;
@@ -545,26 +209,30 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
   return status;
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+const Model& this_model() { return kControllerModel; }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind, fmi2Status*) {
-  return unsupported(c, "fmi2GetStatus");
+std::size_t instance_size() { return sizeof(Instance); }
+
+// Each controller in its own block, aligned by hand to phrod_controller_alignment().
+bool attach(InstanceBase* base, const fmi2CallbackFunctions* functions) {
+  Instance* instance = as_instance(base);
+  instance->base.reals = instance->reals;
+  instance->base.integers = instance->integers;
+  const std::size_t alignment = phrod_controller_alignment();
+  for (int a = 0; a < kAxes; ++a) {
+    instance->memory[a] = allocate(functions, phrod_controller_size() + alignment);
+    if (!instance->memory[a]) {
+      for (int b = 0; b < a; ++b) release(functions, instance->memory[b]);
+      return false;
+    }
+  }
+  return true;
 }
 
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind, fmi2Real*) {
-  return unsupported(c, "fmi2GetRealStatus");
+// The controllers live in instance->memory (placed by phrod_controller_init): nothing else.
+void detach(InstanceBase* base) {
+  Instance* instance = as_instance(base);
+  for (void* memory : instance->memory) release(&base->callbacks, memory);
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind, fmi2Integer*) {
-  return unsupported(c, "fmi2GetIntegerStatus");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind, fmi2Boolean*) {
-  return unsupported(c, "fmi2GetBooleanStatus");
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind, fmi2String*) {
-  return unsupported(c, "fmi2GetStringStatus");
-}
-
-}  // extern "C"
+}  // namespace phrod::fmu

@@ -1,46 +1,17 @@
 #pragma once
 /// @file variables.hpp
-/// The controller FMU's variables, in one table: the FMU (phrod_controller_fmu.cpp) reads its
-/// value references, start values and ranges from it, and model_description.cpp writes
-/// modelDescription.xml from it, so the two cannot disagree. Value references are stable: a new
-/// variable is appended to its type's list with the next free reference, never inserted.
-///
-/// Each row is one quantity; a row with count > 1 is an array of count scalar variables
-/// "name[0]" .. "name[count - 1]" with consecutive value references (the observer's model and
-/// the compensation's plays and creep terms). Reals and Integers have their own value-reference
-/// spaces (FMI 2.0 §2.2.7).
+/// The controller FMU's variables, in one table (the row type: fmu/common/variable_table.hpp):
+/// the FMU (phrod_controller_fmu.cpp) reads its value references, start values and ranges from
+/// it, and fmu/common/model_description.cpp writes modelDescription.xml from it, so the two
+/// cannot disagree. Value references are stable: a new variable is appended to its type's list
+/// with the next free reference, never inserted. The arrays (count > 1) are the observer's
+/// model and the compensation's plays and creep terms.
 
-#include <cstddef>
 #include <cstdint>
-#include <cstdio>
-#include <cstring>
+
+#include "variable_table.hpp"
 
 namespace phrod::fmu {
-
-enum class Type { kReal, kInteger };
-enum class Causality { kInput, kOutput, kParameter };
-/// kTunable parameters may change between steps; kFixed ones only before the end of
-/// initialisation. Inputs and outputs are kDiscrete (sampled at the controller's period).
-enum class Variability { kDiscrete, kFixed, kTunable };
-/// The check fmi2SetReal/fmi2SetInteger apply to one value (the whole configuration is checked
-/// by the C API when initialisation ends). kAnything: inputs (a NaN sample is the controller's
-/// fault logic, not an interface error).
-enum class Rule { kAnything, kFinite, kPositive, kNonNegative, kRange };
-
-struct Variable {
-  Type type;
-  std::uint32_t value_reference;  ///< Of the first element.
-  int count;                      ///< 1 for a scalar.
-  const char* name;
-  Causality causality;
-  Variability variability;
-  const char* unit;  ///< "" when dimensionless or mixed.
-  double start;      ///< Of every element (see start_value for the one exception).
-  Rule rule;
-  double min;  ///< kRange (and written as min/max for Integers), else unused.
-  double max;
-  const char* description;
-};
 
 // Real value references.
 enum RealReference : std::uint32_t {
@@ -100,11 +71,9 @@ enum IntegerReference : std::uint32_t {
   kIntegerCount,
 };
 
-constexpr double kNone = 0.0;
-
 // Start values: the C API's defaults (phrod_controller_default_config: Table 7 tube, §6.3 gains,
 // 10 kHz, eq. 61) and the identity compensation (phrod_tube_model_identity). The first
-// hysteresis weight starts at 1 (kWeights is special-cased by start_value()).
+// hysteresis weight starts at 1 (kWeights is special-cased by controller_start()).
 inline constexpr Variable kVariables[] = {
     // Inputs, m: the samples of this period and the setpoint.
     {Type::kReal, kTipX, 1, "tip_x", Causality::kInput, Variability::kDiscrete, "m", 0.0,
@@ -231,61 +200,22 @@ inline constexpr Variable kVariables[] = {
 
 inline constexpr std::size_t kVariableRows = sizeof(kVariables) / sizeof(kVariables[0]);
 
-/// The start value of element `index` of a row.
-constexpr double start_value(const Variable& v, int index) {
+/// The start value of element `index` of a row: the first hysteresis weight starts at 1.
+inline double controller_start(const Variable& v, int index) {
   return (v.type == Type::kReal && v.value_reference == kWeights && index == 0) ? 1.0 : v.start;
 }
 
-/// The start value of a scalar Real.
-constexpr double real_start(std::uint32_t vr) {
-  for (const Variable& v : kVariables) {
-    if (v.type == Type::kReal && v.value_reference == vr) return v.start;
-  }
-  return 0.0;
-}
-
-/// The row holding value reference `vr` of type `type`, or nullptr.
-inline const Variable* find_variable(Type type, std::uint32_t vr) {
-  for (const Variable& v : kVariables) {
-    if (v.type == type && vr >= v.value_reference &&
-        vr < v.value_reference + static_cast<std::uint32_t>(v.count)) {
-      return &v;
-    }
-  }
-  return nullptr;
-}
-
-/// The GUID of this table (FNV-1a over every row but the descriptions): the FMU and its
-/// modelDescription.xml compute it from the same rows, so a binary built from another table
-/// refuses to instantiate.
-/// Writes "{xxxxxxxx-xxxx-xxxx-xxxx-xxxxxxxxxxxx}" and its terminating NUL into `out` (39 chars).
-inline void model_guid(char out[39]) {
-  std::uint64_t hash[2] = {14695981039346656037ull, 1099511628211ull * 31ull};
-  const auto mix = [&hash](const void* data, std::size_t size) {
-    const unsigned char* bytes = static_cast<const unsigned char*>(data);
-    for (std::size_t i = 0; i < size; ++i) {
-      for (std::uint64_t& h : hash) h = (h ^ bytes[i]) * 1099511628211ull;
-    }
-    hash[1] = (hash[1] << 7) | (hash[1] >> 57);
-  };
-  const auto mix_text = [&mix](const char* text) { mix(text, std::strlen(text) + 1); };
-  for (const Variable& v : kVariables) {
-    const int fields[] = {static_cast<int>(v.type),
-                          static_cast<int>(v.value_reference),
-                          v.count,
-                          static_cast<int>(v.causality),
-                          static_cast<int>(v.variability),
-                          static_cast<int>(v.rule)};
-    mix(fields, sizeof(fields));
-    mix_text(v.name);
-    mix_text(v.unit);
-    const double numbers[] = {v.start, v.min, v.max};
-    mix(numbers, sizeof(numbers));
-  }
-  std::snprintf(out, 39, "{%08x-%04x-%04x-%04x-%012llx}", static_cast<unsigned>(hash[0] >> 32),
-                static_cast<unsigned>((hash[0] >> 16) & 0xffff),
-                static_cast<unsigned>(hash[0] & 0xffff), static_cast<unsigned>(hash[1] >> 48),
-                static_cast<unsigned long long>(hash[1] & 0xffffffffffffull));
-}
+inline constexpr Model kControllerModel = {
+    "phrod_controller",
+    "phrod's embedded IDA-PBC controller (thesis eq. 61, collocated, observer), two axes; the C "
+    "API phrod_controller_step at a fixed sample period",
+    kVariables,
+    kVariableRows,
+    controller_start,
+    false,
+    real_start(kVariables, kVariableRows, kSamplePeriod),
+    0.1,
+    "Non-finite setpoints",
+    "Initialisation (debug logging)"};
 
 }  // namespace phrod::fmu

@@ -4,16 +4,15 @@ each law and with the actuator compensation, and it refuses a wrong communicatio
 parameter values with fmi2Error and a logged message.
 
 The FMU is built by CMake (``-DPHROD_BUILD_FMU=ON``) as ``phrod_controller.fmu`` in the build
-directory; these tests look for it in ``$PHROD_FMU_DIR``, then in ``build/dev``,
-``build/embedded`` and ``build/fmu``, and are skipped (with the reason) when it or FMPy is absent.
+directory; these tests look for it with ``phrod.fmu.find_fmu`` (``$PHROD_FMU_DIR``, then
+``build/dev``, ``build/embedded`` and ``build/fmu``), and are skipped (with the reason) when it
+or FMPy is absent.
 """
 
 from __future__ import annotations
 
-import os
 import struct
 from ctypes import byref
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,24 +30,14 @@ from fmpy.logging import addLoggerProxy  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from phrod import _core, controllers  # noqa: E402
+from phrod.fmu import controller_start_values as start_values  # noqa: E402
+from phrod.fmu import find_fmu  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
 FMU_NAME = "phrod_controller.fmu"
 PERIOD = 1e-4  # the FMU's default sample period, s
 
 
-def find_fmu():
-    candidates = []
-    if os.environ.get("PHROD_FMU_DIR"):
-        candidates.append(Path(os.environ["PHROD_FMU_DIR"]) / FMU_NAME)
-    candidates += [ROOT / "build" / name / FMU_NAME for name in ("dev", "embedded", "fmu")]
-    for path in candidates:
-        if path.is_file():
-            return path
-    return None
-
-
-FMU_PATH = find_fmu()
+FMU_PATH = find_fmu("controller")
 pytestmark = pytest.mark.skipif(
     FMU_PATH is None,
     reason=f"{FMU_NAME} not built: configure with -DPHROD_BUILD_FMU=ON and set PHROD_FMU_DIR "
@@ -119,31 +108,6 @@ class Controller:
     def close(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
-
-
-def start_values(config):
-    """The FMU's parameters for an EmbeddedControllerConfig (every field, same names)."""
-    values = {name: getattr(config, name) for name in (
-        "Kt", "bt", "sample_period", "stiffness", "damping", "force_factor",
-        "velocity_cutoff_hz", "voltage_min", "voltage_max", "amplifier_gain", "sensor_min",
-        "sensor_max", "bumpless_time_constant", "safe_voltage", "bumpless_threshold",
-        "modal_gain", "force_noise", "mode_noise", "sensor_noise", "max_stale_steps",
-        "latency_periods")}
-    values["law"] = int(config.law.value)
-    model = config.model
-    values.update({f"model_a[{i}]": a for i, a in enumerate(np.asarray(model.A).ravel())})
-    values.update({f"model_b[{i}]": b for i, b in enumerate(np.asarray(model.B).ravel())})
-    tube = config.compensation
-    values["hysteresis_play_count"] = len(tube.hysteresis.thresholds)
-    values.update({f"hysteresis_thresholds[{i}]": r
-                   for i, r in enumerate(tube.hysteresis.thresholds)})
-    values.update({f"hysteresis_weights[{i}]": w for i, w in enumerate(tube.hysteresis.weights)})
-    values["creep_term_count"] = len(tube.creep.weights)
-    values.update({f"creep_weights[{k}]": c for k, c in enumerate(tube.creep.weights)})
-    values.update({f"creep_time_constants[{k}]": t
-                   for k, t in enumerate(tube.creep.time_constants)})
-    values["compensation_gain"] = tube.gain
-    return values
 
 
 def recorded_inputs(steps=3000, seed=19):

@@ -1,7 +1,7 @@
 """The package's layout: its import graph read from the sources (nothing is imported).
 
 The layers, bottom to top: the compiled core and the plain utilities (``_core``, ``checks``,
-``io``, ``records``) and the controllers' registry (``controllers``); the rod models
+``fmu``, ``io``, ``records``) and the controllers' registry (``controllers``); the rod models
 (``model``); the analysis (``analysis``); what users run (``scenarios``); identification
 (``identification``); sweeps (``sweep``); the command line (``commands``, ``cli``). A module
 imports only from its own layer or below, the graph has no cycle, no module imports another's
@@ -18,7 +18,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[2] / "python" / "phrod"
 
 LAYERS = [
-    {"phrod._core", "phrod.checks", "phrod.io", "phrod.records", "phrod.version"},
+    {"phrod._core", "phrod.checks", "phrod.fmu", "phrod.io", "phrod.records", "phrod.version"},
     {"phrod.controllers", "phrod.robot"},
     {"phrod.model"},
     {"phrod.analysis"},

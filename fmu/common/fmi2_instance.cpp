@@ -1,0 +1,381 @@
+// The FMI 2.0 functions and helpers every phrod FMU shares (fmi2_instance.hpp): compiled into
+// each FMU's binary, over the InstanceBase its instance starts with.
+#include "fmi2_instance.hpp"
+
+#include <cstdarg>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+
+namespace phrod::fmu {
+
+void log_message(InstanceBase* instance, fmi2Status status, const char* category,
+                 const char* format, ...) {
+  if (!instance->callbacks.logger) return;
+  if (status == fmi2OK && !instance->debug_logging) return;
+  va_list args;
+  va_start(args, format);
+  std::vsnprintf(instance->message, sizeof(instance->message), format, args);
+  va_end(args);
+  // The message goes through "%s": a '%' in it is never read as a format by the host.
+  instance->callbacks.logger(instance->callbacks.componentEnvironment, instance->name, status,
+                             category, "%s", instance->message);
+}
+
+fmi2Status fail(InstanceBase* instance, const char* format, const char* function, ...) {
+  if (!instance || !instance->callbacks.logger) return fmi2Error;
+  char text[400];
+  va_list args;
+  va_start(args, function);
+  std::vsnprintf(text, sizeof(text), format, args);
+  va_end(args);
+  log_message(instance, fmi2Error, "logStatusError", "%s: %s", function, text);
+  return fmi2Error;
+}
+
+void* allocate(const fmi2CallbackFunctions* callbacks, std::size_t size) {
+  return callbacks->allocateMemory ? callbacks->allocateMemory(1, size) : std::calloc(1, size);
+}
+
+void release(const fmi2CallbackFunctions* callbacks, void* memory) {
+  if (!memory) return;
+  if (callbacks->freeMemory) {
+    callbacks->freeMemory(memory);
+  } else {
+    std::free(memory);
+  }
+}
+
+void set_starts(InstanceBase* instance) {
+  const Model& model = *instance->model;
+  for (std::size_t k = 0; k < model.rows; ++k) {
+    const Variable& v = model.variables[k];
+    for (int i = 0; i < v.count; ++i) {
+      const double start = start_value(model, v, i);
+      if (v.type == Type::kReal) {
+        instance->reals[v.value_reference + i] = start;
+      } else {
+        instance->integers[v.value_reference + i] = static_cast<fmi2Integer>(start);
+      }
+    }
+  }
+}
+
+namespace {
+
+// fmi2Instantiate's refusal: logged (when there is a logger), nullptr returned.
+fmi2Component refuse_instantiation(const fmi2CallbackFunctions* functions, fmi2String name,
+                                   const char* text) {
+  if (functions->logger) {
+    functions->logger(functions->componentEnvironment, name ? name : "", fmi2Error,
+                      "logStatusError", "fmi2Instantiate: %s", text);
+  }
+  return nullptr;
+}
+
+// Whether the variable may be set in the instance's current mode; a sentence if not.
+const char* settable(const InstanceBase* instance, const Variable& v) {
+  if (v.causality == Causality::kOutput) return "it is an output";
+  if (instance->mode == Mode::kTerminated) return "the instance is terminated";
+  if (v.causality == Causality::kParameter && v.variability == Variability::kFixed &&
+      instance->mode == Mode::kStepping) {
+    return "it is a fixed parameter and initialisation has ended";
+  }
+  return "";
+}
+
+template <typename Value>
+fmi2Status set_values(fmi2Component component, const fmi2ValueReference references[], size_t count,
+                      const Value values[], Type type, const char* function) {
+  InstanceBase* instance = as_base(component);
+  if (!instance) return fmi2Error;
+  if (count > 0 && (!references || !values)) return fail(instance, "a NULL array", function);
+  // Checked first, then assigned: a refused call changes nothing.
+  for (size_t i = 0; i < count; ++i) {
+    const Variable* v = find_variable(*instance->model, type, references[i]);
+    char name[64];
+    if (!v) {
+      return fail(instance, "value reference %u is not a variable of this type", function,
+                  static_cast<unsigned>(references[i]));
+    }
+    const char* label = element_name(*v, references[i], name, sizeof(name));
+    const char* refusal = settable(instance, *v);
+    if (refusal[0] != '\0') return fail(instance, "%s cannot be set: %s", function, label, refusal);
+    const double value = static_cast<double>(values[i]);
+    char range_text[96];
+    const char* range = rule_violation(*v, value, range_text, sizeof(range_text));
+    if (range[0] != '\0') {
+      return fail(instance, "%s = %.17g is invalid: it must %s", function, label, value, range);
+    }
+  }
+  for (size_t i = 0; i < count; ++i) {
+    if (type == Type::kReal) {
+      instance->reals[references[i]] = static_cast<double>(values[i]);
+    } else {
+      instance->integers[references[i]] = static_cast<fmi2Integer>(values[i]);
+    }
+  }
+  return fmi2OK;
+}
+
+template <typename Value>
+fmi2Status get_values(fmi2Component component, const fmi2ValueReference references[], size_t count,
+                      Value values[], Type type, const char* function) {
+  InstanceBase* instance = as_base(component);
+  if (!instance) return fmi2Error;
+  if (count > 0 && (!references || !values)) return fail(instance, "a NULL array", function);
+  for (size_t i = 0; i < count; ++i) {
+    if (!find_variable(*instance->model, type, references[i])) {
+      return fail(instance, "value reference %u is not a variable of this type", function,
+                  static_cast<unsigned>(references[i]));
+    }
+    values[i] = type == Type::kReal ? static_cast<Value>(instance->reals[references[i]])
+                                    : static_cast<Value>(instance->integers[references[i]]);
+  }
+  return fmi2OK;
+}
+
+fmi2Status unsupported(fmi2Component component, const char* function) {
+  InstanceBase* instance = as_base(component);
+  if (!instance) return fmi2Error;
+  return fail(instance, "not supported by this FMU (see its modelDescription.xml capabilities)",
+              function);
+}
+
+}  // namespace
+}  // namespace phrod::fmu
+
+using phrod::fmu::as_base;
+using phrod::fmu::fail;
+using phrod::fmu::InstanceBase;
+using phrod::fmu::Mode;
+using phrod::fmu::Type;
+using phrod::fmu::unsupported;
+
+extern "C" {
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String, const fmi2CallbackFunctions* functions, fmi2Boolean,
+                              fmi2Boolean loggingOn) {
+  using phrod::fmu::refuse_instantiation;
+  if (!functions) return nullptr;
+  const phrod::fmu::Model& model = phrod::fmu::this_model();
+  if (fmuType != fmi2CoSimulation) {
+    char text[160];
+    std::snprintf(text, sizeof(text), "%s is a Co-Simulation FMU; Model Exchange is not provided",
+                  model.identifier);
+    return refuse_instantiation(functions, instanceName, text);
+  }
+  char guid[39];
+  phrod::fmu::model_guid(model, guid);
+  if (!fmuGUID || std::strcmp(fmuGUID, guid) != 0) {
+    return refuse_instantiation(functions, instanceName,
+                                "the GUID does not match this binary's modelDescription.xml");
+  }
+  const std::size_t size = phrod::fmu::instance_size();
+  InstanceBase* instance = static_cast<InstanceBase*>(phrod::fmu::allocate(functions, size));
+  if (!instance) return refuse_instantiation(functions, instanceName, "out of memory");
+  std::memset(static_cast<void*>(instance), 0, size);
+  instance->model = &model;
+  instance->callbacks = *functions;
+  std::snprintf(instance->name, sizeof(instance->name), "%s", instanceName ? instanceName : "");
+  instance->debug_logging = loggingOn == fmi2True;
+  instance->mode = Mode::kInstantiated;
+  if (!phrod::fmu::attach(instance, functions)) {
+    phrod::fmu::release(functions, instance);
+    return refuse_instantiation(functions, instanceName, "out of memory");
+  }
+  phrod::fmu::set_starts(instance);
+  phrod::fmu::on_reset(instance);
+  return instance;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+  InstanceBase* instance = as_base(c);
+  if (!instance) return;
+  phrod::fmu::detach(instance);
+  const fmi2CallbackFunctions callbacks = instance->callbacks;
+  phrod::fmu::release(&callbacks, instance);
+}
+
+const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char* fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t, const fmi2String[]) {
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  instance->debug_logging = loggingOn == fmi2True;
+  return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean,
+                               fmi2Real) {
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  if (instance->mode != Mode::kInstantiated) {
+    return fail(instance, "only allowed right after fmi2Instantiate or fmi2Reset",
+                "fmi2SetupExperiment");
+  }
+  return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  if (instance->mode != Mode::kInstantiated) {
+    return fail(instance, "only allowed right after fmi2Instantiate or fmi2Reset",
+                "fmi2EnterInitializationMode");
+  }
+  instance->mode = Mode::kInitialization;
+  return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+  constexpr const char* kFunction = "fmi2ExitInitializationMode";
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  if (instance->mode != Mode::kInitialization) {
+    return fail(instance, "only allowed in initialisation mode", kFunction);
+  }
+  const fmi2Status status = phrod::fmu::exit_initialization(instance, kFunction);
+  if (status == fmi2OK) instance->mode = Mode::kStepping;
+  return status;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  instance->mode = Mode::kInstantiated;
+  phrod::fmu::set_starts(instance);
+  phrod::fmu::on_reset(instance);
+  return fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean) {
+  constexpr const char* kFunction = "fmi2DoStep";
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  if (instance->mode != Mode::kStepping) {
+    return fail(instance, "only allowed after fmi2ExitInitializationMode and before fmi2Terminate",
+                kFunction);
+  }
+  return phrod::fmu::do_step(instance, currentCommunicationPoint, communicationStepSize, kFunction);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+  InstanceBase* instance = as_base(c);
+  if (!instance) return fmi2Error;
+  instance->mode = Mode::kTerminated;
+  return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+  return phrod::fmu::get_values(c, vr, nvr, value, Type::kReal, "fmi2GetReal");
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+  return phrod::fmu::get_values(c, vr, nvr, value, Type::kInteger, "fmi2GetInteger");
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference[], size_t nvr, fmi2Boolean[]) {
+  if (nvr == 0) return fmi2OK;
+  return fail(as_base(c), "this FMU has no Boolean variable", "fmi2GetBoolean");
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference[], size_t nvr, fmi2String[]) {
+  if (nvr == 0) return fmi2OK;
+  return fail(as_base(c), "this FMU has no String variable", "fmi2GetString");
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+  const fmi2Status status = phrod::fmu::set_values(c, vr, nvr, value, Type::kReal, "fmi2SetReal");
+  if (status != fmi2OK) return status;
+  return phrod::fmu::on_reals_set(as_base(c), vr, nvr, "fmi2SetReal");
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+  return phrod::fmu::set_values(c, vr, nvr, value, Type::kInteger, "fmi2SetInteger");
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference[], size_t nvr,
+                          const fmi2Boolean[]) {
+  if (nvr == 0) return fmi2OK;
+  return fail(as_base(c), "this FMU has no Boolean variable", "fmi2SetBoolean");
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference[], size_t nvr,
+                         const fmi2String[]) {
+  if (nvr == 0) return fmi2OK;
+  return fail(as_base(c), "this FMU has no String variable", "fmi2SetString");
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate*) {
+  return unsupported(c, "fmi2GetFMUstate");
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate) {
+  return unsupported(c, "fmi2SetFMUstate");
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate*) {
+  return unsupported(c, "fmi2FreeFMUstate");
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate, size_t*) {
+  return unsupported(c, "fmi2SerializedFMUstateSize");
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate, fmi2Byte[], size_t) {
+  return unsupported(c, "fmi2SerializeFMUstate");
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte[], size_t, fmi2FMUstate*) {
+  return unsupported(c, "fmi2DeSerializeFMUstate");
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference[], size_t,
+                                        const fmi2ValueReference[], size_t, const fmi2Real[],
+                                        fmi2Real[]) {
+  return unsupported(c, "fmi2GetDirectionalDerivative");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference[], size_t,
+                                       const fmi2Integer[], const fmi2Real[]) {
+  return unsupported(c, "fmi2SetRealInputDerivatives");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference[], size_t,
+                                        const fmi2Integer[], fmi2Real[]) {
+  return unsupported(c, "fmi2GetRealOutputDerivatives");
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind, fmi2Status*) {
+  return unsupported(c, "fmi2GetStatus");
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind, fmi2Real*) {
+  return unsupported(c, "fmi2GetRealStatus");
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind, fmi2Integer*) {
+  return unsupported(c, "fmi2GetIntegerStatus");
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind, fmi2Boolean*) {
+  return unsupported(c, "fmi2GetBooleanStatus");
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind, fmi2String*) {
+  return unsupported(c, "fmi2GetStringStatus");
+}
+
+}  // extern "C"

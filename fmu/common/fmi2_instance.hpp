@@ -1,0 +1,83 @@
+#pragma once
+/// @file fmi2_instance.hpp
+/// The part of an FMI 2.0 Co-Simulation instance that phrod's FMUs share: the host's callbacks,
+/// the life-cycle mode, the variables' values, logging, the value checks of fmi2Set*, and
+/// fmi2Instantiate's checks. fmi2_instance.cpp defines the FMI functions that are the same in
+/// every FMU: all of them, the model's part in hooks each FMU defines over its own instance
+/// (which starts with an InstanceBase): instance_size, attach, detach, on_reals_set,
+/// exit_initialization, on_reset and do_step.
+
+#include <cstddef>
+
+#include "fmi2Functions.h"
+#include "variable_table.hpp"
+
+namespace phrod::fmu {
+
+/// FMI 2.0 §4.2.4's states, as far as these FMUs tell them apart.
+enum class Mode { kInstantiated, kInitialization, kStepping, kTerminated };
+
+/// The first member of every FMU's instance (its fmi2Component points at it).
+struct InstanceBase {
+  const Model* model;
+  fmi2CallbackFunctions callbacks;
+  char name[128];
+  bool debug_logging;
+  Mode mode;
+  double* reals;  ///< Indexed by Real value reference (the FMU's own array).
+  fmi2Integer* integers;
+  char message[512];
+};
+
+inline InstanceBase* as_base(fmi2Component component) {
+  return static_cast<InstanceBase*>(component);
+}
+
+/// Sends a formatted message to the host's logger (fmi2OK messages only with debug logging).
+void log_message(InstanceBase* instance, fmi2Status status, const char* category,
+                 const char* format, ...);
+
+/// Logs "function: sentence" as an error and returns fmi2Error.
+fmi2Status fail(InstanceBase* instance, const char* format, const char* function, ...);
+
+void* allocate(const fmi2CallbackFunctions* callbacks, std::size_t size);
+void release(const fmi2CallbackFunctions* callbacks, void* memory);
+
+/// Every variable at its start value.
+void set_starts(InstanceBase* instance);
+
+// Defined by each FMU: the model's part of the FMI functions fmi2_instance.cpp defines. Each
+// is given the FMI function's name for its messages (fail(instance, ..., function, ...)).
+
+/// The FMU's model: its table and description.
+const Model& this_model();
+
+/// The size of the FMU's instance (whose first member is its InstanceBase).
+std::size_t instance_size();
+
+/// fmi2Instantiate, after the checks, on the zeroed instance: points reals and integers at the
+/// instance's arrays and allocates what the model needs (through `functions`); false when out
+/// of memory (having released what it allocated). Then every variable is set to its start
+/// value and on_reset called.
+bool attach(InstanceBase* instance, const fmi2CallbackFunctions* functions);
+
+/// fmi2FreeInstance, before the instance's own memory is released: frees the model's.
+void detach(InstanceBase* instance);
+
+/// fmi2SetReal, after the values are stored (so a tunable parameter can take effect); its
+/// status is the call's.
+fmi2Status on_reals_set(InstanceBase* instance, const fmi2ValueReference references[],
+                        std::size_t count, const char* function);
+
+/// fmi2ExitInitializationMode, called in initialisation mode: builds the model from the
+/// parameters; on fmi2OK the instance steps from then on.
+fmi2Status exit_initialization(InstanceBase* instance, const char* function);
+
+/// fmi2Reset (and fmi2Instantiate), after the mode is back to instantiated and every variable
+/// at its start value: the model's outputs before initialisation.
+void on_reset(InstanceBase* instance);
+
+/// fmi2DoStep(time, step), called only after initialisation and before fmi2Terminate.
+fmi2Status do_step(InstanceBase* instance, double time, double step, const char* function);
+
+}  // namespace phrod::fmu
