@@ -29,7 +29,7 @@ fmpy = pytest.importorskip("fmpy", reason="FMPy is not installed (pip install fm
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from phrod import _core, controllers  # noqa: E402
+from phrod import _core, controllers, fmu  # noqa: E402
 from phrod.fmu import FmuInstance, find_fmu, run_closed_loop  # noqa: E402
 
 PLANT_PATH = find_fmu("plant")
@@ -286,3 +286,17 @@ def test_closed_loop_of_the_two_fmus_reproduces_the_rig_spiral(plant_files, cont
         np.testing.assert_array_equal(logs[a]["target_m"], targets[:, a])
         np.testing.assert_array_equal(tips[:, a], logs[a]["tip_m"])
         np.testing.assert_array_equal(voltages[:, a], logs[a]["voltage_V"])
+
+
+def test_find_fmu_looks_in_the_documented_places(monkeypatch, tmp_path):
+    with pytest.raises(ValueError, match="name = 'solver' is invalid"):
+        fmu.find_fmu("solver")
+    monkeypatch.setattr(fmu, "SOURCE_ROOT", tmp_path / "tree")
+    monkeypatch.delenv("PHROD_FMU_DIR", raising=False)
+    with pytest.raises(FileNotFoundError, match="phrod_plant.fmu is not built"):
+        fmu.require_fmu("plant")
+    monkeypatch.setenv("PHROD_FMU_DIR", str(tmp_path))
+    (tmp_path / "phrod_plant.fmu").write_bytes(b"")
+    assert fmu.candidate_paths("plant")[0] == tmp_path / "phrod_plant.fmu"
+    assert fmu.require_fmu("plant") == tmp_path / "phrod_plant.fmu"
+    assert fmu.find_fmu("controller") is None
