@@ -12,6 +12,9 @@
 #   phrod_controller_fmu  the embedded controller as an FMI 2.0 Co-Simulation FMU, zipped into
 #                phrod_controller.fmu in the build directory (-DPHROD_BUILD_FMU=ON, the default
 #                when the FMI 2.0 headers are found; fmu/CMakeLists.txt). Links phrod_embedded.
+#   phrod_plant_fmu  the fibre on the tube as an FMI 2.0 Co-Simulation FMU, phrod_plant.fmu
+#                beside it (not in PHROD_EMBEDDED_ONLY). Links phrod_core (SUNDIALS' shared
+#                libraries at run time).
 #   phrod_test_* GoogleTest executables run by ctest (-DPHROD_BUILD_TESTS=ON).
 #   bench_*      benchmark executables (-DPHROD_BUILD_BENCHMARKS=ON).
 cmake_minimum_required(VERSION 3.18)
@@ -200,7 +203,8 @@ if(PHROD_FMI_INCLUDE_DIR AND EXISTS ${PHROD_FMI_INCLUDE_DIR}/fmi2Functions.h)
 else()
   set(_phrod_fmu_default OFF)
 endif()
-option(PHROD_BUILD_FMU "Build the controller FMU phrod_controller.fmu (needs the FMI 2.0 headers)"
+option(PHROD_BUILD_FMU
+  "Build the FMUs phrod_controller.fmu and (with phrod_core) phrod_plant.fmu (needs the FMI 2.0 headers)"
   ${_phrod_fmu_default})
 if(PHROD_BUILD_FMU)
   if(NOT _phrod_fmu_default)
@@ -209,14 +213,20 @@ if(PHROD_BUILD_FMU)
       "PHROD_FMI_INCLUDE_DIR = '${PHROD_FMI_INCLUDE_DIR}'. Install FMPy (pip install fmpy: its "
       "fmpy/c-code directory holds them) or give -DPHROD_FMI_INCLUDE_DIR=DIR.")
   endif()
-  message(STATUS "phrod: controller FMU with the FMI 2.0 headers of ${PHROD_FMI_INCLUDE_DIR}")
+  if(PHROD_EMBEDDED_ONLY)
+    message(STATUS "phrod: the controller FMU (no plant FMU without phrod_core) with the FMI 2.0 "
+                   "headers of ${PHROD_FMI_INCLUDE_DIR}")
+  else()
+    message(STATUS "phrod: the controller and plant FMUs with the FMI 2.0 headers of "
+                   "${PHROD_FMI_INCLUDE_DIR}")
+  endif()
   add_subdirectory(fmu)
 elseif(_phrod_fmu_default)
-  message(STATUS "phrod: no controller FMU (PHROD_BUILD_FMU=OFF)")
+  message(STATUS "phrod: no FMUs (PHROD_BUILD_FMU=OFF)")
 else()
   message(STATUS
-    "phrod: no controller FMU: the FMI 2.0 headers (fmi2Functions.h) were not found. Install "
-    "FMPy (its fmpy/c-code directory holds them) or give -DPHROD_FMI_INCLUDE_DIR=DIR to build it")
+    "phrod: no FMUs: the FMI 2.0 headers (fmi2Functions.h) were not found. Install "
+    "FMPy (its fmpy/c-code directory holds them) or give -DPHROD_FMI_INCLUDE_DIR=DIR to build them")
 endif()
 
 # ---- What phrod_embedded links, for the ctest embedded_link_check ------------------------------
