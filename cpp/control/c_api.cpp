@@ -9,6 +9,14 @@
 
 #include "control/c_api_error.hpp"
 #include "phrod/control/embedded_controller.hpp"
+#include "phrod/control/learning_buffer.hpp"
+
+struct phrod_learning {
+  phrod::LearningBuffer buffer;
+  bool owns_memory = false;
+};
+
+static_assert(PHROD_LEARNING_MAX_SAMPLES == phrod::kLearningMaxSamples, "learning capacity");
 
 struct phrod_controller {
   phrod::EmbeddedController controller;
@@ -231,6 +239,137 @@ int phrod_controller_set_compensation(phrod_controller* controller, const phrod_
 int phrod_controller_reset(phrod_controller* controller) {
   if (!controller) return fail(PHROD_ERROR_NULL_POINTER, "phrod_controller_reset: NULL");
   controller->controller.reset();
+  return PHROD_OK;
+}
+
+namespace {
+
+phrod::LearningBufferConfig to_cpp(const phrod_learning_config& c) {
+  phrod::LearningBufferConfig config;
+  config.samples = c.samples;
+  config.learning_taps = c.learning_taps;
+  config.learning_tap_count = c.learning_tap_count;
+  config.learning_advance = c.learning_advance;
+  config.q_numerator = c.q_numerator;
+  config.q_denominator = c.q_denominator;
+  config.q_length = c.q_length;
+  config.window_first = c.window_first;
+  config.window_count = c.window_count;
+  return config;
+}
+
+int learning_status(const char* problem, int code) {
+  if (problem[0] != '\0') return fail(code, problem);
+  phrod::c_api::clear_error();
+  return PHROD_OK;
+}
+
+}  // namespace
+
+size_t phrod_learning_size(void) { return sizeof(phrod_learning); }
+
+size_t phrod_learning_alignment(void) { return alignof(phrod_learning); }
+
+int phrod_learning_init(void* buffer, size_t size, const phrod_learning_config* config,
+                        phrod_learning** learning) {
+  if (!buffer || !config || !learning) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_init: a pointer argument is NULL");
+  }
+  if (size < sizeof(phrod_learning)) {
+    return fail(PHROD_ERROR_BUFFER_TOO_SMALL,
+                "phrod_learning_init: the buffer is smaller than phrod_learning_size()");
+  }
+  if (reinterpret_cast<std::uintptr_t>(buffer) % alignof(phrod_learning) != 0) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_learning_init: the buffer is not aligned to phrod_learning_alignment()");
+  }
+  const phrod::LearningBufferConfig cpp_config = to_cpp(*config);
+  const char* problem = phrod::LearningBuffer::check(cpp_config);
+  if (problem[0] != '\0') return fail(PHROD_ERROR_INVALID_CONFIG, problem);
+  phrod_learning* placed = new (buffer) phrod_learning;
+  placed->buffer.configure(cpp_config);
+  *learning = placed;
+  phrod::c_api::clear_error();
+  return PHROD_OK;
+}
+
+int phrod_learning_create(const phrod_learning_config* config, phrod_learning** learning) {
+  if (!config || !learning) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_create: a pointer argument is NULL");
+  }
+  void* memory = std::malloc(sizeof(phrod_learning));
+  if (!memory) return fail(PHROD_ERROR_OUT_OF_MEMORY, "phrod_learning_create: out of memory");
+  const int status = phrod_learning_init(memory, sizeof(phrod_learning), config, learning);
+  if (status != PHROD_OK) {
+    std::free(memory);
+    return status;
+  }
+  (*learning)->owns_memory = true;
+  return PHROD_OK;
+}
+
+void phrod_learning_destroy(phrod_learning* learning) {
+  if (!learning || !learning->owns_memory) return;
+  learning->~phrod_learning();
+  std::free(learning);
+}
+
+int phrod_learning_load_reference(phrod_learning* learning, const double* reference, int count) {
+  if (!learning) return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_load_reference: NULL");
+  return learning_status(learning->buffer.load_reference(reference, count),
+                         PHROD_ERROR_INVALID_VALUE);
+}
+
+int phrod_learning_begin_frame(phrod_learning* learning, int* swapped) {
+  if (!learning) return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_begin_frame: NULL");
+  const bool did = learning->buffer.begin_frame();
+  if (swapped) *swapped = did ? 1 : 0;
+  return PHROD_OK;
+}
+
+int phrod_learning_reference(const phrod_learning* learning, int k, double* reference) {
+  if (!learning || !reference) {
+    return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_reference: a pointer argument is NULL");
+  }
+  if (k < 0 || k >= learning->buffer.samples()) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_learning_reference: k must lie in 0..samples-1");
+  }
+  *reference = learning->buffer.reference(k);
+  return PHROD_OK;
+}
+
+int phrod_learning_record(phrod_learning* learning, int k, double error) {
+  if (!learning) return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_record: NULL");
+  return learning_status(learning->buffer.record(k, error), PHROD_ERROR_INVALID_VALUE);
+}
+
+int phrod_learning_end_frame(phrod_learning* learning, phrod_frame_error* error) {
+  if (!learning) return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_end_frame: NULL");
+  phrod::FrameError frame;
+  const char* problem = learning->buffer.end_frame(&frame);
+  if (problem[0] == '\0' && error) {
+    *error = phrod_frame_error{frame.max_abs, frame.rms, frame.samples};
+  }
+  return learning_status(problem, PHROD_ERROR_INVALID_VALUE);
+}
+
+int phrod_learning_update(phrod_learning* learning) {
+  if (!learning) return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_update: NULL");
+  return learning_status(learning->buffer.update(), PHROD_ERROR_INVALID_VALUE);
+}
+
+int phrod_learning_copy_reference(const phrod_learning* learning, double* reference, int count) {
+  if (!learning || !reference) {
+    return fail(PHROD_ERROR_NULL_POINTER,
+                "phrod_learning_copy_reference: a pointer argument is NULL");
+  }
+  if (count != learning->buffer.samples()) {
+    return fail(PHROD_ERROR_INVALID_VALUE,
+                "phrod_learning_copy_reference: count must be the frame's samples");
+  }
+  const double* active = learning->buffer.active_reference();
+  for (int k = 0; k < count; ++k) reference[k] = active[k];
   return PHROD_OK;
 }
 

@@ -125,6 +125,60 @@ void phrod_tube_model_identity(phrod_tube_model* model);
  * in phrod_last_error on PHROD_ERROR_INVALID_VALUE, the controller unchanged); configuration
  * time, not the loop (it may allocate while validating). */
 int phrod_controller_set_compensation(phrod_controller* controller, const phrod_tube_model* model);
+/* Iterative learning control over repeated frames (phrod/control/learning_buffer.hpp): one
+ * axis's learned reference over a frame and the measured error of the frame being run, with the
+ * update r <- Q (r + L e) between frames, L a non-causal FIR (the frame mirrored at its ends)
+ * and Q an IIR run forward and backward as scipy.signal.filtfilt(padtype="even"), both computed
+ * on the host (phrod.scenarios.learning.IlcDesign.learning_taps, q_coefficients). Double
+ * buffered: phrod_learning_update may run in a lower-priority context while the next frame
+ * runs; phrod_learning_begin_frame swaps a finished update in. reference/record are O(1) and
+ * allocate nothing; the update allocates nothing. Storage: phrod_learning_size() bytes
+ * (about 1.6 MB: frames up to PHROD_LEARNING_MAX_SAMPLES samples). */
+typedef struct phrod_learning phrod_learning;
+
+#define PHROD_LEARNING_MAX_SAMPLES 20000
+
+typedef struct {
+  int samples;                  /* the frame's samples N, 2..PHROD_LEARNING_MAX_SAMPLES */
+  const double* learning_taps;  /* L: (L e)[n] = sum_j taps[j] e[n + advance - j] */
+  int learning_tap_count;       /* 1..2N-2 (2N-2: L exactly, on the mirrored frame) */
+  int learning_advance;         /* 0..count-1 */
+  const double* q_numerator;    /* Q's b, q_length values */
+  const double* q_denominator;  /* Q's a: a[0] != 0, every root inside the unit circle */
+  int q_length;                 /* 0: no Q; else 1..9, and N > 3 q_length */
+  int window_first;             /* the samples the frame's error is judged on; */
+  int window_count;             /*   count 0: the whole frame */
+} phrod_learning_config;
+
+typedef struct {
+  double max_abs_error; /* over the window, the error's unit (m) */
+  double rms_error;
+  int samples;
+} phrod_frame_error;
+
+size_t phrod_learning_size(void);
+size_t phrod_learning_alignment(void);
+/* Validates `config` (a sentence naming the bad argument in phrod_last_error) and places the
+ * buffer in `buffer`; the reference starts at 0 (load one with phrod_learning_load_reference). */
+int phrod_learning_init(void* buffer, size_t size, const phrod_learning_config* config,
+                        phrod_learning** learning);
+int phrod_learning_create(const phrod_learning_config* config, phrod_learning** learning);
+void phrod_learning_destroy(phrod_learning* learning);
+/* The active reference, `count` (= N) finite values; drops a pending update and the records. */
+int phrod_learning_load_reference(phrod_learning* learning, const double* reference, int count);
+/* Starts a frame; *swapped (may be NULL) is 1 when a finished update became the reference. */
+int phrod_learning_begin_frame(phrod_learning* learning, int* swapped);
+/* Per control period: the learned reference at sample k, and the measured error e_k (in order,
+ * 0..N-1, finite). */
+int phrod_learning_reference(const phrod_learning* learning, int k, double* reference);
+int phrod_learning_record(phrod_learning* learning, int k, double error);
+/* Closes the frame's record (all N samples) and gives its max and RMS error over the window. */
+int phrod_learning_end_frame(phrod_learning* learning, phrod_frame_error* error);
+/* pending <- Q (active + L closed error); taken by the next begin_frame. */
+int phrod_learning_update(phrod_learning* learning);
+/* Copies the active reference (count = N values) out. */
+int phrod_learning_copy_reference(const phrod_learning* learning, double* reference, int count);
+
 /* The sentence describing the last failed call on this thread ("" if none). */
 const char* phrod_last_error(void);
 
