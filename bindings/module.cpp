@@ -47,4 +47,5 @@ PYBIND11_MODULE(_core, module) {
   phrod::bindings::bind_modal_observer(module);  // before closed_loop: its defaults use it
   phrod::bindings::bind_closed_loop(module);
   // Later concepts add one line each below.
+  phrod::bindings::bind_learning_buffer(module);
 }

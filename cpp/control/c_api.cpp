@@ -332,8 +332,7 @@ int phrod_learning_reference(const phrod_learning* learning, int k, double* refe
     return fail(PHROD_ERROR_NULL_POINTER, "phrod_learning_reference: a pointer argument is NULL");
   }
   if (k < 0 || k >= learning->buffer.samples()) {
-    return fail(PHROD_ERROR_INVALID_VALUE,
-                "phrod_learning_reference: k must lie in 0..samples-1");
+    return fail(PHROD_ERROR_INVALID_VALUE, "phrod_learning_reference: k must lie in 0..samples-1");
   }
   *reference = learning->buffer.reference(k);
   return PHROD_OK;

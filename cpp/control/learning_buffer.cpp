@@ -77,8 +77,7 @@ const char* LearningBuffer::check(const LearningBufferConfig& c) {
       return "samples must exceed Q's pad 3*q_length (filtfilt's default padlen)";
     }
   }
-  if (c.window_first < 0 || c.window_count < 0 ||
-      c.window_first + c.window_count > c.samples) {
+  if (c.window_first < 0 || c.window_count < 0 || c.window_first + c.window_count > c.samples) {
     return "window_first and window_count must lie in the frame: 0 <= first, 0 <= count, "
            "first + count <= samples (count 0: the whole frame)";
   }

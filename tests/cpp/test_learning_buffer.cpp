@@ -211,8 +211,7 @@ TEST(LearningCApi, PlacedFrameUpdateAndRefusals) {
   std::vector<unsigned char> storage(phrod_learning_size() + phrod_learning_alignment());
   void* aligned = storage.data();
   std::size_t space = storage.size();
-  ASSERT_NE(std::align(phrod_learning_alignment(), phrod_learning_size(), aligned, space),
-            nullptr);
+  ASSERT_NE(std::align(phrod_learning_alignment(), phrod_learning_size(), aligned, space), nullptr);
   const double taps[2] = {1.0, 1.0};
   phrod_learning_config config{};
   config.samples = 4;

@@ -139,15 +139,15 @@ typedef struct phrod_learning phrod_learning;
 #define PHROD_LEARNING_MAX_SAMPLES 20000
 
 typedef struct {
-  int samples;                  /* the frame's samples N, 2..PHROD_LEARNING_MAX_SAMPLES */
-  const double* learning_taps;  /* L: (L e)[n] = sum_j taps[j] e[n + advance - j] */
-  int learning_tap_count;       /* 1..2N-2 (2N-2: L exactly, on the mirrored frame) */
-  int learning_advance;         /* 0..count-1 */
-  const double* q_numerator;    /* Q's b, q_length values */
-  const double* q_denominator;  /* Q's a: a[0] != 0, every root inside the unit circle */
-  int q_length;                 /* 0: no Q; else 1..9, and N > 3 q_length */
-  int window_first;             /* the samples the frame's error is judged on; */
-  int window_count;             /*   count 0: the whole frame */
+  int samples;                 /* the frame's samples N, 2..PHROD_LEARNING_MAX_SAMPLES */
+  const double* learning_taps; /* L: (L e)[n] = sum_j taps[j] e[n + advance - j] */
+  int learning_tap_count;      /* 1..2N-2 (2N-2: L exactly, on the mirrored frame) */
+  int learning_advance;        /* 0..count-1 */
+  const double* q_numerator;   /* Q's b, q_length values */
+  const double* q_denominator; /* Q's a: a[0] != 0, every root inside the unit circle */
+  int q_length;                /* 0: no Q; else 1..9, and N > 3 q_length */
+  int window_first;            /* the samples the frame's error is judged on; */
+  int window_count;            /*   count 0: the whole frame */
 } phrod_learning_config;
 
 typedef struct {

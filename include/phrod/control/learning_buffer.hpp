@@ -47,7 +47,7 @@ constexpr int kLearningMaxPad = 3 * kLearningMaxQLength;
 
 /// What the host computed; the arrays are the caller's and are copied by configure.
 struct LearningBufferConfig {
-  int samples = 0;                      ///< N, the frame's samples (> Q's pad, <= max)
+  int samples = 0;                        ///< N, the frame's samples (> Q's pad, <= max)
   const double* learning_taps = nullptr;  ///< L's FIR taps
   int learning_tap_count = 0;             ///< 1..2N-2
   int learning_advance = 0;               ///< 0..count-1: taps[advance] multiplies e[n]
@@ -112,7 +112,7 @@ class LearningBuffer {
   int window_first_ = 0;
   int window_count_ = 0;
   double reversed_taps_[kLearningMaxTaps] = {};  // taps[count-1-i]: a forward dot product
-  double q_b_[kLearningMaxQLength] = {};          // normalised by a[0]
+  double q_b_[kLearningMaxQLength] = {};         // normalised by a[0]
   double q_a_[kLearningMaxQLength] = {};
   double q_zi_[kLearningMaxQLength] = {};  // lfilter_zi(b, a)
   double references_[2][kLearningMaxSamples] = {};

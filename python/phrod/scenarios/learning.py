@@ -161,6 +161,56 @@ class IlcDesign:
         spectrum = np.fft.rfft(mirrored)
         return np.fft.irfft(spectrum * self._learning, n=self._count)[: self.samples]
 
+    # -- the coefficients the embedded buffer takes (phrod._core.LearningBuffer, C API
+    #    phrod_learning_*; include/phrod/control/learning_buffer.hpp) --------------------------
+
+    def learning_taps(self, count: Optional[int] = None) -> tuple:
+        """(taps, advance): L as the embedded buffer's FIR, (L e)[n] = sum_j taps[j]
+        e[n + advance - j] over the frame mirrored at its ends. ``count`` None: all 2N-2 taps
+        of L's circular impulse response on the mirrored frame, so the FIR is apply_learning
+        exactly (to round-off); fewer: the ``count`` consecutive lags (lag 0 among them) that
+        hold the most of sum |h|, the rest dropped (bound: dropped_learning_weight)."""
+        period = self._count
+        impulse = np.fft.irfft(self._learning, n=period)  # h[lag mod 2N-2]
+        count = period if count is None else check_integer("count", count, low=1, high=period)
+        if count == period:
+            advance = period // 2
+        else:
+            # The window of lags -advance .. count-1-advance, advance in 0..count-1.
+            magnitude = np.abs(impulse)
+            cumulative = np.concatenate([[0.0], np.cumsum(np.concatenate([magnitude,
+                                                                          magnitude]))])
+            advances = np.arange(count)
+            starts = (-advances) % period
+            weights = cumulative[starts + count] - cumulative[starts]
+            advance = int(advances[int(np.argmax(weights))])
+        taps = impulse[(np.arange(count) - advance) % period]
+        return taps, advance
+
+    def dropped_learning_weight(self, count: int) -> float:
+        """sum |h| over the lags learning_taps(count) drops: max |L e - FIR e| <= this times
+        max |e|."""
+        taps, _ = self.learning_taps(count)
+        return float(np.sum(np.abs(np.fft.irfft(self._learning, n=self._count)))
+                     - np.sum(np.abs(taps)))
+
+    @property
+    def q_coefficients(self) -> Optional[tuple]:
+        """Q's (b, a) (run forward and backward, filtfilt padtype "even"); None: no Q."""
+        if self.q_cutoff_hz is None:
+            return None
+        return tuple(np.asarray(c, dtype=float) for c in self._q)
+
+    def embedded_buffer(self, count: Optional[int] = None, window=None):
+        """The embedded ILC buffer (phrod._core.LearningBuffer) holding this design: L as
+        learning_taps(count), Q's coefficients; ``window`` (first, count) of frame samples the
+        frame's error is judged on (None: the whole frame)."""
+        taps, advance = self.learning_taps(count)
+        q = self.q_coefficients
+        b, a = ([], []) if q is None else (list(q[0]), list(q[1]))
+        first, length = (0, 0) if window is None else window
+        return _core.LearningBuffer(self.samples, list(taps), advance, b, a, first, length)
+
     def update(self, reference: np.ndarray, error: np.ndarray) -> np.ndarray:
         """r_{k+1} = Q (r_k + L e_k); ValueError for a record of the wrong length or with a
         non-finite value."""
