@@ -26,6 +26,11 @@
 /// loop uses, so it may run in a lower-priority context while the next frame runs; begin_frame
 /// swaps a finished update in (O(1)). An update that has not finished by the next begin_frame
 /// leaves that frame on the old reference (the learning is then one frame late, never torn).
+/// Threads: update may overlap reference, record and begin_frame (disjoint buffers; the
+/// finished flag is an acquire/release atomic); start it after end_frame has returned (the
+/// hand-over to the update's task orders the two), and let it finish before the next
+/// end_frame (refused while it runs) and load_reference/configure. The flags refuse misuse;
+/// they are not a lock.
 ///
 /// Real-time contract: nothing here allocates or throws; reference/record are O(1), end_frame
 /// O(N), update O(N (count + 4 length)). Storage is fixed: kLearningMaxSamples per buffer.
