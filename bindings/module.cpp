@@ -48,4 +48,5 @@ PYBIND11_MODULE(_core, module) {
   phrod::bindings::bind_closed_loop(module);
   // Later concepts add one line each below.
   phrod::bindings::bind_live_rig(module);  // after the rig: it holds the rig's options
+  phrod::bindings::bind_learning_buffer(module);
 }
