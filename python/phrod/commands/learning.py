@@ -31,9 +31,9 @@ from ..scenarios.learning import learn_in_simulation, learn_on_rig, plot_learnin
 from ..scenarios.rig import rig_samples
 from .common import (
     add_actuator_arguments,
+    add_output_arguments,
     add_robot_arguments,
     announce_work,
-    figure_file,
     load_robot,
     output_file,
     record_outputs,
@@ -72,9 +72,7 @@ def register_learning(kinds) -> None:
                           help="tube voltage amplitude of each line, V")
     response.add_argument("--update-model", type=output_file, metavar="OUT.toml",
                           help="write the model updated on the response (a robot file)")
-    response.add_argument("--json", action="store_true")
-    response.add_argument("--plot", type=figure_file, metavar="FILE",
-                          help="Bode figure: measurement, model before and after")
+    add_output_arguments(response, plot="Bode figure: measurement, model before and after")
     response.set_defaults(handler=run_frequency_response)
 
     learn = kinds.add_parser(
@@ -106,9 +104,7 @@ def register_learning(kinds) -> None:
                        help="Q's cut-off, Hz (default 40)")
     learn.add_argument("--simulation", action="store_true",
                        help="learn in the continuous simulation loop instead of the rig")
-    learn.add_argument("--json", action="store_true")
-    learn.add_argument("--plot", type=figure_file, metavar="FILE",
-                       help="error against iteration and the learned reference")
+    add_output_arguments(learn, plot="error against iteration and the learned reference")
     learn.set_defaults(handler=run_learn)
 
 
