@@ -14,19 +14,12 @@ PT230-class tube compensated and decoupled. Commanded positions unless said.
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
 from phrod import Robot
 from phrod.scenarios.image import run_image
 
 HYSTERESIS_ONLY = ("hysteresis", "creep", "amplifier")
-COUPLING_ONLY = """[actuator.coupling]
-axis_gains = [1.0, 0.96]
-matrix = [1.0, 0.03, -0.02, 1.0]
-sensor_rotation_rad = 0.0087
-"""
 
 
 def main(argv=None) -> int:
@@ -35,19 +28,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     linear = Robot.preset("fiber")
     full = linear.with_actuator("nonlinear")
-    with tempfile.TemporaryDirectory() as scratch:
-        path = Path(scratch) / "coupling.toml"
-        path.write_text(COUPLING_ONLY, encoding="utf-8")
-        coupled = linear.with_actuator(str(path))
-        # The preset's tube without its coupling: its hysteresis, creep and amplifier tables.
-        data = full.as_dict()["actuator"]
-        lines = []
-        for table in HYSTERESIS_ONLY:
-            lines.append(f"[actuator.{table}]")
-            for key, value in data[table].items():
-                lines.append(f"{key} = {value!r}".replace("(", "[").replace(")", "]"))
-        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        nonlinear = linear.with_actuator(str(path))
+    coupled = linear.with_actuator("nonlinear", tables=("coupling",))
+    # The preset's tube without its coupling: its hysteresis, creep and amplifier tables.
+    nonlinear = linear.with_actuator("nonlinear", tables=HYSTERESIS_ONLY)
     cases = [("linear tube", linear, {}),
              ("linear tube, measured positions", linear, {"positions": "measured"}),
              ("hysteresis + creep", nonlinear, {}),

@@ -17,18 +17,10 @@ time and real-time factor of one run.
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
 from phrod import Robot
 from phrod.scenarios import rig_xy
-
-COUPLING_ONLY = """[actuator.coupling]
-axis_gains = [1.0, 0.96]
-matrix = [1.0, 0.03, -0.02, 1.0]
-sensor_rotation_rad = 0.0087
-"""
 
 
 def main(argv=None) -> int:
@@ -39,10 +31,7 @@ def main(argv=None) -> int:
                         "the 10 µm spiral needs 208 V static per axis)")
     args = parser.parse_args(argv)
     linear = Robot.preset("fiber")
-    with tempfile.TemporaryDirectory() as scratch:
-        path = Path(scratch) / "coupling.toml"
-        path.write_text(COUPLING_ONLY, encoding="utf-8")
-        coupled = linear.with_actuator(str(path))
+    coupled = linear.with_actuator("nonlinear", tables=("coupling",))
     nonlinear = linear.with_actuator("nonlinear")
     laws = ("collocated",) if args.smoke else ("ida-pbc", "collocated", "observer")
     cases = (("uncoupled, linear", linear, False, False),

@@ -29,6 +29,25 @@ py::array_t<T> as_array(const std::vector<T>& values) {
   return out;
 }
 
+// One rig plant per bending direction, of the kind the caller names ('fiber' or 'rigid').
+std::array<std::unique_ptr<RigPlant>, 2> bending_planes(const std::string& plant_kind,
+                                                        const RodParams& rod,
+                                                        const PiezoParams& piezo, int elements,
+                                                        double sample_period) {
+  std::array<std::unique_ptr<RigPlant>, 2> planes;
+  for (auto& plane : planes) {
+    if (plant_kind == "fiber") {
+      plane = std::make_unique<FiberRigPlant>(rod, piezo, elements, sample_period);
+    } else if (plant_kind == "rigid") {
+      plane = std::make_unique<RigidFiberPlant>(piezo);
+    } else {
+      throw std::invalid_argument("plant = '" + plant_kind +
+                                  "' is invalid: use 'fiber' or 'rigid'");
+    }
+  }
+  return planes;
+}
+
 py::dict record_dict(const TwoAxisRigRecord& record) {
   py::dict out;
   out["t_s"] = as_array(record.time);
@@ -93,18 +112,8 @@ void bind_two_axis_rig(py::module_& module) {
         options.tube = tubes;
         options.coupling = plant_coupling;
         options.decoupling = decoupling;
-        std::unique_ptr<RigPlant> planes[2];
-        for (auto& plane : planes) {
-          if (plant_kind == "fiber") {
-            plane =
-                std::make_unique<FiberRigPlant>(rod, piezo, elements, controllers[0].sample_period);
-          } else if (plant_kind == "rigid") {
-            plane = std::make_unique<RigidFiberPlant>(piezo);
-          } else {
-            throw std::invalid_argument("plant = '" + plant_kind +
-                                        "' is invalid: use 'fiber' or 'rigid'");
-          }
-        }
+        auto planes =
+            bending_planes(plant_kind, rod, piezo, elements, controllers[0].sample_period);
         TwoAxisRigRecord record;
         {
           Interruptible interruptible;  // Ctrl-C polled every tick; the GIL released
@@ -143,17 +152,7 @@ void bind_two_axis_rig(py::module_& module) {
         options.amplifier = amplifiers;
         options.tube = tubes;
         options.coupling = plant_coupling;
-        std::unique_ptr<RigPlant> planes[2];
-        for (auto& plane : planes) {
-          if (plant_kind == "fiber") {
-            plane = std::make_unique<FiberRigPlant>(rod, piezo, elements, sample_period);
-          } else if (plant_kind == "rigid") {
-            plane = std::make_unique<RigidFiberPlant>(piezo);
-          } else {
-            throw std::invalid_argument("plant = '" + plant_kind +
-                                        "' is invalid: use 'fiber' or 'rigid'");
-          }
-        }
+        auto planes = bending_planes(plant_kind, rod, piezo, elements, sample_period);
         TwoAxisRigRecord record;
         {
           Interruptible interruptible;

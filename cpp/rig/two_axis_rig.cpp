@@ -12,6 +12,39 @@
 
 namespace phrod {
 
+namespace {
+
+const AxisCoupling& validated_tube_coupling(const AxisCoupling& coupling) {
+  try {
+    coupling.validate();
+  } catch (const std::invalid_argument& error) {
+    throw std::invalid_argument(std::string(error.what()) + " (the tube's coupling)");
+  }
+  return coupling;
+}
+
+// The two bending planes behind the tube's coupling, each a simulated rig with its own
+// sensors, amplifier and tube, sampled at the controller's period; the y rig converts its
+// sensors at the ticks the x rig's clock advances the coupled plant to.
+struct CoupledRigs {
+  CoupledRigs(RigPlant& bending_x, RigPlant& bending_y, const TwoAxisRigOptions& options)
+      : plant(bending_x, bending_y, validated_tube_coupling(options.coupling)),
+        view_x(plant, 0),
+        view_y(plant, 1),
+        rig_x(view_x, options.controller[0].sample_period, options.tip_sensor[0],
+              options.actuator_sensor[0], options.amplifier[0], options.tube[0]),
+        rig_y(view_y, options.controller[0].sample_period, options.tip_sensor[1],
+              options.actuator_sensor[1], options.amplifier[1], options.tube[1]) {
+    plant.set_y_rig(&rig_y);
+  }
+
+  CoupledPlant plant;
+  CoupledPlant::View view_x, view_y;
+  SimulatedRig rig_x, rig_y;
+};
+
+}  // namespace
+
 TwoAxisRigRecord run_two_axis_rig(RigPlant& bending_x, RigPlant& bending_y,
                                   const Trajectory& target, const TwoAxisRigOptions& options) {
   require_positive("duration", options.duration, "s");
@@ -23,19 +56,10 @@ TwoAxisRigRecord run_two_axis_rig(RigPlant& bending_x, RigPlant& bending_y,
                                      ? " (the controller's decoupling)"
                                      : ""));
   }
-  try {
-    options.coupling.validate();
-  } catch (const std::invalid_argument& error) {
-    throw std::invalid_argument(std::string(error.what()) + " (the tube's coupling)");
-  }
   const double period = options.controller[0].sample_period;
-  CoupledPlant plant(bending_x, bending_y, options.coupling);
-  CoupledPlant::View view_x(plant, 0), view_y(plant, 1);
-  SimulatedRig rig_x(view_x, period, options.tip_sensor[0], options.actuator_sensor[0],
-                     options.amplifier[0], options.tube[0]);
-  SimulatedRig rig_y(view_y, period, options.tip_sensor[1], options.actuator_sensor[1],
-                     options.amplifier[1], options.tube[1]);
-  plant.set_y_rig(&rig_y);
+  CoupledRigs coupled(bending_x, bending_y, options);
+  const CoupledPlant& plant = coupled.plant;
+  SimulatedRig &rig_x = coupled.rig_x, &rig_y = coupled.rig_y;
   SimulatedRig* rigs[2] = {&rig_x, &rig_y};
   TwoAxisController controller(options.controller[0], options.controller[1], options.decoupling);
   const TrajectoryAxisSchedule schedules[2] = {TrajectoryAxisSchedule(target, 0),
@@ -128,20 +152,11 @@ TwoAxisRigRecord run_open_loop_two_axis_rig(
         "run_open_loop_two_axis_rig commands is empty: give one row (x, y) per period");
   }
   require_finite("run_open_loop_two_axis_rig commands", Eigen::MatrixXd(commands), "V");
-  try {
-    options.coupling.validate();
-  } catch (const std::invalid_argument& error) {
-    throw std::invalid_argument(std::string(error.what()) + " (the tube's coupling)");
-  }
   const double period = options.controller[0].sample_period;
   require_positive("sample_period", period, "s");
-  CoupledPlant plant(bending_x, bending_y, options.coupling);
-  CoupledPlant::View view_x(plant, 0), view_y(plant, 1);
-  SimulatedRig rig_x(view_x, period, options.tip_sensor[0], options.actuator_sensor[0],
-                     options.amplifier[0], options.tube[0]);
-  SimulatedRig rig_y(view_y, period, options.tip_sensor[1], options.actuator_sensor[1],
-                     options.amplifier[1], options.tube[1]);
-  plant.set_y_rig(&rig_y);
+  CoupledRigs coupled(bending_x, bending_y, options);
+  const CoupledPlant& plant = coupled.plant;
+  SimulatedRig &rig_x = coupled.rig_x, &rig_y = coupled.rig_y;
   SimulatedRig* rigs[2] = {&rig_x, &rig_y};
   TwoAxisRigRecord record;
   const double nan = std::numeric_limits<double>::quiet_NaN();

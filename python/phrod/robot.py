@@ -22,7 +22,7 @@ import numbers
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional, Tuple, Union
+from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -942,11 +942,20 @@ class Robot:
         merged["controller"]["compensate_actuator"] = True
         return Robot.from_dict(merged, source=f"{self.source or '<robot>'} + --compensate")
 
-    def with_actuator(self, actuator: PathLike) -> Robot:
+    def with_actuator(self, actuator: PathLike, *,
+                      tables: Optional[Sequence[str]] = None) -> Robot:
         """A copy whose tube takes the tables of an actuator file (``--actuator FILE``: a TOML
-        file with [actuator.hysteresis], [actuator.creep] and/or [actuator.amplifier], e.g. a
-        robot file) or of the preset ``"nonlinear"`` (a PT230-class tube, docs/model.md).
-        Tables the file has replace the robot's; keys of [actuator.amplifier] are merged."""
+        file with [actuator.hysteresis], [actuator.creep], [actuator.amplifier] and/or
+        [actuator.coupling], e.g. a robot file) or of the preset ``"nonlinear"`` (a PT230-class
+        tube, docs/model.md). Tables the file has replace the robot's; keys of
+        [actuator.amplifier] are merged. ``tables`` takes only the named ones (e.g.
+        ``("coupling",)``: the preset's x-y coupling on an otherwise linear tube); each must be
+        in the file."""
+        if tables is not None:
+            unknown = [name for name in tables if name not in ACTUATOR_FILE_TABLES]
+            if unknown or not tables:
+                raise ValueError(f"tables = {tuple(tables)!r} is invalid: give one or more of "
+                                 + ", ".join(ACTUATOR_FILE_TABLES))
         if isinstance(actuator, str) and actuator in ACTUATOR_PRESETS:
             path, source = PRESET_FOLDER / ACTUATOR_PRESETS[actuator], f"actuator {actuator}"
         else:
@@ -958,12 +967,17 @@ class Robot:
         except tomllib.TOMLDecodeError as error:
             raise _fail(source, "", f"invalid TOML: {error}") from None
         table = _table(data, "actuator", source)
-        tables = {name: table[name] for name in ACTUATOR_FILE_TABLES if name in table}
-        if not tables:
+        wanted = ACTUATOR_FILE_TABLES if tables is None else tuple(tables)
+        chosen = {name: table[name] for name in wanted if name in table}
+        if tables is not None and len(chosen) < len(set(wanted)):
+            missing = [name for name in wanted if name not in table]
+            raise _fail(source, "actuator", "has no table "
+                        + ", ".join(f"[actuator.{name}]" for name in missing))
+        if not chosen:
             raise _fail(source, "actuator", "has none of the tables "
                         + ", ".join(f"[actuator.{name}]" for name in ACTUATOR_FILE_TABLES))
         merged = self.as_dict()
-        for name, value in tables.items():
+        for name, value in chosen.items():
             if not isinstance(value, dict):
                 raise _fail(source, f"actuator.{name}", f"{value!r} is {_kind_name(value)}: it "
                                                         f"must be a table ([actuator.{name}])")
@@ -971,6 +985,8 @@ class Robot:
                 merged["actuator"]["amplifier"].update(value)
             else:
                 merged["actuator"][name] = value
+        if tables is not None:
+            source += " (" + ", ".join(chosen) + ")"
         robot = Robot.from_dict(merged, source=f"{self.source or '<robot>'} + {source}")
         return robot
 

@@ -8,16 +8,7 @@
 
 #include "phrod/control/c_api.h"
 
-static int passed = 0, failed = 0;
-#define CHECK(condition)                                                            \
-  do {                                                                              \
-    if (condition) {                                                                \
-      ++passed;                                                                     \
-    } else {                                                                        \
-      ++failed;                                                                     \
-      fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-    }                                                                               \
-  } while (0)
+#include "c_check.h"
 
 static _Alignas(64) unsigned char storage[4096];
 
@@ -115,6 +106,5 @@ int main(void) {
     CHECK(strstr(phrod_last_error(), "max_frozen_steps") != NULL);
   }
 
-  printf("%d passed, %d failed\n", passed, failed);
-  return failed == 0 ? 0 : 1;
+  return c_check_report("c_embedded_controller");
 }

@@ -8,16 +8,7 @@
 
 #include "phrod/control/c_api.h"
 
-static int passed = 0, failed = 0;
-#define CHECK(condition)                                                            \
-  do {                                                                              \
-    if (condition) {                                                                \
-      ++passed;                                                                     \
-    } else {                                                                        \
-      ++failed;                                                                     \
-      fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-    }                                                                               \
-  } while (0)
+#include "c_check.h"
 
 static _Alignas(64) unsigned char storage[1 << 16];
 
@@ -88,6 +79,5 @@ int main(void) {
   CHECK((estimate.status & PHROD_ESTIMATOR_MODE_FROM_PRIOR) != 0);
   CHECK(phrod_estimator_read(estimator, NULL) == PHROD_ERROR_NULL_POINTER);
 
-  printf("c_estimator: %d checks passed, %d failed\n", passed, failed);
-  return failed == 0 ? 0 : 1;
+  return c_check_report("c_estimator");
 }

@@ -8,16 +8,7 @@
 #include "phrod/control/c_api.h"
 #include "phrod/loop/c_api_host.h"
 
-static int passed = 0, failed = 0;
-#define CHECK(condition)                                                            \
-  do {                                                                              \
-    if (condition) {                                                                \
-      ++passed;                                                                     \
-    } else {                                                                        \
-      ++failed;                                                                     \
-      fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-    }                                                                               \
-  } while (0)
+#include "c_check.h"
 
 static _Alignas(64) unsigned char storage[4096];
 
@@ -60,6 +51,5 @@ int main(void) {
   CHECK(phrod_controller_step(controller, tip, actuator, &out) == PHROD_OK);
   CHECK(out.voltage == 0.0 && (out.status & PHROD_FAULT_LATCHED));
 
-  printf("%d passed, %d failed\n", passed, failed);
-  return failed == 0 ? 0 : 1;
+  return c_check_report("c_host_observer_controller");
 }

@@ -6,16 +6,7 @@
 
 #include "phrod/control/c_api.h"
 
-static int passed = 0, failed = 0;
-#define CHECK(condition)                                                            \
-  do {                                                                              \
-    if (condition) {                                                                \
-      ++passed;                                                                     \
-    } else {                                                                        \
-      ++failed;                                                                     \
-      fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-    }                                                                               \
-  } while (0)
+#include "c_check.h"
 
 static _Alignas(64) unsigned char storage[1700000];
 
@@ -67,6 +58,5 @@ int main(void) {
   CHECK(phrod_learning_record(learning, 0, NAN) == PHROD_ERROR_INVALID_VALUE);
   CHECK(phrod_learning_init(NULL, 0, &config, &learning) == PHROD_ERROR_NULL_POINTER);
 
-  printf("c_learning_buffer: %d checks passed, %d failed\n", passed, failed);
-  return failed == 0 ? 0 : 1;
+  return c_check_report("c_learning_buffer");
 }

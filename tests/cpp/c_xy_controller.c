@@ -9,16 +9,7 @@
 
 #include "phrod/control/c_api.h"
 
-static int passed = 0, failed = 0;
-#define CHECK(condition)                                                            \
-  do {                                                                              \
-    if (condition) {                                                                \
-      ++passed;                                                                     \
-    } else {                                                                        \
-      ++failed;                                                                     \
-      fprintf(stderr, "%s:%d: check failed: %s\n", __FILE__, __LINE__, #condition); \
-    }                                                                               \
-  } while (0)
+#include "c_check.h"
 
 static _Alignas(64) unsigned char pair_storage[1 << 16];
 static _Alignas(64) unsigned char storage_x[1 << 15];
@@ -105,6 +96,5 @@ int main(void) {
         PHROD_ERROR_INVALID_CONFIG);
   CHECK(strstr(phrod_last_error(), "x: EmbeddedControllerConfig.Kt") != NULL);
 
-  printf("c_xy_controller: %d passed, %d failed\n", passed, failed);
-  return failed == 0 ? 0 : 1;
+  return c_check_report("c_xy_controller");
 }

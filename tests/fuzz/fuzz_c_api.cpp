@@ -9,24 +9,11 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
-#include <cstring>
 
+#include "fuzz_reader.hpp"
 #include "phrod/control/c_api.h"
 
-namespace {
-struct Reader {
-  const std::uint8_t* data;
-  std::size_t size;
-  template <typename T>
-  bool take(T& value) {
-    if (size < sizeof(T)) return false;
-    std::memcpy(&value, data, sizeof(T));
-    data += sizeof(T);
-    size -= sizeof(T);
-    return true;
-  }
-};
-}  // namespace
+using phrod::fuzz::Reader;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   Reader in{data, size};

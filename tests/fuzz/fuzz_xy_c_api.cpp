@@ -7,23 +7,12 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
-#include <cstring>
 
+#include "fuzz_reader.hpp"
 #include "phrod/control/c_api.h"
 
 namespace {
-struct Reader {
-  const std::uint8_t* data;
-  std::size_t size;
-  template <typename T>
-  bool take(T& value) {
-    if (size < sizeof(T)) return false;
-    std::memcpy(&value, data, sizeof(T));
-    data += sizeof(T);
-    size -= sizeof(T);
-    return true;
-  }
-};
+using phrod::fuzz::Reader;
 
 // A tube model from the input: its counts folded into range (the values raw, for validation).
 bool take_model(Reader& in, phrod_tube_model& model) {

@@ -17,9 +17,15 @@ import math
 import numpy as np
 import pytest
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
+
 from phrod import Robot, RobotFileError, _core
 from phrod.analysis.hysteresis import creep_fraction, hysteresis_metrics
 from phrod.cli import main
+from phrod.robot import PRESET_FOLDER
 from phrod.scenarios import actuator, rig
 
 NONLINEAR = Robot.preset("fiber").with_actuator("nonlinear")
@@ -86,6 +92,30 @@ def test_actuator_files_are_checked(tmp_path):
         Robot.preset("fiber").with_actuator(empty)
     with pytest.raises(RobotFileError, match=r"cannot be read"):
         Robot.preset("fiber").with_actuator(tmp_path / "missing.toml")
+
+
+def test_some_tables_of_an_actuator_file_can_be_taken_alone(tmp_path):
+    linear = Robot.preset("fiber")
+    coupled = linear.with_actuator("nonlinear", tables=("coupling",))
+    # The preset's coupling, the rest of the tube as the linear robot's (compared with the
+    # tables of the file as TOML parses them, not with the code under test).
+    preset = tomllib.loads((PRESET_FOLDER / "pt230_nonlinear.toml").read_text())["actuator"]
+    data, plain = coupled.as_dict()["actuator"], linear.as_dict()["actuator"]
+    assert data["coupling"] == preset["coupling"]
+    assert {key: value for key, value in data.items() if key != "coupling"} == {
+        key: value for key, value in plain.items() if key != "coupling"}
+    tube = linear.with_actuator("nonlinear", tables=("hysteresis", "creep")).as_dict()
+    assert tube["actuator"]["hysteresis"]["weights"] == preset["hysteresis"]["weights"]
+    assert tube["actuator"]["creep"]["time_constants_s"] == preset["creep"]["time_constants_s"]
+    assert tube["actuator"].get("coupling") == plain.get("coupling")
+    with pytest.raises(ValueError, match=r"tables = \('backlash',\) is invalid"):
+        linear.with_actuator("nonlinear", tables=("backlash",))
+    with pytest.raises(ValueError, match=r"tables = \(\) is invalid"):
+        linear.with_actuator("nonlinear", tables=())
+    only_creep = tmp_path / "creep.toml"
+    only_creep.write_text("[actuator.creep]\nweights = [0.01]\ntime_constants_s = [1.0]\n")
+    with pytest.raises(RobotFileError, match=r"has no table \[actuator.coupling\]"):
+        linear.with_actuator(only_creep, tables=("creep", "coupling"))
 
 
 def test_the_preset_is_in_the_literature_ranges():
