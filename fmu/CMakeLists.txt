@@ -51,7 +51,12 @@ function(phrod_add_fmu name dir library)
     target_compile_options(${name}_fmu PRIVATE -Wall -Wextra -Wpedantic)
   endif()
   if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
-    target_link_options(${name}_fmu PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+    target_link_options(${name}_fmu PRIVATE -Wl,--exclude-libs,ALL)
+    # Every symbol resolved inside the FMU, except in a Clang sanitizer build: Clang links its
+    # sanitizer runtimes into executables only, so a sanitized FMU takes them from its host.
+    if(NOT (CMAKE_CXX_COMPILER_ID MATCHES "Clang" AND CMAKE_CXX_FLAGS MATCHES "-fsanitize"))
+      target_link_options(${name}_fmu PRIVATE -Wl,--no-undefined)
+    endif()
   endif()
 
   # The source FMU's files, under sources/ as in the repository; the .cpp ones are listed in

@@ -3,7 +3,8 @@
 #
 #   bash scripts/dev.sh demo   # the main job: the closed-loop spiral scan (results/spiral_scan.*)
 #   bash scripts/dev.sh test   # every test: C++ (ctest) and Python (pytest), then the C++
-#                              # tests again under ASan + UBSan (build/sanitize)
+#                              # tests again under ASan + UBSan and libFuzzer on the C API
+#                              # (build/fuzz with Clang 14, else build/sanitize with GCC)
 #
 # Idempotent: apt packages only when missing (and only as root, or with sudo), the virtual
 # environment in .venv only once, the Python dependencies once per pyproject.toml, the C++
@@ -90,14 +91,18 @@ case "$job" in
       && .venv/bin/ctest --test-dir build/embedded --output-on-failure -j2; } || status=1
     say "Python tests (pytest)"
     $python -m pytest tests/python "$@" || status=1
-    # The C++ tests and the C program again under AddressSanitizer + UndefinedBehaviorSanitizer,
-    # in build/sanitize: by default phrod_embedded alone (the controller, its C API, the
-    # randomised C API harness at 300,000 steps per law, the sample log, the interruption
-    # poll, the actuator operators, the C program): what runs on a target and takes untrusted
-    # input, and cheap enough for CI. PHROD_SANITIZE_ALL=1 sanitizes phrod_core's tests too
-    # (rod, integrators, closed loop, simulated rig and its fault injection): about an hour to
-    # build on a loaded 2-core machine. -O1 -g keeps them fast; Eigen's assertions stay on.
-    say "C++ tests under AddressSanitizer + UndefinedBehaviorSanitizer (build/sanitize)"
+    # The C++ tests and the C program again under AddressSanitizer + UndefinedBehaviorSanitizer:
+    # by default phrod_embedded alone (the controller, its C API, the randomised C API harness
+    # at 300,000 steps per law, the sample log, the interruption poll, the actuator operators,
+    # the C programs): what runs on a target and takes untrusted input, and cheap enough for CI.
+    # PHROD_SANITIZE_ALL=1 sanitizes phrod_core's tests too (rod, integrators, closed loop,
+    # simulated rig and its fault injection): about an hour to build on a loaded 2-core machine.
+    # -O1 -g1 (line tables) keeps the build short and the tests fast; Eigen's assertions stay on.
+    # With Clang 14 there, one Clang build (build/fuzz) serves these tests and libFuzzer on the
+    # C API (tests/fuzz: the one-axis and the two-axis controller), PHROD_FUZZ_SECONDS each
+    # (default 30; the corpus grows in build/fuzz/corpus_* across local runs; a crash, a
+    # non-finite or out-of-range voltage aborts and fails the job, leaving build/fuzz/crash-*).
+    # Without Clang, GCC builds the tests alone in build/sanitize.
     sanitize_started=$SECONDS
     sanitize_flags="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
     if [ "${PHROD_SANITIZE_ALL:-0}" = 1 ]; then
@@ -105,46 +110,47 @@ case "$job" in
     else
       sanitize_scope=(-DPHROD_EMBEDDED_ONLY=ON -DCMAKE_DISABLE_FIND_PACKAGE_SUNDIALS=ON)
     fi
-    { .venv/bin/cmake -S . -B build/sanitize -G Ninja -DCMAKE_MAKE_PROGRAM="$repo/.venv/bin/ninja" \
-        "${sanitize_scope[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPHROD_BUILD_TESTS=ON \
-        -DPHROD_BUILD_PYTHON=OFF -DPHROD_BUILD_BENCHMARKS=OFF \
-        -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g" -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" \
+    if command -v clang++-14 >/dev/null 2>&1; then
+      sanitize_dir=build/fuzz
+      sanitize_compilers=(-DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14
+                          -DPHROD_BUILD_FUZZERS=ON)
+      say "C++ tests under AddressSanitizer + UndefinedBehaviorSanitizer, and libFuzzer on the C API (Clang, $sanitize_dir)"
+    else
+      sanitize_dir=build/sanitize
+      sanitize_compilers=()
+      say "C++ tests under AddressSanitizer + UndefinedBehaviorSanitizer (GCC, $sanitize_dir)"
+    fi
+    sanitize_built=0
+    { .venv/bin/cmake -S . -B "$sanitize_dir" -G Ninja -DCMAKE_MAKE_PROGRAM="$repo/.venv/bin/ninja" \
+        "${sanitize_scope[@]}" "${sanitize_compilers[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+        -DPHROD_BUILD_TESTS=ON -DPHROD_BUILD_PYTHON=OFF -DPHROD_BUILD_BENCHMARKS=OFF \
+        -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1" -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" \
         -DCMAKE_C_FLAGS="$sanitize_flags" -DCMAKE_CXX_FLAGS="$sanitize_flags" \
         -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null \
-      && .venv/bin/cmake --build build/sanitize -j2 >/dev/null \
+      && .venv/bin/cmake --build "$sanitize_dir" -j2 >/dev/null && sanitize_built=1 \
       && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1 \
          UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 PHROD_HARNESS_STEPS=300000 \
-         .venv/bin/ctest --test-dir build/sanitize --output-on-failure -j2; } || status=1
-    say "sanitizer leg: $((SECONDS - sanitize_started)) s"
-    # libFuzzer on the C API (tests/fuzz: the one-axis and the two-axis controller), built by
-    # Clang with ASan + UBSan in build/fuzz, PHROD_FUZZ_SECONDS each (default 30); the corpus
-    # grows in build/fuzz/corpus_* across local runs. A crash, a non-finite or out-of-range
-    # voltage aborts and fails the job, leaving the input in build/fuzz/crash-*.
-    if command -v clang++-14 >/dev/null 2>&1; then
-      say "libFuzzer on the C API (build/fuzz, ${PHROD_FUZZ_SECONDS:-30} s per target)"
+         .venv/bin/ctest --test-dir "$sanitize_dir" --output-on-failure -j2; } || status=1
+    say "sanitizer tests: $((SECONDS - sanitize_started)) s (build included)"
+    if [ ${#sanitize_compilers[@]} -gt 0 ]; then
       fuzz_started=$SECONDS
-      { .venv/bin/cmake -S . -B build/fuzz -G Ninja -DCMAKE_MAKE_PROGRAM="$repo/.venv/bin/ninja" \
-          -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14 -DPHROD_EMBEDDED_ONLY=ON \
-          -DPHROD_BUILD_FUZZERS=ON \
-          -DPHROD_BUILD_PYTHON=OFF -DPHROD_BUILD_TESTS=OFF -DPHROD_BUILD_BENCHMARKS=OFF \
-          -DPHROD_BUILD_FMU=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null \
-        && .venv/bin/cmake --build build/fuzz -j2 --target phrod_fuzz_c_api phrod_fuzz_xy_c_api \
-          >/dev/null; } || status=1
+      say "libFuzzer on the C API ($sanitize_dir, ${PHROD_FUZZ_SECONDS:-30} s per target)"
       for target in c_api xy_c_api; do
-        [ -x "build/fuzz/phrod_fuzz_$target" ] || { status=1; continue; }
-        mkdir -p "build/fuzz/corpus_$target"
-        (cd build/fuzz && "./phrod_fuzz_$target" -max_total_time="${PHROD_FUZZ_SECONDS:-30}" \
+        [ "$sanitize_built" = 1 ] && [ -x "$sanitize_dir/phrod_fuzz_$target" ] \
+          || { status=1; continue; }
+        mkdir -p "$sanitize_dir/corpus_$target"
+        (cd "$sanitize_dir" && "./phrod_fuzz_$target" -max_total_time="${PHROD_FUZZ_SECONDS:-30}" \
           -rss_limit_mb=2048 -print_final_stats=1 "corpus_$target" 2>&1 \
           | grep -E "^(stat::number_of_executed_units|stat::peak_rss_mb)|ERROR|SUMMARY" \
           | sed "s/^/  $target: /") || true
         # libFuzzer exits non-zero on a finding and leaves crash-* behind.
-        if compgen -G "build/fuzz/crash-*" >/dev/null || compgen -G "build/fuzz/leak-*" >/dev/null; then
+        if compgen -G "$sanitize_dir/crash-*" >/dev/null || compgen -G "$sanitize_dir/leak-*" >/dev/null; then
           status=1
         fi
       done
-      say "fuzzing leg: $((SECONDS - fuzz_started)) s"
+      say "fuzzing: $((SECONDS - fuzz_started)) s"
     else
-      say "libFuzzer leg skipped: clang++-14 is not installed (apt-get install clang-14 libclang-rt-14-dev)"
+      say "libFuzzer skipped: clang++-14 is not installed (apt-get install clang-14 libclang-rt-14-dev)"
     fi
     exit $status
     ;;
