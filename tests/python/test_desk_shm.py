@@ -113,7 +113,9 @@ def test_the_desk_runs_over_shared_memory_and_shows_a_killed_peer(tmp_path, shm_
                 tips.append([state["tip_um"]["x_um"], state["tip_um"]["y_um"]])
                 time.sleep(0.01)
             error = np.asarray(tips) - [4.0, -3.0]
-            assert state["running"] is True and state["plant_fault"] is None
+            # (Under a load of 7 on the 2 cores a stall beyond the 100 ms peer timeout stopped
+            # the loop once: the reason is printed.)
+            assert state["running"] is True and state["plant_fault"] is None, state["plant_fault"]
             # Reached: the mean over 0.3 s within the settling band (0.2 µm, 5 % of the step),
             # every reading within 1.5 µm (well off the start at 0): with the server's threads
             # in this process and the loop and the peer process without real-time priority on a
