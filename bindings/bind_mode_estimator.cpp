@@ -37,7 +37,8 @@ std::string describe(const ModeEstimatorConfig& c) {
          ", first_mode_damping_ratio = " + format_value(c.first_mode_damping_ratio) +
          ", static_gain = " + format_value(c.static_gain) +
          ", tube_frequency_hz = " + format_value(c.tube_frequency_hz) +
-         ", tube_damping_ratio = " + format_value(c.tube_damping_ratio);
+         ", tube_damping_ratio = " + format_value(c.tube_damping_ratio) +
+         ", tube_filter_hz = " + format_value(c.tube_filter_hz);
 }
 
 py::dict as_dict(const ModeEstimate& e) {
@@ -82,7 +83,7 @@ void bind_mode_estimator(py::module_& module) {
                        double covariance_limit, double excitation_threshold, double sensor_noise,
                        double position_scale, double voltage_scale, double first_mode_hz,
                        double first_mode_damping_ratio, double static_gain,
-                       double tube_frequency_hz, double tube_damping_ratio) {
+                       double tube_frequency_hz, double tube_damping_ratio, double tube_filter_hz) {
              ModeEstimatorConfig c;
              c.sample_period = sample_period;
              c.decimation = decimation;
@@ -100,6 +101,7 @@ void bind_mode_estimator(py::module_& module) {
              c.static_gain = static_gain;
              c.tube_frequency_hz = tube_frequency_hz;
              c.tube_damping_ratio = tube_damping_ratio;
+             c.tube_filter_hz = tube_filter_hz;
              auto estimator = std::make_unique<ModeEstimator>();
              const char* problem = estimator->configure(c);
              if (problem[0] != '\0') {
@@ -123,7 +125,8 @@ void bind_mode_estimator(py::module_& module) {
            py::arg("first_mode_damping_ratio") = ModeEstimatorConfig{}.first_mode_damping_ratio,
            py::arg("static_gain") = ModeEstimatorConfig{}.static_gain,
            py::arg("tube_frequency_hz") = ModeEstimatorConfig{}.tube_frequency_hz,
-           py::arg("tube_damping_ratio") = ModeEstimatorConfig{}.tube_damping_ratio)
+           py::arg("tube_damping_ratio") = ModeEstimatorConfig{}.tube_damping_ratio,
+           py::arg("tube_filter_hz") = ModeEstimatorConfig{}.tube_filter_hz)
       .def("step", &ModeEstimator::step, py::arg("voltage"), py::arg("tube"), py::arg("tip"),
            "One control period; returns this step's status bits.")
       .def(
@@ -180,9 +183,20 @@ void bind_mode_estimator(py::module_& module) {
                              [](const ModeEstimator& self) {
                                return Eigen::VectorXd(self.mode_model().theta());
                              })
-      .def_property_readonly("tube_parameters", [](const ModeEstimator& self) {
-        return Eigen::VectorXd(self.tube_model().theta());
-      });
+      .def_property_readonly("tube_parameters",
+                             [](const ModeEstimator& self) {
+                               return Eigen::VectorXd(self.tube_model().theta());
+                             })
+      .def_property_readonly(
+          "tube_compensated_parameters",
+          [](const ModeEstimator& self) -> py::object {
+            phrod::RlsVector theta;
+            phrod::RlsMatrix covariance;
+            if (!self.tube_model().bias_compensated(theta, covariance)) return py::none();
+            return py::cast(Eigen::VectorXd(theta));
+          },
+          "The tube model's bias-compensated parameters (None before an update or when the "
+          "compensation is singular).");
 
   module.def(
       "refresh_reduced_model",

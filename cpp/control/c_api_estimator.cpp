@@ -48,6 +48,7 @@ phrod::ModeEstimatorConfig to_cpp(const phrod_estimator_config& c) {
   config.static_gain = c.static_gain;
   config.tube_frequency_hz = c.tube_frequency_hz;
   config.tube_damping_ratio = c.tube_damping_ratio;
+  config.tube_filter_hz = c.tube_filter_hz;
   return config;
 }
 
@@ -73,7 +74,8 @@ void phrod_estimator_default_config(phrod_estimator_config* config) {
                                    d.first_mode_damping_ratio,
                                    d.static_gain,
                                    d.tube_frequency_hz,
-                                   d.tube_damping_ratio};
+                                   d.tube_damping_ratio,
+                                   d.tube_filter_hz};
 }
 
 size_t phrod_estimator_size(void) { return sizeof(phrod_estimator); }

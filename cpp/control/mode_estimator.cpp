@@ -28,22 +28,6 @@ bool resonant_pair(double a1, double a2, double period, double& omega, double& z
   return std::isfinite(omega) && std::isfinite(zeta);
 }
 
-// The same for any stable pair (complex, or two positive real roots: an overdamped pair
-// w = sqrt(s1 s2), zeta = -(s1 + s2) / (2 w)). False for a root on or outside the unit circle
-// or on the negative real axis.
-bool stable_pair(double a1, double a2, double period, double& omega, double& zeta) {
-  if (resonant_pair(a1, a2, period, omega, zeta)) return true;
-  const double discriminant = a1 * a1 + 4.0 * a2;
-  if (!(discriminant >= 0.0)) return false;
-  const double root = std::sqrt(discriminant);
-  const double z1 = 0.5 * (a1 + root), z2 = 0.5 * (a1 - root);
-  if (!(z1 > 0.0 && z1 < 1.0 && z2 > 0.0 && z2 < 1.0)) return false;
-  const double s1 = std::log(z1) / period, s2 = std::log(z2) / period;
-  omega = std::sqrt(s1 * s2);
-  zeta = -(s1 + s2) / (2.0 * omega);
-  return std::isfinite(omega) && std::isfinite(zeta) && omega > 0.0;
-}
-
 // z^2 - a1 z - a2 with the roots exp(s T), s the pair of (w, zeta).
 void discrete_pair(double frequency_hz, double damping, double period, double& a1, double& a2) {
   const double omega = 2.0 * kPi * frequency_hz;
@@ -63,6 +47,54 @@ void discrete_pair(double frequency_hz, double damping, double period, double& a
 }
 
 bool positive_finite(double value) { return std::isfinite(value) && value > 0.0; }
+
+// The state-variable filter F(s) = wc^3 / (s + wc)^3 with the normalised states
+// [x_f, x_f' / wc, x_f'' / wc^2], discretised exactly for an input held over the period:
+// [Phi Gamma; 0 1] = exp([A B; 0 0] T) by scaling and squaring with a Taylor series (the
+// normalised matrix has norm ~7 wc T <= 2.2, fixed-size: no heap).
+void held_input_filter(double cutoff_hz, double period, Eigen::Matrix3d& transition,
+                       Eigen::Vector3d& input) {
+  const double wt = 2.0 * kPi * cutoff_hz * period;
+  Eigen::Matrix4d generator = Eigen::Matrix4d::Zero();
+  generator(0, 1) = generator(1, 2) = wt;
+  generator(2, 0) = -wt;
+  generator(2, 1) = generator(2, 2) = -3.0 * wt;
+  generator(2, 3) = wt;
+  int squarings = 0;
+  double norm = generator.cwiseAbs().rowwise().sum().maxCoeff();
+  while (norm > 0.25 && squarings < 30) {
+    norm *= 0.5;
+    ++squarings;
+  }
+  const Eigen::Matrix4d scaled = generator / std::ldexp(1.0, squarings);
+  Eigen::Matrix4d term = Eigen::Matrix4d::Identity(), sum = Eigen::Matrix4d::Identity();
+  for (int k = 1; k <= 14; ++k) {
+    term = (term * scaled / static_cast<double>(k)).eval();
+    sum += term;
+  }
+  for (int k = 0; k < squarings; ++k) sum = (sum * sum).eval();
+  transition = sum.topLeftCorner<3, 3>();
+  input = sum.block<3, 1>(0, 3);
+}
+
+// The filter states' stationary covariance for a unit white sample noise entering as the mean
+// of two consecutive samples (as the positions do): z = [x; n_prev] with
+// z+ = [Phi Gamma/2; 0 0] z + [Gamma/2; 1] n, X = F X F' + g g' by doubling (50 steps: the
+// filter's pole radius exp(-wc T) ^ (2^50) is nothing). Fixed size, bounded.
+Eigen::Matrix3d filtered_noise_covariance(const Eigen::Matrix3d& transition,
+                                          const Eigen::Vector3d& input) {
+  Eigen::Matrix4d step = Eigen::Matrix4d::Zero();
+  step.topLeftCorner<3, 3>() = transition;
+  step.block<3, 1>(0, 3) = 0.5 * input;
+  Eigen::Vector4d entry;
+  entry << 0.5 * input, 1.0;
+  Eigen::Matrix4d covariance = entry * entry.transpose();
+  for (int k = 0; k < 50; ++k) {
+    covariance += step * covariance * step.transpose();
+    step = (step * step).eval();
+  }
+  return covariance.topLeftCorner<3, 3>();
+}
 
 }  // namespace
 
@@ -94,10 +126,13 @@ const char* ModeEstimatorConfig::check() const noexcept {
     return "first_mode_damping_ratio must lie in (0, 1) (a resonant mode)";
   }
   if (!positive_finite(static_gain)) return "static_gain must be finite and > 0 (m/V)";
-  const double tube_nyquist_hz = 0.5 / (sample_period * tube_decimation);
-  if (!positive_finite(tube_frequency_hz) || !(tube_frequency_hz < tube_nyquist_hz)) {
-    return "tube_frequency_hz must be > 0 and below the tube model's Nyquist rate "
-           "1 / (2 sample_period tube_decimation) (Hz)";
+  if (!positive_finite(tube_filter_hz) || !(tube_filter_hz <= 0.05 / sample_period)) {
+    return "tube_filter_hz must be > 0 and <= 0.05 / sample_period (Hz: the filter's pole "
+           "well inside the control rate)";
+  }
+  if (!positive_finite(tube_frequency_hz) || !(tube_frequency_hz < 0.5 / sample_period)) {
+    return "tube_frequency_hz must be > 0 and below the control rate's Nyquist rate "
+           "1 / (2 sample_period) (Hz)";
   }
   if (!(std::isfinite(tube_damping_ratio) && tube_damping_ratio > 0.0 &&
         tube_damping_ratio != 1.0 && tube_damping_ratio < 100.0)) {
@@ -112,31 +147,39 @@ const char* ModeEstimator::configure(const ModeEstimatorConfig& config) noexcept
   config_ = config;
   configured_ = true;
   const double period = config.sample_period * config.decimation;
-  const double tube_period = config.sample_period * config.tube_decimation;
   RlsConfig rls;
   rls.forgetting_factor = config.forgetting_factor;
   rls.initial_covariance = config.initial_covariance;
   rls.covariance_limit = config.covariance_limit;
   rls.excitation_threshold = config.excitation_threshold;
 
-  // The priors as ARX coefficients (normalised units): the tube's pair with the static gain
-  // spread over the three input taps; the mode's pair with the base-excitation numerator
-  // e (1 - z^-1)^2, e fixed by the high-frequency limit d = -p (the tip stays in place).
-  double a1 = 0.0, a2 = 0.0;
-  discrete_pair(config.tube_frequency_hz, config.tube_damping_ratio, tube_period, a1, a2);
-  const double gain = config.static_gain * config.voltage_scale / config.position_scale;
-  const double tap = gain * (1.0 - a1 - a2) / 3.0;
-  RlsVector tube_prior;
-  tube_prior << a1, a2, tap, tap, tap;
-  // The regressors' noise covariance (block means of white noise: variance sigma^2 / n, white
-  // from block to block): the tube's [p1, p2, u0, u1, u2] carries it on p1, p2; the mode's
-  // [d1, d2, p0, p1, p2], d = tip - tube, has 2 v on d and v on p, and d[k-1] and p[k-1] share
-  // the tube's noise with the opposite sign (-v).
+  // The mode's regressors' noise covariance (block means of white noise: variance sigma^2 / n,
+  // white from block to block): [d1, d2, p0, p1, p2], d = tip - tube, has 2 v on d and v on p,
+  // and d[k-1] and p[k-1] share the tube's noise with the opposite sign (-v).
   const double ratio = config.sensor_noise / config.position_scale;
   const double v = ratio * ratio / config.decimation;
+
+  // The tube: the filter, the prior th = [1/g, 2 zeta_t wc / w_t / g, (wc / w_t)^2 / g, 0, 0]
+  // (normalised), and the filtered regressors' noise [p_f, p_f' / wc, p_f'' / wc^2, d_f,
+  // d_f' / wc]: r^2 X on p's, 2 r^2 X on d's (tip and tube noise), -r^2 X between them (the
+  // tube's noise enters d with the opposite sign).
+  held_input_filter(config.tube_filter_hz, config.sample_period, filter_transition_, filter_input_);
+  tube_warmup_ = static_cast<long>(
+      std::ceil(12.0 / (2.0 * kPi * config.tube_filter_hz * config.sample_period)));
+  const double inverse_gain = config.position_scale / (config.voltage_scale * config.static_gain);
+  const double cutoff_ratio = config.tube_filter_hz / config.tube_frequency_hz;
+  RlsVector tube_prior;
+  tube_prior << inverse_gain, inverse_gain * 2.0 * config.tube_damping_ratio * cutoff_ratio,
+      inverse_gain * cutoff_ratio * cutoff_ratio, 0.0, 0.0;
+  const Eigen::Matrix3d unit = filtered_noise_covariance(filter_transition_, filter_input_);
   RlsMatrix tube_noise = RlsMatrix::Zero();
-  tube_noise(0, 0) = tube_noise(1, 1) = ratio * ratio / config.tube_decimation;
+  const double r2 = ratio * ratio;
+  tube_noise.topLeftCorner<3, 3>() = r2 * unit;
+  tube_noise.bottomRightCorner<2, 2>() = 2.0 * r2 * unit.topLeftCorner<2, 2>();
+  tube_noise.topRightCorner<3, 2>() = -r2 * unit.topLeftCorner<3, 2>();
+  tube_noise.bottomLeftCorner<2, 3>() = -r2 * unit.topLeftCorner<2, 3>();
   tube_.configure(rls, tube_prior, tube_noise);
+  double a1 = 0.0, a2 = 0.0;
   discrete_pair(config.first_mode_hz, config.first_mode_damping_ratio, period, a1, a2);
   const double e = -(1.0 + a1 - a2) / 4.0;
   RlsVector mode_prior;
@@ -165,9 +208,16 @@ void ModeEstimator::reset() noexcept {
   sum_tube_ = sum_tip_ = 0.0;
   block_count_ = 0;
   history_ = 0;
-  tube_sum_voltage_ = tube_sum_position_ = 0.0;
-  tube_block_count_ = 0;
-  tube_history_ = 0;
+  restart_tube();
+}
+
+void ModeEstimator::restart_tube() noexcept {
+  voltage_state_.setZero();
+  tube_state_.setZero();
+  deflection_state_.setZero();
+  last_tube_ = last_deflection_ = 0.0;
+  tube_steps_ = 0;
+  tube_count_ = 0;
 }
 
 std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexcept {
@@ -180,43 +230,46 @@ std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexc
   const int delay = voltage_delay(config_.latency_periods);
   if (!std::isfinite(voltage) || !std::isfinite(tube) || !std::isfinite(tip)) {
     // A gap: the blocks and the histories restart (the regressors need consecutive samples).
-    block_count_ = tube_block_count_ = 0;
-    sum_tube_ = sum_tip_ = tube_sum_voltage_ = tube_sum_position_ = 0.0;
-    history_ = tube_history_ = 0;
+    block_count_ = 0;
+    sum_tube_ = sum_tip_ = 0.0;
+    history_ = 0;
     voltage_count_ = 0;
+    restart_tube();
     estimate_.status |= kEstimatorSampleSkipped;
     return estimate_.status;
   }
   estimate_.status &= ~static_cast<std::uint32_t>(kEstimatorSampleSkipped);
   if (voltage_count_ <= delay) return estimate_.status;  // the aligned voltage is not known yet
 
-  // The tube's block (its own rate: the static gain wants a short block, below).
-  tube_sum_voltage_ += voltages_[delay];
-  tube_sum_position_ += tube;
-  if (++tube_block_count_ == config_.tube_decimation) {
-    const double n = static_cast<double>(config_.tube_decimation);
-    for (int j = 2; j > 0; --j) {
-      tube_u_[j] = tube_u_[j - 1];
-      tube_p_[j] = tube_p_[j - 1];
-    }
-    tube_u_[0] = tube_sum_voltage_ / n / config_.voltage_scale;
-    tube_p_[0] = tube_sum_position_ / n / config_.position_scale;
-    tube_sum_voltage_ = tube_sum_position_ = 0.0;
-    tube_block_count_ = 0;
-    if (tube_history_ < 3) ++tube_history_;
-    if (tube_history_ == 3) {
-      RlsVector phi;
-      phi << tube_p_[1], tube_p_[2], tube_u_[0], tube_u_[1], tube_u_[2];
-      const RlsUpdate result = tube_.update(phi, tube_p_[0]);
-      estimate_.tube_excitation = tube_.excitation();
-      estimate_.status &=
-          ~static_cast<std::uint32_t>(kEstimatorTubeNotExcited | kEstimatorRejected);
-      if (result == RlsUpdate::kNotExcited) estimate_.status |= kEstimatorTubeNotExcited;
-      if (result == RlsUpdate::kRejected) estimate_.status |= kEstimatorRejected;
-      if (result == RlsUpdate::kUpdated) {
-        ++estimate_.tube_updates;
-        publish_tube();
-      }
+  // The tube's filters: the voltage held over the period that ends at this sample, the
+  // positions as the mean of this sample and the previous one (the same interval).
+  const double position = tube / config_.position_scale;
+  const double deflection = (tip - tube) / config_.position_scale;
+  if (tube_steps_ == 0) {  // the first sample after a (re)start: no previous one
+    last_tube_ = position;
+    last_deflection_ = deflection;
+  }
+  voltage_state_ = filter_transition_ * voltage_state_ +
+                   filter_input_ * (voltages_[delay] / config_.voltage_scale);
+  tube_state_ = filter_transition_ * tube_state_ + filter_input_ * (0.5 * (position + last_tube_));
+  deflection_state_ = filter_transition_ * deflection_state_ +
+                      filter_input_ * (0.5 * (deflection + last_deflection_));
+  last_tube_ = position;
+  last_deflection_ = deflection;
+  ++tube_steps_;
+  if (tube_steps_ > tube_warmup_ && ++tube_count_ >= config_.tube_decimation) {
+    tube_count_ = 0;
+    RlsVector phi;
+    phi << tube_state_[0], tube_state_[1], tube_state_[2], deflection_state_[0],
+        deflection_state_[1];
+    const RlsUpdate result = tube_.update(phi, voltage_state_[0]);
+    estimate_.tube_excitation = tube_.excitation();
+    estimate_.status &= ~static_cast<std::uint32_t>(kEstimatorTubeNotExcited | kEstimatorRejected);
+    if (result == RlsUpdate::kNotExcited) estimate_.status |= kEstimatorTubeNotExcited;
+    if (result == RlsUpdate::kRejected) estimate_.status |= kEstimatorRejected;
+    if (result == RlsUpdate::kUpdated) {
+      ++estimate_.tube_updates;
+      publish_tube();
     }
   }
 
@@ -300,32 +353,35 @@ void ModeEstimator::publish_mode() noexcept {
 }
 
 void ModeEstimator::publish_tube() noexcept {
-  const double period = config_.sample_period * config_.tube_decimation;
-  const RlsVector& theta = tube_.theta();
-  double omega = 0.0, zeta = 0.0;
-  if (!stable_pair(theta[0], theta[1], period, omega, zeta)) {
+  RlsVector theta;
+  RlsMatrix covariance;
+  if (!tube_.bias_compensated(theta, covariance)) {
+    // The noise's share is as large as the data's along some direction: not excited enough.
+    estimate_.status |= kEstimatorTubeNotExcited;
+    return;
+  }
+  // K, b and the mass (with the fibre's) must come out positive.
+  if (!(theta[0] > 0.0 && theta[1] > 0.0 && theta[2] > 0.0)) {
     estimate_.status |= kEstimatorTubeUnstable;
     return;
   }
-  // g = (b0 + b1 + b2) / (1 - a1 - a2), its gradient exact.
-  const double denominator = 1.0 - theta[0] - theta[1];
-  const double numerator = theta[2] + theta[3] + theta[4];
-  const double normalised = numerator / denominator;
-  RlsVector gradient;
-  const double da = numerator / (denominator * denominator);
-  gradient << da, da, 1.0 / denominator, 1.0 / denominator, 1.0 / denominator;
-  const double variance = gradient.dot(tube_.parameter_covariance() * gradient);
+  // g = 1 / th1 (normalised), its standard error by the delta method.
   const double scale = config_.position_scale / config_.voltage_scale;
-  const double gain = normalised * scale;
-  const double gain_error = std::sqrt(std::fmax(variance, 0.0)) * scale;
-  if (!(gain > 0.0) || !std::isfinite(gain) || !std::isfinite(gain_error)) {
+  const double gain = scale / theta[0];
+  const double gain_error =
+      scale * std::sqrt(std::fmax(covariance(0, 0), 0.0)) / (theta[0] * theta[0]);
+  const double cutoff = config_.tube_filter_hz;
+  const double frequency = cutoff * std::sqrt(theta[0] / theta[2]);
+  const double damping = theta[1] / (2.0 * std::sqrt(theta[0] * theta[2]));
+  if (!std::isfinite(gain) || !std::isfinite(gain_error) || !std::isfinite(frequency) ||
+      !std::isfinite(damping)) {
     estimate_.status |= kEstimatorTubeUnstable;
     return;
   }
   estimate_.static_gain = gain;
   estimate_.static_gain_standard_error = gain_error;
-  estimate_.tube_frequency_hz = omega / (2.0 * kPi);
-  estimate_.tube_damping_ratio = zeta;
+  estimate_.tube_frequency_hz = frequency;
+  estimate_.tube_damping_ratio = damping;
   estimate_.status &= ~static_cast<std::uint32_t>(kEstimatorTubeUnstable | kEstimatorGainFromPrior);
 }
 

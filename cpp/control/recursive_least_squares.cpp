@@ -3,6 +3,7 @@
 #include "phrod/control/recursive_least_squares.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 #include <cmath>
 
 namespace phrod {
@@ -50,6 +51,24 @@ void RecursiveLeastSquares::reset() noexcept {
 RlsMatrix RecursiveLeastSquares::parameter_covariance() const noexcept {
   if (updates_ == 0) return RlsMatrix::Zero();
   return residual_variance_ * P_ * sandwich_ * P_;
+}
+
+bool RecursiveLeastSquares::bias_compensated(RlsVector& theta,
+                                             RlsMatrix& covariance) const noexcept {
+  if (updates_ == 0) return false;
+  // P^-1 theta = (sum lambda^j phi phi' + prior) theta; the noise's expected share of the sum
+  // is W N, so (P^-1 - W N) theta_bc = P^-1 theta, i.e. (I - W P N) theta_bc = theta.
+  const RlsMatrix map = RlsMatrix::Identity() - residual_weight_ * P_ * noise_;
+  const Eigen::PartialPivLU<RlsMatrix> lu(map);
+  // Near singular: the data's information along some direction is no more than the noise's.
+  if (!(lu.rcond() > 1e-8)) return false;
+  const RlsVector compensated = lu.solve(theta_);
+  const RlsMatrix inverse = lu.inverse();
+  const RlsMatrix mapped = inverse * parameter_covariance() * inverse.transpose();
+  if (!compensated.allFinite() || !mapped.allFinite()) return false;
+  theta = compensated;
+  covariance = mapped;
+  return true;
 }
 
 RlsUpdate RecursiveLeastSquares::update(const RlsVector& phi, double y) noexcept {

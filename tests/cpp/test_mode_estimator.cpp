@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <complex>
+#include <cstdio>
 #include <memory>
 #include <random>
 #include <string>
@@ -109,15 +110,31 @@ TEST(RecursiveLeastSquares, CovarianceIsTheBatchOneWithoutForgetting) {
   EXPECT_NEAR(rls.residual_variance(), 0.25, 0.25 * 0.1);
 }
 
-// A known discrete system at the estimator's rate (decimation 1, latency 0): the tube
-// p[k] = a1 p[k-1] + a2 p[k-2] + g (1 - a1 - a2) u[k-1] (static gain g) and the deflection
-// d[k] = c1 d[k-1] + c2 d[k-2] + e (p[k] - 2 p[k-1] + p[k-2]).
+// A known system at the estimator's rate (decimation 1, latency 0): the tube a continuous
+// mass-spring-damper (pair 26 Hz, zeta 0.6, static gain g) driven by the voltage held over each
+// period, sampled exactly: p[k] = a1 p[k-1] + a2 p[k-2] + h1 u[k-1] + h2 u[k-2] with h1 = s(T),
+// h2 = s(2T) - (1 + a1) s(T) from its step response s(t) = g (1 - e^(-sigma t) (cos(wd t) +
+// sigma / wd sin(wd t))) (the zero-order-hold equivalent, written out here); the deflection a
+// discrete mode d[k] = c1 d[k-1] + c2 d[k-2] + e (p[k] - 2 p[k-1] + p[k-2]).
 struct KnownSystem {
   double period = 1e-3;
   double mode_hz = 40.0, mode_zeta = 0.02;
   double tube_hz = 26.0, tube_zeta = 0.6;
   double gain = 5e-8;  // m/V
 };
+
+// The tube's accuracy on these data: the filter's discretisation (config_for), measured
+// -3.1e-4 on the gain and -1.1e-3 on the pair; bounds with a margin of about 3.
+constexpr double TUBE_GAIN_TOLERANCE = 1e-3;
+constexpr double TUBE_PAIR_TOLERANCE = 3e-3;
+
+double tube_step_response(const KnownSystem& system, double t) {
+  const double omega = 2.0 * phrod::kPi * system.tube_hz;
+  const double sigma = system.tube_zeta * omega;
+  const double damped = omega * std::sqrt(1.0 - system.tube_zeta * system.tube_zeta);
+  return system.gain * (1.0 - std::exp(-sigma * t) *
+                                  (std::cos(damped * t) + sigma / damped * std::sin(damped * t)));
+}
 
 ModeEstimatorConfig config_for(const KnownSystem& system) {
   ModeEstimatorConfig config;
@@ -134,6 +151,9 @@ ModeEstimatorConfig config_for(const KnownSystem& system) {
   config.static_gain = 8e-8;
   config.tube_frequency_hz = 40.0;
   config.tube_damping_ratio = 0.3;
+  // The state-variable filter below the tube's pair: at 1 kHz its discretisation of the sampled
+  // positions (their mean over the period) is O((2 pi f T)^2 / 12) for the content at f.
+  config.tube_filter_hz = 20.0;
   return config;
 }
 
@@ -147,15 +167,15 @@ void drive_with(Step step, const KnownSystem& system, int samples, double equati
   double a1, a2, c1, c2;
   pair_coefficients(system.tube_hz, system.tube_zeta, system.period, a1, a2);
   pair_coefficients(system.mode_hz, system.mode_zeta, system.period, c1, c2);
-  const double b = system.gain * (1.0 - a1 - a2);
+  const double h1 = tube_step_response(system, system.period);
+  const double h2 = tube_step_response(system, 2.0 * system.period) - (1.0 + a1) * h1;
   const double e = -0.3;
   std::mt19937 generator(seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   double p[3] = {0, 0, 0}, d[3] = {0, 0, 0};
-  double previous_voltage = 0.0;
+  double previous_voltage = 0.0, older_voltage = 0.0;
   for (int k = 0; k < samples; ++k) {
-    const double p_new =
-        a1 * p[0] + a2 * p[1] + b * previous_voltage + equation_noise_m * normal(generator);
+    const double p_new = a1 * p[0] + a2 * p[1] + h1 * previous_voltage + h2 * older_voltage;
     const double d_new = c1 * d[0] + c2 * d[1] + e * (p_new - 2.0 * p[0] + p[1]) +
                          equation_noise_m * normal(generator);
     p[1] = p[0];
@@ -164,6 +184,7 @@ void drive_with(Step step, const KnownSystem& system, int samples, double equati
     d[0] = d_new;
     const double voltage = 20.0 * normal(generator);
     step(voltage, p_new, p_new + d_new);
+    older_voltage = previous_voltage;
     previous_voltage = voltage;
   }
 }
@@ -174,7 +195,7 @@ void drive(ModeEstimator& estimator, const KnownSystem& system, int samples,
              equation_noise_m, seed);
 }
 
-TEST(ModeEstimator, RecoversAKnownDiscreteModeAndTubeExactlyWithoutNoise) {
+TEST(ModeEstimator, RecoversAKnownDiscreteModeExactlyAndTheTubeWithoutNoise) {
   const KnownSystem system;
   auto estimator = std::make_unique<ModeEstimator>();
   ASSERT_STREQ(estimator->configure(config_for(system)), "");
@@ -183,9 +204,12 @@ TEST(ModeEstimator, RecoversAKnownDiscreteModeAndTubeExactlyWithoutNoise) {
   EXPECT_EQ(e.status & (phrod::kEstimatorModeFromPrior | phrod::kEstimatorGainFromPrior), 0u);
   EXPECT_NEAR(e.first_mode_hz, system.mode_hz, 1e-6 * system.mode_hz);
   EXPECT_NEAR(e.first_mode_damping_ratio, system.mode_zeta, 1e-6 * system.mode_zeta);
-  EXPECT_NEAR(e.static_gain, system.gain, 1e-6 * system.gain);
-  EXPECT_NEAR(e.tube_frequency_hz, system.tube_hz, 1e-6 * system.tube_hz);
-  EXPECT_NEAR(e.tube_damping_ratio, system.tube_zeta, 1e-6 * system.tube_zeta);
+  // The tube from its equation in filtered continuous time: exact but for the filter's
+  // discretisation of the sampled positions, which a white voltage at 1 kHz (content up to
+  // 500 Hz) makes the largest (at the rig's 10 kHz it is 100 times less: below).
+  EXPECT_NEAR(e.static_gain, system.gain, TUBE_GAIN_TOLERANCE * system.gain);
+  EXPECT_NEAR(e.tube_frequency_hz, system.tube_hz, TUBE_PAIR_TOLERANCE * system.tube_hz);
+  EXPECT_NEAR(e.tube_damping_ratio, system.tube_zeta, TUBE_PAIR_TOLERANCE * system.tube_zeta);
 }
 
 TEST(ModeEstimator, WithEquationNoiseTheTruthLiesWithinFourStandardErrors) {
@@ -198,15 +222,166 @@ TEST(ModeEstimator, WithEquationNoiseTheTruthLiesWithinFourStandardErrors) {
   const phrod::ModeEstimate& e = estimator->estimate();
   ASSERT_GT(e.first_mode_hz_standard_error, 0.0);
   ASSERT_GT(e.first_mode_damping_ratio_standard_error, 0.0);
-  ASSERT_GT(e.static_gain_standard_error, 0.0);
   EXPECT_NEAR(e.first_mode_hz, system.mode_hz, 4.0 * e.first_mode_hz_standard_error);
   EXPECT_NEAR(e.first_mode_damping_ratio, system.mode_zeta,
               4.0 * e.first_mode_damping_ratio_standard_error);
-  EXPECT_NEAR(e.static_gain, system.gain, 4.0 * e.static_gain_standard_error);
   // And the errors are informative, not vacuous.
   EXPECT_LT(e.first_mode_hz_standard_error, 0.01 * system.mode_hz);
   EXPECT_LT(e.first_mode_damping_ratio_standard_error, 0.2 * system.mode_zeta);
-  EXPECT_LT(e.static_gain_standard_error, 0.01 * system.gain);
+}
+
+// A tube carrying a fibre, in closed loop at 10 kHz under a collocated PD law on the noisy tube
+// sensor (latency one period), a multisine on the reference: the loop feeds the sensors' white
+// noise back into the voltage, colouring it, and the noise sits in the regressors. The plant,
+// written here: M p'' + b p' + K p + mu d'' = u / f (the fibre's reaction: its rigid mass in M,
+// mu its modal share) and d'' + 2 zeta w d' + w^2 d = -gamma p'' (its first mode on the moving
+// base), integrated by RK4 over the held voltage; its static gain 1 / (f K) exactly.
+struct ClosedLoopRecord {
+  std::vector<double> voltage, tube, tip;
+  double gain = 0.0;
+};
+
+ClosedLoopRecord closed_loop_record(double noise_m, unsigned seed) {
+  const double period = 1e-4, mass = 1e-3 + 4.8e-6, damping = 0.2821, stiffness = 27.5713 * 1.1;
+  const double force_factor = 755700.0, mu = 0.39 * 4.8e-6, gamma = 1.566;
+  const double omega = 2.0 * phrod::kPi * 30.0, zeta = 0.0185;
+  ClosedLoopRecord record;
+  record.gain = 1.0 / (force_factor * stiffness);
+  // [p, p', d, d'] -> its derivative for the voltage u: the accelerations from the 2 x 2 mass
+  // matrix [[mass, mu], [gamma, 1]].
+  auto derivative = [&](const Eigen::Vector4d& x, double u) {
+    const double tube_force = u / force_factor - stiffness * x[0] - damping * x[1];
+    const double mode_force = -omega * omega * x[2] - 2.0 * zeta * omega * x[3];
+    const double determinant = mass - mu * gamma;
+    const double p_acceleration = (tube_force - mu * mode_force) / determinant;
+    const double d_acceleration = mode_force - gamma * p_acceleration;
+    return Eigen::Vector4d(x[1], p_acceleration, x[3], d_acceleration);
+  };
+  std::mt19937 generator(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 2.0 * phrod::kPi);
+  double phases[56];
+  for (double& phase : phases) phase = uniform(generator);
+  const int samples = 40000;
+  std::vector<double> reference(samples);
+  double peak = 0.0;
+  for (int k = 0; k < samples; ++k) {
+    double sum = 0.0;
+    for (int line = 0; line < 56; ++line) {
+      sum += std::sin(2.0 * phrod::kPi * (5.0 + line) * k * period + phases[line]);
+    }
+    reference[k] = sum;
+    peak = std::fmax(peak, std::fabs(sum));
+  }
+  Eigen::Vector4d x = Eigen::Vector4d::Zero();
+  double sampled_tube = 0.0, sampled_tip = 0.0, previous_tube = 0.0, velocity = 0.0;
+  const double velocity_filter = std::exp(-2.0 * phrod::kPi * 1000.0 * period);
+  for (int k = 0; k < samples; ++k) {
+    // The samples used now are of the previous period (latency 1).
+    const double used_tube = sampled_tube, used_tip = sampled_tip;
+    sampled_tube = x[0] + noise_m * normal(generator);
+    sampled_tip = x[0] + x[2] + noise_m * normal(generator);
+    velocity =
+        velocity_filter * velocity + (1.0 - velocity_filter) * (used_tube - previous_tube) / period;
+    previous_tube = used_tube;
+    const double target = 2e-6 * reference[k] / peak * std::fmin(k * period / 0.1, 1.0);
+    const double force = 50.0 * (target - used_tube) + stiffness / 1.1 * target - 1.0 * velocity;
+    const double u = force_factor * force;
+    record.voltage.push_back(u);
+    record.tube.push_back(used_tube);
+    record.tip.push_back(used_tip);
+    const double h = period / 10.0;
+    for (int sub = 0; sub < 10; ++sub) {  // RK4 over the held voltage
+      const Eigen::Vector4d k1 = derivative(x, u);
+      const Eigen::Vector4d k2 = derivative(x + 0.5 * h * k1, u);
+      const Eigen::Vector4d k3 = derivative(x + 0.5 * h * k2, u);
+      const Eigen::Vector4d k4 = derivative(x + h * k3, u);
+      x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+  }
+  return record;
+}
+
+// The static gain of the block-mean ARX p[k] = a1 p[k-1] + a2 p[k-2] + b0 u[k] + b1 u[k-1] +
+// b2 u[k-2] by batch least squares (the voltage delayed by latency + 1 = 2 periods; blocks of
+// 50): what the estimator did before its state-variable filter, solved here apart.
+double block_mean_arx_gain(const ClosedLoopRecord& record, int first) {
+  const int n = 50, delay = 2;
+  std::vector<double> u, p;
+  for (int start = first; start + n + delay <= static_cast<int>(record.voltage.size());
+       start += n) {
+    double su = 0.0, sp = 0.0;
+    for (int j = start; j < start + n; ++j) {
+      su += record.voltage[j];
+      sp += record.tube[j + delay];
+    }
+    u.push_back(su / n / 10.0);
+    p.push_back(sp / n / 1e-6);
+  }
+  RlsMatrix normal_matrix = RlsMatrix::Zero();
+  RlsVector right = RlsVector::Zero();
+  for (std::size_t k = 2; k < p.size(); ++k) {
+    RlsVector phi;
+    phi << p[k - 1], p[k - 2], u[k], u[k - 1], u[k - 2];
+    normal_matrix += phi * phi.transpose();
+    right += phi * p[k];
+  }
+  const RlsVector theta = normal_matrix.ldlt().solve(right);
+  return (theta[2] + theta[3] + theta[4]) / (1.0 - theta[0] - theta[1]) * 1e-6 / 10.0;
+}
+
+TEST(ModeEstimator, TubeGainUnbiasedInClosedLoopWithTheSensorsNoiseFedBack) {
+  const ClosedLoopRecord record = closed_loop_record(20e-9, 3);
+  // The problem is real here: the block-mean ARX on these data is biased beyond 2 %.
+  const double arx = block_mean_arx_gain(record, 2000);
+  EXPECT_GT(std::fabs(arx / record.gain - 1.0), 0.02) << "block-mean ARX gain " << arx;
+  ModeEstimatorConfig config;  // the defaults: 10 kHz, blocks of 50, latency 1, 20 nm
+  config.sensor_noise = 20e-9;
+  auto estimator = std::make_unique<ModeEstimator>();
+  ASSERT_STREQ(estimator->configure(config), "");
+  for (std::size_t k = 0; k < record.voltage.size(); ++k) {
+    estimator->step(record.voltage[k], record.tube[k], record.tip[k]);
+  }
+  const phrod::ModeEstimate& e = estimator->estimate();
+  EXPECT_EQ(e.status & phrod::kEstimatorGainFromPrior, 0u);
+  EXPECT_GT(e.tube_updates, 500);
+  EXPECT_NEAR(e.static_gain / record.gain - 1.0, 0.0, 0.005)
+      << "estimate " << e.static_gain << " against " << record.gain << " (old: " << arx << ")";
+  EXPECT_GT(e.static_gain_standard_error, 0.0);
+  EXPECT_NEAR(e.static_gain, record.gain, 4.0 * e.static_gain_standard_error);
+  EXPECT_NEAR(e.first_mode_hz, 30.0, 0.005 * 30.0);
+  // Told no noise, the same estimator is plain least squares on the filtered signals: the
+  // compensation is what takes the regressors' noise bias off (it is larger without it).
+  ModeEstimatorConfig uncompensated = config;
+  uncompensated.sensor_noise = 0.0;
+  uncompensated.excitation_threshold = 0.0;
+  auto plain = std::make_unique<ModeEstimator>();
+  ASSERT_STREQ(plain->configure(uncompensated), "");
+  for (std::size_t k = 0; k < record.voltage.size(); ++k) {
+    plain->step(record.voltage[k], record.tube[k], record.tip[k]);
+  }
+  std::printf("closed loop: gain error block-mean ARX %+.3f %%, filtered LS %+.3f %%, "
+              "compensated %+.3f %% (standard error %.3f %%)\n",
+              100.0 * (arx / record.gain - 1.0),
+              100.0 * (plain->estimate().static_gain / record.gain - 1.0),
+              100.0 * (e.static_gain / record.gain - 1.0),
+              100.0 * e.static_gain_standard_error / record.gain);
+}
+
+TEST(ModeEstimator, TubeGainOfTheClosedLoopWithoutNoiseIsExact) {
+  // The same loop, no noise: what is left is the filter's discretisation at 10 kHz.
+  const ClosedLoopRecord record = closed_loop_record(0.0, 3);
+  ModeEstimatorConfig config;
+  config.sensor_noise = 0.0;
+  config.excitation_threshold = 1e-9;
+  auto estimator = std::make_unique<ModeEstimator>();
+  ASSERT_STREQ(estimator->configure(config), "");
+  for (std::size_t k = 0; k < record.voltage.size(); ++k) {
+    estimator->step(record.voltage[k], record.tube[k], record.tip[k]);
+  }
+  const phrod::ModeEstimate& e = estimator->estimate();
+  // Measured -1.3e-5.
+  EXPECT_NEAR(e.static_gain / record.gain - 1.0, 0.0, 1e-4);
 }
 
 TEST(ModeEstimator, StepAllocatesNothing) {
@@ -353,6 +528,7 @@ TEST(ModeEstimatorCApi, RefreshConfigMovesTheControllersModelToTheEstimate) {
   config.first_mode_hz = 25.0;
   config.tube_frequency_hz = 40.0;
   config.tube_damping_ratio = 0.3;
+  config.tube_filter_hz = 20.0;
   phrod_estimator* estimator = nullptr;
   ASSERT_EQ(phrod_estimator_create(&config, &estimator), PHROD_OK) << phrod_last_error();
   phrod_controller_config controller;
@@ -379,8 +555,8 @@ TEST(ModeEstimatorCApi, RefreshConfigMovesTheControllersModelToTheEstimate) {
   EXPECT_NEAR(refreshed.first_mode_frequency_hz(), system.mode_hz, 1e-5 * system.mode_hz);
   EXPECT_NEAR(refreshed.first_mode_damping_ratio(), system.mode_zeta, 1e-5 * system.mode_zeta);
   const double stiffness = 1.0 / (controller.force_factor * system.gain);
-  EXPECT_NEAR(controller.stiffness, stiffness, 1e-5 * stiffness);
-  EXPECT_NEAR(refreshed.stiffness(), stiffness, 1e-5 * stiffness);
+  EXPECT_NEAR(controller.stiffness, stiffness, TUBE_GAIN_TOLERANCE * stiffness);
+  EXPECT_NEAR(refreshed.stiffness(), stiffness, TUBE_GAIN_TOLERANCE * stiffness);
   EXPECT_EQ(refreshed.B, model.B);
   // A configuration whose model is not a reduced model is refused, unchanged.
   phrod_controller_config bad = controller;

@@ -1,10 +1,11 @@
 """The on-line mode estimator (phrod._core.ModeEstimator, include/phrod/control/mode_estimator.hpp)
-and the model update from it: its RLS against numpy's batch least squares on the same decimated
-data, its convergence on the simulated rig from the nominal model to a plant off it (the
-reference: the plant's own linearisation, computed apart), held at its prior when nothing
-excites, bad configurations refused, the reduced model refreshed to the plant's own, and the
-CLI. The C++ side (batch equality in Eigen, a known discrete system, no heap, the C API) is
-tests/cpp/test_mode_estimator.cpp."""
+and the model update from it: its RLS against numpy's batch least squares on the same data (the
+mode's block means, the tube's state-variable filter and its noise compensation, rebuilt here),
+its convergence on the simulated rig from the nominal model to a plant off it (the reference:
+the plant's own linearisation, computed apart), held at its prior when nothing excites, bad
+configurations refused, the reduced model refreshed to the plant's own, and the CLI. The C++
+side (batch equality in Eigen, a known system, the tube's gain in closed loop, no heap, the C
+API) is tests/cpp/test_mode_estimator.cpp."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.linalg import expm, solve_discrete_lyapunov
 
 from phrod import Robot, _core
 from phrod.identification.mode_estimation import (
@@ -28,14 +30,26 @@ NOMINAL = Robot.preset("fiber")
 OFF_MODEL = robot_with(NOMINAL, {"youngs_modulus": 9e9 * 1.2, "stiffness": 27.5713 * 0.85})
 
 
-def test_rls_equals_numpy_batch_least_squares_on_the_same_decimated_data():
-    decimation, latency, forgetting, p0 = 4, 2, 0.99, 50.0
-    estimator = _core.ModeEstimator(sample_period=1e-3, decimation=decimation,
-                                    tube_decimation=decimation,
+def _filter_matrices(cutoff_hz, period):
+    """F(s) = wc^3 / (s + wc)^3 on the normalised states [x, x' / wc, x'' / wc^2], exact for an
+    input held over the period (scipy's expm, apart from the estimator's own series)."""
+    wc = 2 * np.pi * cutoff_hz
+    generator = np.zeros((4, 4))
+    generator[:3, :3] = wc * np.array([[0, 1, 0], [0, 0, 1], [-1, -3, -3]])
+    generator[2, 3] = wc
+    exponential = expm(generator * period)
+    return exponential[:3, :3], exponential[:3, 3]
+
+
+def test_rls_equals_numpy_batch_least_squares_on_the_same_data():
+    decimation, latency, forgetting, p0, cutoff, period = 4, 2, 0.99, 50.0, 20.0, 1e-3
+    noise = 20e-9
+    estimator = _core.ModeEstimator(sample_period=period, decimation=decimation,
+                                    tube_decimation=decimation, tube_filter_hz=cutoff,
                                     latency_periods=latency, forgetting_factor=forgetting,
                                     initial_covariance=p0, covariance_limit=1e12,
                                     excitation_threshold=0.0, first_mode_hz=20.0,
-                                    tube_frequency_hz=30.0)
+                                    tube_frequency_hz=30.0, sensor_noise=noise)
     start_mode, start_tube = estimator.mode_parameters, estimator.tube_parameters
     rng = np.random.default_rng(4)
     n = 2400
@@ -43,30 +57,70 @@ def test_rls_equals_numpy_batch_least_squares_on_the_same_decimated_data():
     tube = np.convolve(rng.normal(0.0, 1e-6, n), np.ones(8) / 8, mode="same")
     tip = tube + np.convolve(rng.normal(0.0, 3e-7, n), [0.5, 0.3, 0.2], mode="same")
     estimator.run(voltage, tube, tip)
-    # The estimator's data, rebuilt here: the voltage delayed by latency + 1 periods, block
-    # means over `decimation` periods from the first period whose delayed voltage is known,
-    # normalised by 1 µm and 10 V.
+    # The estimator's data, rebuilt here: the voltage delayed by latency + 1 periods, from the
+    # first period whose delayed voltage is known, normalised by 1 µm and 10 V.
     delay = latency + 1
-    aligned_u = voltage[:-delay][:n - delay]
-    aligned_p, aligned_t = tube[delay:], tip[delay:]
-    blocks = (n - delay) // decimation
-    mean = lambda x: x[:blocks * decimation].reshape(blocks, decimation).mean(axis=1)  # noqa
-    u = mean(aligned_u) / 10.0
-    p = mean(aligned_p) / 1e-6
-    d = (mean(aligned_t) - mean(aligned_p)) / 1e-6
-    k = np.arange(2, blocks)
-    for phi, y, start, result in (
-            (np.column_stack([d[k - 1], d[k - 2], p[k], p[k - 1], p[k - 2]]), d[k],
-             start_mode, estimator.mode_parameters),
-            (np.column_stack([p[k - 1], p[k - 2], u[k], u[k - 1], u[k - 2]]), p[k],
-             start_tube, estimator.tube_parameters)):
-        count = k.size
+    aligned_u = voltage[:-delay][:n - delay] / 10.0
+    aligned_p, aligned_t = tube[delay:] / 1e-6, tip[delay:] / 1e-6
+
+    def batch(phi, y, start):
+        count = len(y)
         weights = np.sqrt(forgetting ** (count - 1 - np.arange(count)))
         prior = np.sqrt(forgetting ** count / p0) * np.eye(5)
         rows = np.vstack([phi * weights[:, None], prior])
         rhs = np.concatenate([y * weights, prior @ start])
-        batch = np.linalg.lstsq(rows, rhs, rcond=None)[0]
-        np.testing.assert_allclose(result, batch, rtol=1e-9, atol=1e-10)
+        return np.linalg.lstsq(rows, rhs, rcond=None)[0], rows, rhs, weights
+
+    # The mode: block means over `decimation` periods.
+    blocks = (n - delay) // decimation
+    mean = lambda x: x[:blocks * decimation].reshape(blocks, decimation).mean(axis=1)  # noqa
+    p = mean(aligned_p)
+    d = mean(aligned_t) - mean(aligned_p)
+    k = np.arange(2, blocks)
+    theta, *_ = batch(np.column_stack([d[k - 1], d[k - 2], p[k], p[k - 1], p[k - 2]]), d[k],
+                      start_mode)
+    np.testing.assert_allclose(estimator.mode_parameters, theta, rtol=1e-9, atol=1e-10)
+
+    # The tube: the state-variable filter at every period (the voltage held, the positions the
+    # mean of two consecutive samples), sampled every `decimation` periods after 12 / wc.
+    transition, entry = _filter_matrices(cutoff, period)
+    warmup = int(np.ceil(12.0 / (2 * np.pi * cutoff * period)))
+    deflection = aligned_t - aligned_p
+    states = np.zeros((3, 3))  # rows: voltage, tube, deflection
+    previous = np.array([aligned_p[0], deflection[0]])
+    rows, outputs = [], []
+    for j in range(aligned_u.size):
+        current = np.array([aligned_p[j], deflection[j]])
+        inputs = np.array([aligned_u[j], *(0.5 * (current + previous))])
+        previous = current
+        states = states @ transition.T + inputs[:, None] * entry[None, :]
+        if j + 1 > warmup and (j + 1 - warmup) % decimation == 0:
+            rows.append([*states[1], *states[2, :2]])
+            outputs.append(states[0, 0])
+    phi, y = np.array(rows), np.array(outputs)
+    theta, weighted_rows, weighted_rhs, weights = batch(phi, y, start_tube)
+    np.testing.assert_allclose(estimator.tube_parameters, theta, rtol=1e-9, atol=1e-10)
+    assert estimator.estimate["tube_updates"] == y.size
+
+    # Its bias compensation: the filtered noise's covariance N (a discrete Lyapunov equation
+    # of the filter with the sample noise entering as a mean of two samples, solved by scipy)
+    # taken off the normal equations W times, W the weights' sum.
+    step = np.zeros((4, 4))
+    step[:3, :3] = transition
+    step[:3, 3] = 0.5 * entry
+    inlet = np.append(0.5 * entry, 1.0)
+    unit = solve_discrete_lyapunov(step, np.outer(inlet, inlet))[:3, :3]
+    r2 = (noise / 1e-6) ** 2
+    covariance = np.zeros((5, 5))
+    covariance[:3, :3] = r2 * unit
+    covariance[3:, 3:] = 2 * r2 * unit[:2, :2]
+    covariance[:3, 3:] = -r2 * unit[:, :2]
+    covariance[3:, :3] = -r2 * unit[:2, :]
+    information = weighted_rows.T @ weighted_rows
+    compensated = np.linalg.solve(information - np.sum(weights ** 2) * covariance,
+                                  weighted_rows.T @ weighted_rhs)
+    np.testing.assert_allclose(estimator.tube_compensated_parameters, compensated, rtol=1e-7,
+                               atol=1e-9)
 
 
 def test_converges_on_the_rig_from_the_nominal_model_to_a_plant_off_it():

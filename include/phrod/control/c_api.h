@@ -210,8 +210,9 @@ int phrod_learning_update(phrod_learning* learning);
 int phrod_learning_copy_reference(const phrod_learning* learning, double* reference, int count);
 
 /* On-line estimation of the first bending mode and the tube's static gain
- * (phrod/control/mode_estimator.hpp): recursive least squares with forgetting on two ARX models
- * of the decimated signals the loop already has (voltage -> tube, tube -> tip - tube), with an
+ * (phrod/control/mode_estimator.hpp): recursive least squares with forgetting on an ARX model of
+ * the decimated tube -> tip - tube signals and on the tube's equation in filtered signals
+ * (voltage -> tube, bias-compensated for the sensors' noise), from what the loop has, with an
  * excitation monitor that holds the estimate when the data does not excite, a bounded
  * covariance and standard errors. Per axis, one estimator beside each controller. step is O(1)
  * between updates and bounded on the update periods, allocates nothing, never returns NaN (a
@@ -246,6 +247,7 @@ typedef struct {
   double static_gain;              /* tube position per volt, m/V */
   double tube_frequency_hz;        /* the tube's pole pair, Hz */
   double tube_damping_ratio;       /* > 0, != 1 */
+  double tube_filter_hz;           /* the tube model's state-variable filter, (0, 0.05 / T] Hz */
 } phrod_estimator_config;
 
 typedef struct {

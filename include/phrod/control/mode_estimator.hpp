@@ -11,18 +11,31 @@
 /// of a slower series (period T_d = decimation T: the mode at 30 Hz is then 0.9 rad per sample
 /// at 200 Hz, where a discrete model is well conditioned and the equation error's bias from the
 /// sensors' noise is small; the block mean also averages the noise down by the decimation),
-/// on which two ARX models are identified by recursive least squares with
-/// forgetting (recursive_least_squares.hpp), the tube's on blocks of its own
-/// (`tube_decimation`, the same 200 Hz by default; the static gain's bias from the block means
-/// depends on the block and the law, docs/model.md):
-///  - the tube: p[k] = a1 p[k-1] + a2 p[k-2] + b0 u[k] + b1 u[k-1] + b2 u[k-2]
-///    (u the voltage, p the tube sensor); static gain g = (b0 + b1 + b2) / (1 - a1 - a2), m/V;
-///    the tube's pole pair from z^2 - a1 z - a2;
+/// on which the mode's ARX model is identified by recursive least squares with forgetting
+/// (recursive_least_squares.hpp):
 ///  - the mode: d[k] = c1 d[k-1] + c2 d[k-2] + e0 p[k] + e1 p[k-1] + e2 p[k-2] (d = tip - tube,
 ///    the deflection the observer law's reduced model calls delta); the fibre on the moving
 ///    tube is a base-excited mode, d'' + 2 zeta w d' + w^2 d = -gamma p'' (delta's row of the
 ///    reduced model), so the discrete poles, the roots of z^2 - c1 z - c2, are exp(s T_d) with
 ///    s = -zeta w +- i w sqrt(1 - zeta^2): w = |log z| / T_d, zeta = -Re(log z) / |log z|.
+/// The tube's static gain comes from its differential equation in continuous time on filtered
+/// signals (a state-variable filter, Young's method; docs/model.md explains why the block-mean
+/// ARX it replaces was biased by +2..+4 % in closed loop):
+///  - the tube with the fibre's reaction on it: u / f = M p'' + b p' + K p - (its base force,
+///    linear in d and d' through the mode's equation, with the fibre's mass in M), so
+///    u_f = th1 p_f + th2 p_f' / wc + th3 p_f'' / wc^2 + th4 d_f + th5 d_f' / wc, where x_f is
+///    x through F(s) = wc^3 / (s + wc)^3 (wc = 2 pi tube_filter_hz) and its derivatives are
+///    the filter's states, run at the control rate (the voltage exactly as the held value it
+///    is, the sampled positions as the mean of two consecutive samples); the filtered
+///    equation holds at every instant whatever the input's spectrum, so there is no
+///    discretisation error in the static gain g = 1 / (f K) = 1 / th1 (normalised units);
+///    tube pair sqrt(K / M) = wc sqrt(th1 / th3), zeta = th2 / (2 sqrt(th1 th3));
+///  - the positions carry the sensors' noise, known (sensor_noise): its covariance N in the
+///    filtered regressors (the filters' stationary covariance, a discrete Lyapunov equation)
+///    biases least squares by -R^-1 N theta, and the tube's estimate is the RLS's
+///    bias-compensated one; the voltage, the regressand, is exact (what was sent), so the
+///    closed loop's feedback of the noise into it does not bias the regression. One update
+///    every `tube_decimation` periods, after a warm-up of the filters (12 / wc).
 /// Standard errors come from the RLS covariance by the delta method (the exact Jacobians of
 /// w, zeta and g with respect to the coefficients). An estimate is published only from an
 /// update whose poles are a stable complex pair (the mode) or stable (the tube); otherwise the
@@ -30,8 +43,9 @@
 /// sample is skipped (the block restarts), a non-finite update is rejected.
 ///
 /// Real-time contract: fixed size, no heap, no throw; step is O(1) on the periods between
-/// updates and two 5-parameter RLS updates (with their 5 x 5 eigenvalue checks) on the update
-/// periods. Configuration returns a sentence naming the bad field ("" when valid).
+/// updates (three 3-state filters each period) and two 5-parameter RLS updates (with their
+/// 5 x 5 eigenvalue checks, and a 5 x 5 LU for the compensation) on the update periods.
+/// Configuration returns a sentence naming the bad field ("" when valid).
 
 #include <cstdint>
 
@@ -53,9 +67,12 @@ enum EstimatorStatus : std::uint32_t {
 };
 
 struct ModeEstimatorConfig {
-  double sample_period = 1e-4;       ///< T, the control period, s
-  int decimation = 50;               ///< periods per update of the mode model, 1..1000
-  int tube_decimation = 50;          ///< periods per update of the tube model, 1..1000
+  double sample_period = 1e-4;  ///< T, the control period, s
+  int decimation = 50;          ///< periods per update of the mode model, 1..1000
+  int tube_decimation = 50;     ///< periods per update of the tube model, 1..1000
+  /// The tube's state-variable filter's cutoff, Hz, in (0, 0.05 / sample_period]: above the
+  /// tube's pair and the first mode (what the tube model describes), below the second mode.
+  double tube_filter_hz = 60.0;
   int latency_periods = 1;           ///< the sensors' latency s, 0..15 (the controller's)
   double forgetting_factor = 0.995;  ///< per update, (0.5, 1]: memory 200 updates, 1 s
   double initial_covariance = 1e4;   ///< P0 = p0 I (normalised units), > 0
@@ -74,8 +91,8 @@ struct ModeEstimatorConfig {
   double first_mode_hz = 30.57;              ///< > 0, below the Nyquist rate of T_d
   double first_mode_damping_ratio = 0.0185;  ///< (0, 1)
   double static_gain = 4.80e-8;              ///< tube position per volt, m/V, > 0
-  double tube_frequency_hz = 26.43;          ///< the tube's pole pair, Hz, > 0, below Nyquist
-  double tube_damping_ratio = 0.849;         ///< > 0, != 1
+  double tube_frequency_hz = 26.43;   ///< the tube's pole pair, Hz, > 0, below the control Nyquist
+  double tube_damping_ratio = 0.849;  ///< > 0, != 1
 
   /// "" when valid, else a sentence naming the field and its range (a string literal).
   const char* check() const noexcept;
@@ -120,6 +137,7 @@ class ModeEstimator {
   static constexpr int kMaxLatency = 15;
   void publish_mode() noexcept;
   void publish_tube() noexcept;
+  void restart_tube() noexcept;
 
   ModeEstimatorConfig config_;
   bool configured_ = false;
@@ -133,10 +151,17 @@ class ModeEstimator {
   int block_count_ = 0;
   double p_[3] = {}, d_[3] = {};
   int history_ = 0;
-  double tube_sum_voltage_ = 0.0, tube_sum_position_ = 0.0;
-  int tube_block_count_ = 0;
-  double tube_u_[3] = {}, tube_p_[3] = {};
-  int tube_history_ = 0;
+  // The tube's state-variable filter (normalised states [x_f, x_f' / wc, x_f'' / wc^2]), its
+  // exact discretisation for a held input, and its states for the voltage, the tube and d.
+  Eigen::Matrix3d filter_transition_ = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d filter_input_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d voltage_state_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d tube_state_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d deflection_state_ = Eigen::Vector3d::Zero();
+  double last_tube_ = 0.0, last_deflection_ = 0.0;  // the previous samples (normalised)
+  long tube_steps_ = 0;                             // filter steps since the (re)start
+  long tube_warmup_ = 0;                            // steps before the first tube update
+  int tube_count_ = 0;                              // steps since the last tube update
 };
 
 }  // namespace phrod

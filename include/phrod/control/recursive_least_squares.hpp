@@ -11,6 +11,12 @@
 ///    `excitation_threshold` the data does not excite every direction and the sample is not
 ///    used (theta and P are held: no covariance wind-up while the loop sits still);
 ///  - a bounded covariance: trace(P) is kept <= covariance_limit (P scaled down when beyond);
+///  - a bias-compensated estimate (`bias_compensated`): when the regressors carry measurement
+///    noise of the known covariance N, uncorrelated with the output's, least squares is biased
+///    by -R^-1 N theta (errors in variables); the compensated estimate solves the normal
+///    equations with the noise's expected share W N taken off the information,
+///    (P^-1 - W N) theta_bc = P^-1 theta, W = sum_j lambda^j over the updates (the weight the
+///    noise has in P^-1);
 ///  - a covariance of theta: cov = s^2 P S2 P with S2 = sum_j lambda^(2j) phi phi' (the sandwich
 ///    of the weighted estimate for white equation error; = s^2 P when lambda = 1 and P0 -> inf)
 ///    and s^2 the weighted mean square of the a-posteriori residuals.
@@ -60,6 +66,14 @@ class RecursiveLeastSquares {
   const RlsMatrix& covariance_factor() const noexcept { return P_; }  ///< P
   /// s^2 P S2 P (zero before the first update).
   RlsMatrix parameter_covariance() const noexcept;
+  /// The bias-compensated estimate (I - W P N)^-1 theta and its covariance (the same map
+  /// applied to parameter_covariance()). False, the outputs untouched, before the first update,
+  /// when N is zero-information against the data (I - W P N near singular: the noise is as
+  /// large as the signal in some direction) or when the result is not finite. Exact while the
+  /// covariance bound has not acted (it scales P, not the information).
+  bool bias_compensated(RlsVector& theta, RlsMatrix& covariance) const noexcept;
+  /// W = sum_j lambda^j over the updates taken.
+  double update_weight() const noexcept { return residual_weight_; }
   /// The smallest eigenvalue of R - N at the last update.
   double excitation() const noexcept { return excitation_; }
   double residual_variance() const noexcept { return residual_variance_; }
