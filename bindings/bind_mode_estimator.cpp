@@ -38,7 +38,8 @@ std::string describe(const ModeEstimatorConfig& c) {
          ", static_gain = " + format_value(c.static_gain) +
          ", tube_frequency_hz = " + format_value(c.tube_frequency_hz) +
          ", tube_damping_ratio = " + format_value(c.tube_damping_ratio) +
-         ", tube_filter_hz = " + format_value(c.tube_filter_hz);
+         ", tube_filter_hz = " + format_value(c.tube_filter_hz) +
+         ", out_of_band_limit = " + format_value(c.out_of_band_limit);
 }
 
 py::dict as_dict(const ModeEstimate& e) {
@@ -53,6 +54,7 @@ py::dict as_dict(const ModeEstimate& e) {
   d["tube_damping_ratio"] = e.tube_damping_ratio;
   d["mode_excitation"] = e.mode_excitation;
   d["tube_excitation"] = e.tube_excitation;
+  d["out_of_band_share"] = e.out_of_band_share;
   d["mode_updates"] = e.mode_updates;
   d["tube_updates"] = e.tube_updates;
   d["steps"] = e.steps;
@@ -73,6 +75,7 @@ void bind_mode_estimator(py::module_& module) {
   bits["covariance_bounded"] = static_cast<int>(kEstimatorCovarianceBounded);
   bits["mode_from_prior"] = static_cast<int>(kEstimatorModeFromPrior);
   bits["gain_from_prior"] = static_cast<int>(kEstimatorGainFromPrior);
+  bits["out_of_band"] = static_cast<int>(kEstimatorOutOfBand);
   module.attr("ESTIMATOR_STATUS_BITS") = bits;
 
   py::class_<ModeEstimator>(module, "ModeEstimator",
@@ -83,7 +86,8 @@ void bind_mode_estimator(py::module_& module) {
                        double covariance_limit, double excitation_threshold, double sensor_noise,
                        double position_scale, double voltage_scale, double first_mode_hz,
                        double first_mode_damping_ratio, double static_gain,
-                       double tube_frequency_hz, double tube_damping_ratio, double tube_filter_hz) {
+                       double tube_frequency_hz, double tube_damping_ratio, double tube_filter_hz,
+                       double out_of_band_limit) {
              ModeEstimatorConfig c;
              c.sample_period = sample_period;
              c.decimation = decimation;
@@ -102,6 +106,7 @@ void bind_mode_estimator(py::module_& module) {
              c.tube_frequency_hz = tube_frequency_hz;
              c.tube_damping_ratio = tube_damping_ratio;
              c.tube_filter_hz = tube_filter_hz;
+             c.out_of_band_limit = out_of_band_limit;
              auto estimator = std::make_unique<ModeEstimator>();
              const char* problem = estimator->configure(c);
              if (problem[0] != '\0') {
@@ -126,7 +131,8 @@ void bind_mode_estimator(py::module_& module) {
            py::arg("static_gain") = ModeEstimatorConfig{}.static_gain,
            py::arg("tube_frequency_hz") = ModeEstimatorConfig{}.tube_frequency_hz,
            py::arg("tube_damping_ratio") = ModeEstimatorConfig{}.tube_damping_ratio,
-           py::arg("tube_filter_hz") = ModeEstimatorConfig{}.tube_filter_hz)
+           py::arg("tube_filter_hz") = ModeEstimatorConfig{}.tube_filter_hz,
+           py::arg("out_of_band_limit") = ModeEstimatorConfig{}.out_of_band_limit)
       .def("step", &ModeEstimator::step, py::arg("voltage"), py::arg("tube"), py::arg("tip"),
            "One control period; returns this step's status bits.")
       .def(
@@ -140,7 +146,7 @@ void bind_mode_estimator(py::module_& module) {
                   std::to_string(tip.size()));
             }
             const Eigen::Index n = voltage.size();
-            std::vector<double> columns[8];
+            std::vector<double> columns[9];
             std::vector<long> steps;
             std::vector<std::uint32_t> status;
             const int every = self.config().decimation;
@@ -148,28 +154,30 @@ void bind_mode_estimator(py::module_& module) {
               self.step(voltage[k], tube[k], tip[k]);
               if ((k + 1) % every != 0 && k + 1 != n) continue;
               const ModeEstimate& e = self.estimate();
-              const double values[8] = {e.first_mode_hz,
+              const double values[9] = {e.first_mode_hz,
                                         e.first_mode_hz_standard_error,
                                         e.first_mode_damping_ratio,
                                         e.first_mode_damping_ratio_standard_error,
                                         e.static_gain,
                                         e.static_gain_standard_error,
                                         e.mode_excitation,
-                                        e.tube_excitation};
-              for (int c = 0; c < 8; ++c) columns[c].push_back(values[c]);
+                                        e.tube_excitation,
+                                        e.out_of_band_share};
+              for (int c = 0; c < 9; ++c) columns[c].push_back(values[c]);
               steps.push_back(static_cast<long>(k));
               status.push_back(e.status);
             }
-            const char* names[8] = {"first_mode_hz",
+            const char* names[9] = {"first_mode_hz",
                                     "first_mode_hz_standard_error",
                                     "first_mode_damping_ratio",
                                     "first_mode_damping_ratio_standard_error",
                                     "static_gain_m_per_v",
                                     "static_gain_m_per_v_standard_error",
                                     "mode_excitation",
-                                    "tube_excitation"};
+                                    "tube_excitation",
+                                    "out_of_band_share"};
             py::dict history;
-            for (int c = 0; c < 8; ++c) history[names[c]] = py::array(py::cast(columns[c]));
+            for (int c = 0; c < 9; ++c) history[names[c]] = py::array(py::cast(columns[c]));
             history["step"] = py::array(py::cast(steps));
             history["status"] = py::array(py::cast(status));
             return history;

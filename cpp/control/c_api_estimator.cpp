@@ -25,6 +25,7 @@ static_assert(PHROD_ESTIMATOR_REJECTED == phrod::kEstimatorRejected, "bit");
 static_assert(PHROD_ESTIMATOR_COVARIANCE_BOUNDED == phrod::kEstimatorCovarianceBounded, "bit");
 static_assert(PHROD_ESTIMATOR_MODE_FROM_PRIOR == phrod::kEstimatorModeFromPrior, "bit");
 static_assert(PHROD_ESTIMATOR_GAIN_FROM_PRIOR == phrod::kEstimatorGainFromPrior, "bit");
+static_assert(PHROD_ESTIMATOR_OUT_OF_BAND == phrod::kEstimatorOutOfBand, "bit");
 
 namespace {
 
@@ -49,6 +50,7 @@ phrod::ModeEstimatorConfig to_cpp(const phrod_estimator_config& c) {
   config.tube_frequency_hz = c.tube_frequency_hz;
   config.tube_damping_ratio = c.tube_damping_ratio;
   config.tube_filter_hz = c.tube_filter_hz;
+  config.out_of_band_limit = c.out_of_band_limit;
   return config;
 }
 
@@ -75,7 +77,8 @@ void phrod_estimator_default_config(phrod_estimator_config* config) {
                                    d.static_gain,
                                    d.tube_frequency_hz,
                                    d.tube_damping_ratio,
-                                   d.tube_filter_hz};
+                                   d.tube_filter_hz,
+                                   d.out_of_band_limit};
 }
 
 size_t phrod_estimator_size(void) { return sizeof(phrod_estimator); }
@@ -152,7 +155,8 @@ int phrod_estimator_read(const phrod_estimator* estimator, phrod_estimate* estim
                              e.mode_updates,
                              e.tube_updates,
                              e.steps,
-                             e.status};
+                             e.status,
+                             e.out_of_band_share};
   return PHROD_OK;
 }
 

@@ -134,6 +134,9 @@ const char* ModeEstimatorConfig::check() const noexcept {
     return "tube_frequency_hz must be > 0 and below the control rate's Nyquist rate "
            "1 / (2 sample_period) (Hz)";
   }
+  if (!(out_of_band_limit > 0.0 && out_of_band_limit <= 1.0)) {
+    return "out_of_band_limit must lie in (0, 1] (1: no check)";
+  }
   if (!(std::isfinite(tube_damping_ratio) && tube_damping_ratio > 0.0 &&
         tube_damping_ratio != 1.0 && tube_damping_ratio < 100.0)) {
     return "tube_damping_ratio must lie in (0, 100) and not be exactly 1";
@@ -208,6 +211,8 @@ void ModeEstimator::reset() noexcept {
   sum_tube_ = sum_tip_ = 0.0;
   block_count_ = 0;
   history_ = 0;
+  sum_deflection_square_ = 0.0;
+  band_count_ = band_sum_ = band_square_ = band_within_ = 0.0;
   restart_tube();
 }
 
@@ -231,7 +236,7 @@ std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexc
   if (!std::isfinite(voltage) || !std::isfinite(tube) || !std::isfinite(tip)) {
     // A gap: the blocks and the histories restart (the regressors need consecutive samples).
     block_count_ = 0;
-    sum_tube_ = sum_tip_ = 0.0;
+    sum_tube_ = sum_tip_ = sum_deflection_square_ = 0.0;
     history_ = 0;
     voltage_count_ = 0;
     restart_tube();
@@ -257,7 +262,8 @@ std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexc
   last_tube_ = position;
   last_deflection_ = deflection;
   ++tube_steps_;
-  if (tube_steps_ > tube_warmup_ && ++tube_count_ >= config_.tube_decimation) {
+  if (tube_steps_ > tube_warmup_ && ++tube_count_ >= config_.tube_decimation &&
+      !(estimate_.status & kEstimatorOutOfBand)) {
     tube_count_ = 0;
     RlsVector phi;
     phi << tube_state_[0], tube_state_[1], tube_state_[2], deflection_state_[0],
@@ -276,8 +282,10 @@ std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexc
   // The mode's block.
   sum_tube_ += tube;
   sum_tip_ += tip;
+  sum_deflection_square_ += deflection * deflection;
   if (++block_count_ < config_.decimation) return estimate_.status;
   const double n = static_cast<double>(config_.decimation);
+  update_band(n);
   for (int j = 2; j > 0; --j) {
     p_[j] = p_[j - 1];
     d_[j] = d_[j - 1];
@@ -288,6 +296,7 @@ std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexc
   block_count_ = 0;
   if (history_ < 3) ++history_;
   if (history_ < 3) return estimate_.status;
+  if (estimate_.status & kEstimatorOutOfBand) return estimate_.status;  // held
   RlsVector mode_phi;
   mode_phi << d_[1], d_[2], p_[0], p_[1], p_[2];
   const RlsUpdate mode_result = mode_.update(mode_phi, d_[0]);
@@ -304,6 +313,36 @@ std::uint32_t ModeEstimator::step(double voltage, double tube, double tip) noexc
     publish_mode();
   }
   return estimate_.status;
+}
+
+void ModeEstimator::update_band(double n) noexcept {
+  // The block's deflection (normalised): its sum (from the block's tube and tip sums, before
+  // they are cleared) and its sum of squares; within the block, sum d^2 - (sum d)^2 / n.
+  const double sum = (sum_tip_ - sum_tube_) / config_.position_scale;
+  const double within = std::fmax(sum_deflection_square_ - sum * sum / n, 0.0);
+  sum_deflection_square_ = 0.0;
+  const double lambda = config_.forgetting_factor;
+  band_count_ = lambda * band_count_ + n;
+  band_sum_ = lambda * band_sum_ + sum;
+  band_square_ = lambda * band_square_ + (within + sum * sum / n);
+  band_within_ = lambda * band_within_ + within;
+  // The sensors' noise on d (2 sigma^2 per sample, white) is all variance, (n - 1) / n of it
+  // within the blocks: taken off both, so that a loop at rest is not "out of band".
+  const double ratio = config_.sensor_noise / config_.position_scale;
+  const double noise = 2.0 * ratio * ratio;
+  const double mean = band_sum_ / band_count_;
+  const double total = band_square_ / band_count_ - mean * mean - noise;
+  const double inside = band_within_ / band_count_ - noise * (n - 1.0) / n;
+  double share = 0.0;
+  if (total > noise && std::isfinite(total) && std::isfinite(inside)) {
+    share = std::fmax(inside, 0.0) / total;
+  }
+  estimate_.out_of_band_share = share;
+  if (config_.out_of_band_limit < 1.0 && share > config_.out_of_band_limit) {
+    estimate_.status |= kEstimatorOutOfBand;
+  } else {
+    estimate_.status &= ~static_cast<std::uint32_t>(kEstimatorOutOfBand);
+  }
 }
 
 void ModeEstimator::publish_mode() noexcept {

@@ -384,6 +384,77 @@ TEST(ModeEstimator, TubeGainOfTheClosedLoopWithoutNoiseIsExact) {
   EXPECT_NEAR(e.static_gain / record.gain - 1.0, 0.0, 1e-4);
 }
 
+// The band monitor against its analytic value: a sinusoid at f puts 1 - sinc^2(pi f T_d) of
+// its power within blocks of T_d (the block mean of sin(w t + phi) has the amplitude
+// sinc(w T_d / 2)), the phases spread over the blocks.
+double share_within_blocks(double frequency_hz, double block_s) {
+  const double x = phrod::kPi * frequency_hz * block_s;
+  const double sinc = std::sin(x) / x;
+  return 1.0 - sinc * sinc;
+}
+
+TEST(ModeEstimator, OutOfBandShareIsTheAnalyticOneAndHoldsBothModels) {
+  ModeEstimatorConfig config;  // 10 kHz, blocks of 50 (5 ms)
+  config.sensor_noise = 0.0;
+  for (const double frequency : {30.0, 138.3}) {
+    config.out_of_band_limit = 1.0;  // measure only
+    auto estimator = std::make_unique<ModeEstimator>();
+    ASSERT_STREQ(estimator->configure(config), "");
+    for (int k = 0; k < 40000; ++k) {
+      const double t = k * 1e-4;
+      estimator->step(0.0, 0.0, 1e-6 * std::sin(2.0 * phrod::kPi * frequency * t + 0.3));
+    }
+    EXPECT_NEAR(estimator->estimate().out_of_band_share, share_within_blocks(frequency, 5e-3), 0.01)
+        << frequency << " Hz";
+    EXPECT_EQ(estimator->estimate().status & phrod::kEstimatorOutOfBand, 0u);
+  }
+  // A loop that excites the model (a multisine 5-60 Hz on the tube, the tip's mode following)
+  // and then oscillates at 138 Hz (a second mode destabilised, as the observer law did on a
+  // fibre 19 % longer): flagged, and both models are held from then on.
+  config.out_of_band_limit = 0.5;
+  config.sensor_noise = 20e-9;
+  auto estimator = std::make_unique<ModeEstimator>();
+  ASSERT_STREQ(estimator->configure(config), "");
+  std::mt19937 generator(2);
+  std::uniform_real_distribution<double> uniform(0.0, 2.0 * phrod::kPi);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  double phases[56];
+  for (double& phase : phases) phase = uniform(generator);
+  long mode_updates = 0, tube_updates = 0;
+  double frequency_before = 0.0, gain_before = 0.0;
+  for (int k = 0; k < 40000; ++k) {
+    const double t = k * 1e-4;
+    double tube = 0.0, deflection = 0.0;
+    for (int line = 0; line < 56; ++line) {
+      const double w = 2.0 * phrod::kPi * (5.0 + line);
+      tube += 3e-8 * std::sin(w * t + phases[line]);
+      deflection += 3e-8 * std::sin(w * t + phases[line] - 0.5) * (line < 30 ? 1.0 : 0.3);
+    }
+    if (k >= 20000) deflection += 3e-6 * std::sin(2.0 * phrod::kPi * 138.3 * t);
+    if (k == 20000) {
+      const phrod::ModeEstimate& e = estimator->estimate();
+      EXPECT_EQ(e.status & phrod::kEstimatorOutOfBand, 0u) << "share " << e.out_of_band_share;
+      EXPECT_GT(e.mode_updates, 0);
+      EXPECT_GT(e.tube_updates, 0);
+    }
+    if (k == 24000) {  // 0.4 s into the oscillation: the window sees it
+      mode_updates = estimator->estimate().mode_updates;
+      tube_updates = estimator->estimate().tube_updates;
+      frequency_before = estimator->estimate().first_mode_hz;
+      gain_before = estimator->estimate().static_gain;
+    }
+    estimator->step(tube * 4e7, tube + 20e-9 * normal(generator),
+                    tube + deflection + 20e-9 * normal(generator));
+  }
+  const phrod::ModeEstimate& e = estimator->estimate();
+  EXPECT_NE(e.status & phrod::kEstimatorOutOfBand, 0u) << "share " << e.out_of_band_share;
+  EXPECT_GT(e.out_of_band_share, 0.8);
+  EXPECT_EQ(e.mode_updates, mode_updates);
+  EXPECT_EQ(e.tube_updates, tube_updates);
+  EXPECT_EQ(e.first_mode_hz, frequency_before);
+  EXPECT_EQ(e.static_gain, gain_before);
+}
+
 TEST(ModeEstimator, StepAllocatesNothing) {
   const KnownSystem system;
   auto estimator = std::make_unique<ModeEstimator>();
@@ -457,6 +528,8 @@ TEST(ModeEstimatorCApi, BadConfigurationRefusedWithTheFieldNamed) {
        [](phrod_estimator_config& c) { c.first_mode_damping_ratio = 1.0; }},
       {"static_gain", [](phrod_estimator_config& c) { c.static_gain = 0.0; }},
       {"sample_period", [](phrod_estimator_config& c) { c.sample_period = INFINITY; }},
+      {"tube_filter_hz", [](phrod_estimator_config& c) { c.tube_filter_hz = 900.0; }},
+      {"out_of_band_limit", [](phrod_estimator_config& c) { c.out_of_band_limit = 0.0; }},
   };
   for (const Case& c : cases) {
     phrod_estimator_config bad = config;

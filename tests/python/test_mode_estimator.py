@@ -49,7 +49,8 @@ def test_rls_equals_numpy_batch_least_squares_on_the_same_data():
                                     latency_periods=latency, forgetting_factor=forgetting,
                                     initial_covariance=p0, covariance_limit=1e12,
                                     excitation_threshold=0.0, first_mode_hz=20.0,
-                                    tube_frequency_hz=30.0, sensor_noise=noise)
+                                    tube_frequency_hz=30.0, sensor_noise=noise,
+                                    out_of_band_limit=1.0)  # white data: no band check
     start_mode, start_tube = estimator.mode_parameters, estimator.tube_parameters
     rng = np.random.default_rng(4)
     n = 2400
@@ -134,6 +135,8 @@ def test_converges_on_the_rig_from_the_nominal_model_to_a_plant_off_it():
     errors = run.errors()
     for key, tolerance in DEFAULT_TOLERANCES.items():
         assert abs(errors[key]) < tolerance, (key, errors[key])
+    assert run.refusal() is None and run.summary()["trusted"]
+    assert run.final["out_of_band_share"] < 0.2
     assert run.final["mode_updates"] > 100 and run.final["tube_updates"] > 100
     assert np.all(np.isfinite(run.history["first_mode_hz"]))
     settled = run.convergence_time_s(DEFAULT_TOLERANCES)
@@ -143,6 +146,34 @@ def test_converges_on_the_rig_from_the_nominal_model_to_a_plant_off_it():
     assert true_values(updated, ELEMENTS)["first_mode_hz"] == pytest.approx(
         run.final["first_mode_hz"], rel=2e-3)
     assert updated.actuator.stiffness_n_per_m == pytest.approx(27.5713 * 0.85, rel=0.02)
+
+
+#: The robustness study's plant where the observer law with the nominal model is marginal (the
+#: hypercube's 2-sample plan, seed 0): the fibre 19 % longer, the tube 20 % stiffer.
+LONG_FIBRE = robot_with(NOMINAL, {"youngs_modulus": 9e9 * 1.073, "rod_damping_factor": 0.946,
+                                  "length": 0.05 * 1.192, "stiffness": 27.5713 * 1.197,
+                                  "damping": 0.2821 * 1.037})
+
+
+def test_refused_when_the_loop_oscillates_above_the_models_band():
+    # Beside the observer law on the long fibre the loop oscillates at the second mode (138 Hz
+    # at n = 10, above the 100 Hz Nyquist rate of the 200 Hz blocks) and saturates: the mode
+    # model fitted the alias (+137 % before the check). The band monitor flags it and the run's
+    # estimate is refused, with the reason, and no model update is made from it.
+    run = estimate_on_rig(NOMINAL, plant=LONG_FIBRE, controller="observer", duration=2.5,
+                          elements=ELEMENTS, seed=2)
+    bits = _core.ESTIMATOR_STATUS_BITS
+    assert run.final["status"] & bits["out_of_band"]
+    assert run.final["out_of_band_share"] > 0.5
+    assert run.out_of_band_from_s() is not None
+    reason = run.refusal()
+    assert reason is not None and "linear range" in reason and "observer" in reason
+    summary = run.summary()
+    assert not summary["trusted"] and summary["refusal"] == reason
+    # The estimate it holds is indeed wrong (what the refusal protects against).
+    assert abs(run.errors()["first_mode_damping_ratio"]) > 1.0
+    with pytest.raises(ValueError, match="out_of_band"):
+        updated_robot(NOMINAL, run.final, ELEMENTS)
 
 
 def test_held_at_its_prior_when_nothing_excites_the_loop():
@@ -163,6 +194,8 @@ def test_held_at_its_prior_when_nothing_excites_the_loop():
     ({"first_mode_hz": 200.0}, "first_mode_hz"),
     ({"sensor_noise": -1e-9}, "sensor_noise"),
     ({"latency_periods": 20}, "latency_periods"),
+    ({"tube_filter_hz": 900.0}, "tube_filter_hz"),
+    ({"out_of_band_limit": 1.5}, "out_of_band_limit"),
 ])
 def test_bad_configuration_refused_naming_the_field_and_its_value(options, field):
     with pytest.raises(ValueError, match=field) as caught:

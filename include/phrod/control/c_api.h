@@ -229,6 +229,7 @@ typedef struct phrod_estimator phrod_estimator;
 #define PHROD_ESTIMATOR_COVARIANCE_BOUNDED 0x40u
 #define PHROD_ESTIMATOR_MODE_FROM_PRIOR 0x80u
 #define PHROD_ESTIMATOR_GAIN_FROM_PRIOR 0x100u
+#define PHROD_ESTIMATOR_OUT_OF_BAND 0x200u /* the data lie mostly above the models' band: held */
 
 typedef struct {
   double sample_period;            /* the control period, s */
@@ -248,6 +249,7 @@ typedef struct {
   double tube_frequency_hz;        /* the tube's pole pair, Hz */
   double tube_damping_ratio;       /* > 0, != 1 */
   double tube_filter_hz;           /* the tube model's state-variable filter, (0, 0.05 / T] Hz */
+  double out_of_band_limit;        /* hold both models above this out-of-band share, (0, 1] */
 } phrod_estimator_config;
 
 typedef struct {
@@ -264,7 +266,8 @@ typedef struct {
   long mode_updates; /* updates taken (excited, finite) */
   long tube_updates;
   long steps;
-  uint32_t status; /* PHROD_ESTIMATOR_* bits */
+  uint32_t status;          /* PHROD_ESTIMATOR_* bits */
+  double out_of_band_share; /* the deflection's power within the blocks over its total */
 } phrod_estimate;
 
 /* Fills the defaults: 10 kHz, decimation 50, latency 1, lambda 0.995, 20 nm noise, the thesis

@@ -64,6 +64,9 @@ enum EstimatorStatus : std::uint32_t {
   kEstimatorCovarianceBounded = 0x40u,  ///< trace(P) reached covariance_limit
   kEstimatorModeFromPrior = 0x80u,      ///< the mode estimate is still the configured prior
   kEstimatorGainFromPrior = 0x100u,     ///< the gain estimate is still the configured prior
+  /// The deflection's power lies mostly above the mode model's band (out_of_band_share >
+  /// out_of_band_limit): both models are held, their estimates not to be trusted on these data.
+  kEstimatorOutOfBand = 0x200u,
 };
 
 struct ModeEstimatorConfig {
@@ -73,6 +76,12 @@ struct ModeEstimatorConfig {
   /// The tube's state-variable filter's cutoff, Hz, in (0, 0.05 / sample_period]: above the
   /// tube's pair and the first mode (what the tube model describes), below the second mode.
   double tube_filter_hz = 60.0;
+  /// The largest share of the deflection's power (the sensors' noise taken off) that may lie
+  /// within the blocks rather than in their means, in (0, 1] (1: no check). A sinusoid at f
+  /// puts 1 - sinc^2(pi f T_d) there: 7 % at 30 Hz, 26 % at 60 Hz, 59 % at the blocks' Nyquist
+  /// rate, 86 % at 138 Hz (at 200 Hz blocks). Above it the data are mostly out of the mode
+  /// model's band (aliased into the block means) and both models are held: 0.5.
+  double out_of_band_limit = 0.5;
   int latency_periods = 1;           ///< the sensors' latency s, 0..15 (the controller's)
   double forgetting_factor = 0.995;  ///< per update, (0.5, 1]: memory 200 updates, 1 s
   double initial_covariance = 1e4;   ///< P0 = p0 I (normalised units), > 0
@@ -110,6 +119,9 @@ struct ModeEstimate {
   double tube_damping_ratio = 0.0;
   double mode_excitation = 0.0;  ///< the mode model's smallest regressor eigenvalue
   double tube_excitation = 0.0;
+  /// The deflection's power within the blocks over its total, the sensors' noise taken off, over
+  /// the forgetting window (0 while nothing moves).
+  double out_of_band_share = 0.0;
   long mode_updates = 0;  ///< updates the mode model took (excited and finite)
   long tube_updates = 0;
   long steps = 0;
@@ -138,6 +150,7 @@ class ModeEstimator {
   void publish_mode() noexcept;
   void publish_tube() noexcept;
   void restart_tube() noexcept;
+  void update_band(double block_length) noexcept;
 
   ModeEstimatorConfig config_;
   bool configured_ = false;
@@ -151,6 +164,10 @@ class ModeEstimator {
   int block_count_ = 0;
   double p_[3] = {}, d_[3] = {};
   int history_ = 0;
+  // The band monitor: the block's sum of d^2 (normalised), and over the forgetting window the
+  // weighted sample count, sums of d and d^2, and the within-block sum of squares.
+  double sum_deflection_square_ = 0.0;
+  double band_count_ = 0.0, band_sum_ = 0.0, band_square_ = 0.0, band_within_ = 0.0;
   // The tube's state-variable filter (normalised states [x_f, x_f' / wc, x_f'' / wc^2]), its
   // exact discretisation for a held input, and its states for the voltage, the tube and d.
   Eigen::Matrix3d filter_transition_ = Eigen::Matrix3d::Zero();

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from ..controllers import CONTROLLERS
 from ..identification.mode_estimation import (
@@ -77,6 +78,11 @@ def run_estimate(args: argparse.Namespace) -> int:
                "elements": elements, "duration_s": args.duration,
                "amplitude_um": args.amplitude_um, **run.summary(DEFAULT_TOLERANCES)}
     outputs = []
+    refusal = run.refusal()
+    if refusal is not None and args.update_model:
+        print(f"phrod rig estimate: --update-model {args.update_model} refused: {refusal}",
+              file=sys.stderr)
+        return 1
     if args.update_model:
         updated = updated_robot(robot, run.final, elements)
         atomic_write_text(args.update_model,
@@ -110,6 +116,8 @@ def run_estimate(args: argparse.Namespace) -> int:
               f"{truth[key]:.5g}, {100 * errors[name]:+.2f} %; model {summary['prior'][key]:.5g};"
               f" within {100 * DEFAULT_TOLERANCES[name]:g} % from "
               + ("never" if when is None else f"{when:.2f} s") + ")")
+    if refusal is not None:
+        print(f"  NOT TRUSTED: {refusal}")
     if args.update_model:
         print(f"  written        {args.update_model}")
     return 0

@@ -152,6 +152,29 @@ class EstimationRun:
                 result[key] = None
         return result
 
+    def out_of_band_from_s(self) -> Optional[float]:
+        """The first time the estimator flagged its data out of band (None: never)."""
+        flagged = (np.asarray(self.history["status"]).astype(np.int64) &
+                   _core.ESTIMATOR_STATUS_BITS["out_of_band"]) != 0
+        return float(self.time_s[np.argmax(flagged)]) if flagged.any() else None
+
+    def refusal(self) -> Optional[str]:
+        """Why the estimate cannot be trusted, or None. The estimator holds both models while
+        the deflection's power lies mostly above the mode model's band (status bit
+        ``out_of_band``): the loop is then out of its linear range (an oscillation above the
+        blocks' Nyquist rate, a higher mode destabilised by the law), and the updates before
+        the flag rose were already taken on such data, so once flagged the run's estimate is
+        refused as a whole."""
+        start = self.out_of_band_from_s()
+        if start is None:
+            return None
+        share = float(np.max(self.history["out_of_band_share"]))
+        return (f"the estimate cannot be trusted: from t = {start:.3f} s the tip's deflection "
+                f"had up to {100 * share:.0f} % of its power above the mode model's band (limit "
+                "50 %; status bit out_of_band), i.e. the loop oscillated out of its linear range "
+                f"under the {self.controller} law (a higher mode destabilised, the voltage "
+                "saturating); estimate beside a law that is stable on this plant (collocated)")
+
     def summary(self, tolerances: Optional[dict] = None) -> dict:
         tolerances = tolerances or DEFAULT_TOLERANCES
         out = {"controller": self.controller,
@@ -166,6 +189,10 @@ class EstimationRun:
                "mode_updates": self.final["mode_updates"],
                "tube_updates": self.final["tube_updates"],
                "status": self.final["status"],
+               "out_of_band_share": self.final["out_of_band_share"],
+               "out_of_band_from_s": self.out_of_band_from_s(),
+               "trusted": self.refusal() is None,
+               "refusal": self.refusal(),
                "prior": {"first_mode_hz": self.prior["first_mode_hz"],
                          "first_mode_damping_ratio": self.prior["first_mode_damping_ratio"],
                          "static_gain_um_per_v": self.prior["static_gain_m_per_v"] * 1e6},
@@ -234,9 +261,16 @@ def updated_robot(robot: Robot, estimate: dict, elements: int) -> Robot:
     """The model update from an estimate: E scaled by (f / f_model)^2, the rod's damping by
     zeta / zeta_model, K = 1 / (force factor g) (identification.model_update.initial_from_mode,
     as the FRF update starts); its controller, observer model and feedforward then believe the
-    estimated plant. A part the estimator never updated (its status bit *_from_prior) is kept."""
+    estimated plant. A part the estimator never updated (its status bit *_from_prior) is kept.
+    ValueError when the estimate's data were out of the model's band (status bit out_of_band:
+    EstimationRun.refusal says why)."""
     bits = _core.ESTIMATOR_STATUS_BITS
     status = int(estimate["status"])
+    if status & bits["out_of_band"]:
+        raise ValueError(f"estimate status = {status:#x} is refused for a model update: its "
+                         "data lie out of the mode model's band (bit out_of_band, out-of-band "
+                         f"share {estimate.get('out_of_band_share', float('nan')):.2f} > 0.5); "
+                         "the loop left its linear range")
     mode = SimpleNamespace(frequency_hz=float(estimate["first_mode_hz"]),
                            damping_ratio=float(estimate["first_mode_damping_ratio"]),
                            static_gain_m_per_v=float(estimate["static_gain_m_per_v"]))
