@@ -27,18 +27,22 @@
 ///    x through F(s) = wc^3 / (s + wc)^3 (wc = 2 pi tube_filter_hz) and its derivatives are
 ///    the filter's states, run at the control rate (the voltage exactly as the held value it
 ///    is, the sampled positions as the mean of two consecutive samples); the filtered
-///    equation holds at every instant whatever the input's spectrum, so there is no
-///    discretisation error in the static gain g = 1 / (f K) = 1 / th1 (normalised units);
+///    equation holds at every instant whatever the input's spectrum (no structural error,
+///    only the positions' discretisation, O((wc T)^2 / 12)); static gain g = 1 / (f K) =
+///    1 / th1 (normalised units);
 ///    tube pair sqrt(K / M) = wc sqrt(th1 / th3), zeta = th2 / (2 sqrt(th1 th3));
 ///  - the positions carry the sensors' noise, known (sensor_noise): its covariance N in the
 ///    filtered regressors (the filters' stationary covariance, a discrete Lyapunov equation)
 ///    biases least squares by -R^-1 N theta, and the tube's estimate is the RLS's
 ///    bias-compensated one; the voltage, the regressand, is exact (what was sent), so the
-///    closed loop's feedback of the noise into it does not bias the regression. One update
+///    closed loop's feedback of the noise into it is part of the true input. One update
 ///    every `tube_decimation` periods, after a warm-up of the filters (12 / wc).
+/// A band monitor holds both models while the deflection's power lies mostly within the blocks
+/// (above the mode model's band: aliased into the block means), `out_of_band_limit`.
 /// Standard errors come from the RLS covariance by the delta method (the exact Jacobians of
 /// w, zeta and g with respect to the coefficients). An estimate is published only from an
-/// update whose poles are a stable complex pair (the mode) or stable (the tube); otherwise the
+/// update whose poles are a stable complex pair (the mode), or with th1, th2, th3 > 0 (the tube,
+/// from the compensated parameters); otherwise the
 /// last published one is kept and a status bit says why. Nothing is ever NaN: a non-finite
 /// sample is skipped (the block restarts), a non-finite update is rejected.
 ///
