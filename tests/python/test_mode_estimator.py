@@ -236,3 +236,17 @@ def test_cli_rig_estimate(capsys, tmp_path):
                                                      rel=DEFAULT_TOLERANCES["first_mode_hz"])
     assert (tmp_path / "estimate.png").stat().st_size > 0
     assert Robot.load(tmp_path / "updated.toml").rod.youngs_modulus_pa > 0
+
+
+def test_cli_refuses_the_model_update_from_out_of_band_data(capsys, tmp_path):
+    from phrod.cli import main
+
+    plant = tmp_path / "long_fibre.toml"
+    plant.write_text(LONG_FIBRE.to_toml(), encoding="utf-8")
+    updated = tmp_path / "updated.toml"
+    code = main(["rig", "estimate", "--plant", str(plant), "--controller", "observer",
+                 "--duration", "2.5", "--elements", str(ELEMENTS), "--update-model",
+                 str(updated)])
+    assert code == 1
+    assert "refused" in capsys.readouterr().err
+    assert not updated.exists()
