@@ -210,8 +210,9 @@ int phrod_learning_update(phrod_learning* learning);
 int phrod_learning_copy_reference(const phrod_learning* learning, double* reference, int count);
 
 /* On-line estimation of the first bending mode and the tube's static gain
- * (phrod/control/mode_estimator.hpp): recursive least squares with forgetting on two ARX models
- * of the decimated signals the loop already has (voltage -> tube, tube -> tip - tube), with an
+ * (phrod/control/mode_estimator.hpp): recursive least squares with forgetting on an ARX model of
+ * the decimated tube -> tip - tube signals and on the tube's equation in filtered signals
+ * (voltage -> tube, bias-compensated for the sensors' noise), from what the loop has, with an
  * excitation monitor that holds the estimate when the data does not excite, a bounded
  * covariance and standard errors. Per axis, one estimator beside each controller. step is O(1)
  * between updates and bounded on the update periods, allocates nothing, never returns NaN (a
@@ -228,6 +229,7 @@ typedef struct phrod_estimator phrod_estimator;
 #define PHROD_ESTIMATOR_COVARIANCE_BOUNDED 0x40u
 #define PHROD_ESTIMATOR_MODE_FROM_PRIOR 0x80u
 #define PHROD_ESTIMATOR_GAIN_FROM_PRIOR 0x100u
+#define PHROD_ESTIMATOR_OUT_OF_BAND 0x200u /* the data lie mostly above the models' band: held */
 
 typedef struct {
   double sample_period;            /* the control period, s */
@@ -246,6 +248,8 @@ typedef struct {
   double static_gain;              /* tube position per volt, m/V */
   double tube_frequency_hz;        /* the tube's pole pair, Hz */
   double tube_damping_ratio;       /* > 0, != 1 */
+  double tube_filter_hz;           /* the tube model's state-variable filter, (0, 0.05 / T] Hz */
+  double out_of_band_limit;        /* hold both models above this out-of-band share, (0, 1] */
 } phrod_estimator_config;
 
 typedef struct {
@@ -262,7 +266,8 @@ typedef struct {
   long mode_updates; /* updates taken (excited, finite) */
   long tube_updates;
   long steps;
-  uint32_t status; /* PHROD_ESTIMATOR_* bits */
+  uint32_t status;          /* PHROD_ESTIMATOR_* bits */
+  double out_of_band_share; /* the deflection's power within the blocks over its total */
 } phrod_estimate;
 
 /* Fills the defaults: 10 kHz, decimation 50, latency 1, lambda 0.995, 20 nm noise, the thesis
