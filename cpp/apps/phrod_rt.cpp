@@ -1,5 +1,6 @@
 // phrod-rt: the embedded controller of both lateral axes at a fixed rate on a Linux PC (issue 19),
-// over the simulated plant in-process or a plant process on POSIX shared memory. The loop is
+// with any of its laws (eq. (61), collocated, observer), over the simulated plant in-process or a
+// plant process on POSIX shared memory. The loop is
 // phrod::rt::run_realtime (include/phrod/rt/realtime_runner.hpp); this file is its command
 // line: the flags, the real-time setup, the signals, the summary.
 //
@@ -20,6 +21,7 @@
 #include <vector>
 
 #include "phrod/rt/monotonic_clock.hpp"
+#include "phrod/rt/observer_law.hpp"
 #include "phrod/rt/period_log.hpp"
 #include "phrod/rt/realtime_runner.hpp"
 #include "phrod/rt/realtime_scheduling.hpp"
@@ -35,7 +37,8 @@ extern "C" void on_signal(int number) { g_stop = number; }
 
 constexpr const char* kUsage =
     "usage: phrod-rt [--plant simulated|shm] [--rate-hz R] [--duration S] [--setpoint-um X Y]\n"
-    "                [--gains KT BT] [--law ida-pbc|collocated] [--elements N] [--log FILE]\n"
+    "                [--gains KT BT] [--law ida-pbc|collocated|observer] [--modal-gain G]\n"
+    "                [--observer-elements N] [--elements N] [--log FILE]\n"
     "                [--shm-name NAME] [--peer-timeout-periods N] [--peer-wait S]\n"
     "                [--max-stale-periods N]\n"
     "                [--priority P] [--no-realtime] [--json]\n"
@@ -43,16 +46,23 @@ constexpr const char* kUsage =
     "                [--priority P] [--no-realtime] [--json]\n";
 
 constexpr const char* kHelp =
-    "Runs phrod's embedded controller (both lateral axes, eq. (61) or its collocated variant) at\n"
-    "a fixed rate on an absolute CLOCK_MONOTONIC timeline (clock_nanosleep TIMER_ABSTIME), with\n"
+    "Runs phrod's embedded controller (both lateral axes; eq. (61), its collocated variant, or\n"
+    "the collocated law with the observer's damping of the first bending mode) at a fixed rate on "
+    "an absolute CLOCK_MONOTONIC timeline (clock_nanosleep TIMER_ABSTIME), with\n"
     "SCHED_FIFO and mlockall when the system permits them (a warning when not).\n\n"
     "  --plant simulated|shm   the fibre on the tube simulated in-process (default), or a plant\n"
     "                          process on POSIX shared memory (--shm-name)\n"
     "  --rate-hz R             control rate, 1..100000 Hz (default 10000)\n"
     "  --duration S            run time, (0, 1e6] s (default 1)\n"
     "  --setpoint-um X Y       p* of x and y, µm (default 4 0: the thesis's 4 µm step)\n"
-    "  --gains KT BT           Kt (N/m) and bt (N s/m) of eq. (61) (default 1 0.1)\n"
-    "  --law ida-pbc|collocated  the control law (default ida-pbc)\n"
+    "  --gains KT BT           Kt (N/m) and bt (N s/m) of eq. (61) (default: the law's, ida-pbc\n"
+    "                          1 0.1, collocated and observer 50 1)\n"
+    "  --law ida-pbc|collocated|observer  the control law (default ida-pbc); observer: the\n"
+    "                          collocated law plus the first mode's damping from a Kalman\n"
+    "                          observer on the fibre's reduced model (derived at start-up)\n"
+    "  --modal-gain G          the observer law's modal gain g, >= 0 1/s (default 50)\n"
+    "  --observer-elements N   rod elements of the fibre the observer's model is reduced from,\n"
+    "                          1..200 (default 20)\n"
     "  --elements N            rod elements of the simulated plant, 1..100 (default 10)\n"
     "  --log FILE              every period's samples, outputs and timing (CSV; grows in\n"
     "                          FILE.partial, renamed to FILE when the run ends; removed if the\n"
@@ -79,7 +89,12 @@ struct Arguments {
   double duration = 1.0;
   double setpoint_um[2] = {4.0, 0.0};
   double gains[2] = {1.0, 0.1};
+  bool gains_given = false;
   std::string law = "ida-pbc";
+  double modal_gain = 50.0;
+  bool modal_gain_given = false;
+  int observer_elements = 20;
+  bool observer_elements_given = false;
   int elements = 10;
   std::string log_path;
   std::string shm_name = "/phrod-rt";
@@ -156,13 +171,19 @@ Arguments parse(int argc, char** argv) {
       const int k = values(2);
       args.gains[0] = number("--gains", argv[k]);
       args.gains[1] = number("--gains", argv[k + 1]);
+      args.gains_given = true;
     } else if (flag == "--law") {
       args.law = argv[values(1)];
-      if (args.law != "ida-pbc" && args.law != "collocated") {
+      if (args.law != "ida-pbc" && args.law != "collocated" && args.law != "observer") {
         throw UsageError("--law = '" + args.law +
-                         "' is invalid: use ida-pbc or collocated (the observer law needs the "
-                         "host's reduced model: use the Python rig)");
+                         "' is invalid: use ida-pbc, collocated or observer");
       }
+    } else if (flag == "--modal-gain") {
+      args.modal_gain = number("--modal-gain", argv[values(1)]);
+      args.modal_gain_given = true;
+    } else if (flag == "--observer-elements") {
+      args.observer_elements = integer("--observer-elements", argv[values(1)], 1, 200);
+      args.observer_elements_given = true;
     } else if (flag == "--elements") {
       args.elements = integer("--elements", argv[values(1)], 1, 100);
     } else if (flag == "--log") {
@@ -191,6 +212,16 @@ Arguments parse(int argc, char** argv) {
     } else {
       throw UsageError("unknown option '" + flag + "' (phrod-rt --help lists them)");
     }
+  }
+  if (args.law != "observer" && (args.modal_gain_given || args.observer_elements_given)) {
+    throw UsageError(std::string(args.modal_gain_given ? "--modal-gain" : "--observer-elements") +
+                     " is only for --law observer (the law is " + args.law + ")");
+  }
+  // The law's default gains, as phrod's Python registry (phrod.controllers): eq. (61) is stable
+  // on this plant at 1 0.1; the collocated laws are passive at 50 1.
+  if (!args.gains_given && args.law != "ida-pbc") {
+    args.gains[0] = 50.0;
+    args.gains[1] = 1.0;
   }
   return args;
 }
@@ -291,6 +322,16 @@ int run(const Arguments& args) {
     }
     options.setpoint[a] = args.setpoint_um[a] * 1e-6;
   }
+  if (args.law == "observer") {
+    ObserverLawOptions observer;
+    observer.elements = args.observer_elements;
+    observer.modal_gain = args.modal_gain;
+    try {
+      configure_observer_law(options.controller, observer);
+    } catch (const std::invalid_argument& error) {
+      throw UsageError(error.what());
+    }
+  }
   try {
     options.validate();
   } catch (const std::invalid_argument& error) {
@@ -376,7 +417,8 @@ int run(const Arguments& args) {
     }
     warnings += "]";
     std::printf(
-        "{\"plant\": %s, \"rate_hz\": %s, \"duration_s\": %s, \"ticks\": %lld, "
+        "{\"plant\": %s, \"law\": %s, \"gains\": [%s, %s], \"modal_gain_per_s\": %s, "
+        "\"rate_hz\": %s, \"duration_s\": %s, \"ticks\": %lld, "
         "\"planned_ticks\": %lld, \"latency_p50_us\": %s, \"latency_p99_us\": %s, "
         "\"latency_p999_us\": %s, \"latency_max_us\": %s, \"latency_min_us\": %s, "
         "\"latency_mean_us\": %s, \"jitter_us\": %s, \"work_p50_us\": %s, \"work_p99_us\": %s, "
@@ -385,11 +427,13 @@ int run(const Arguments& args) {
         "\"status_y\": %u, \"fault\": %s, \"stopped_by\": %s, \"output_after_stop_V\": [%s, "
         "%s], \"memory_locked\": %s, \"sched_fifo\": %s, \"priority\": %d, \"warnings\": %s, "
         "\"log\": %s, \"log_records\": %lld, \"histogram_bin_us\": %s}\n",
-        json_string(args.plant).c_str(), json_number(args.rate_hz).c_str(),
-        json_number(args.duration).c_str(), static_cast<long long>(result.ticks),
-        static_cast<long long>(result.planned), us(latency.quantile_ns(0.5)).c_str(),
-        us(latency.quantile_ns(0.99)).c_str(), us(latency.quantile_ns(0.999)).c_str(),
-        us(static_cast<double>(latency.max_ns())).c_str(),
+        json_string(args.plant).c_str(), json_string(args.law).c_str(),
+        json_number(args.gains[0]).c_str(), json_number(args.gains[1]).c_str(),
+        args.law == "observer" ? json_number(args.modal_gain).c_str() : "null",
+        json_number(args.rate_hz).c_str(), json_number(args.duration).c_str(),
+        static_cast<long long>(result.ticks), static_cast<long long>(result.planned),
+        us(latency.quantile_ns(0.5)).c_str(), us(latency.quantile_ns(0.99)).c_str(),
+        us(latency.quantile_ns(0.999)).c_str(), us(static_cast<double>(latency.max_ns())).c_str(),
         us(static_cast<double>(latency.min_ns())).c_str(), us(latency.mean_ns()).c_str(),
         us(latency.stddev_ns()).c_str(), us(work.quantile_ns(0.5)).c_str(),
         us(work.quantile_ns(0.99)).c_str(), us(static_cast<double>(work.max_ns())).c_str(),

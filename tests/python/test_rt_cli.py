@@ -99,6 +99,37 @@ def test_the_contract_run_settles_the_step_and_equals_the_offline_rig(tmp_path):
     assert abs(np.mean(log["tip_y_m"][-200:])) < 80e-9
 
 
+def test_the_observer_law_settles_the_step_and_equals_the_offline_rig(tmp_path):
+    """--law observer at 2 kHz: the collocated law at its default gains (50 N/m, 1 N s/m) with
+    the first mode damped by the observer (g = 50 1/s) on the reduced model phrod-rt derives at
+    start-up; phrod's own configuration of that law (phrod.controllers.embedded_config, the
+    nominal fibre's model at n = 20, one period of latency) on the offline rig gives the same
+    samples, so the runner's model is phrod's nominal one."""
+    from phrod.controllers import embedded_config
+
+    log_path = tmp_path / "rt.csv"
+    done = run("--law", "observer", "--rate-hz", "2000", "--duration", "1", "--json",
+               "--log", str(log_path))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["law"] == "observer" and summary["gains"] == [50, 1]
+    assert summary["modal_gain_per_s"] == 50 and summary["fault"] is None
+    assert summary["status_x"] == 0 and summary["status_y"] == 0
+    log = read_log(log_path)
+    config = embedded_config("observer", sample_rate_hz=2000.0)
+    path = tmp_path / "offline.csv"
+    _core.run_fiber_rig(target=_core.Trajectory.setpoint([4e-6, 0.0]), duration=1.0,
+                        controller=config, tip_sensor=_core.SensorModel(seed=1),
+                        actuator_sensor=_core.SensorModel(seed=2), log_path=str(path),
+                        elements=10, axis=0)
+    offline = _core.read_sample_log(str(path))
+    np.testing.assert_array_equal(log["tip_x_m"], np.asarray(offline["tip_m"]))
+    np.testing.assert_array_equal(log["voltage_x_V"], np.asarray(offline["voltage_V"]))
+    # Settled into the 2 % band (80 nm) of the 4 µm step over the last 0.1 s.
+    assert abs(np.mean(log["tip_x_m"][-200:]) - 4e-6) < 80e-9
+    assert abs(np.mean(log["tip_y_m"][-200:])) < 80e-9
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--rate-hz", "0"], "--rate-hz = 0 is invalid: it must lie in 1..100000 Hz"),
     (["--rate-hz", "-5"], "--rate-hz = -5 is invalid: it must lie in 1..100000 Hz"),
@@ -111,7 +142,17 @@ def test_the_contract_run_settles_the_step_and_equals_the_offline_rig(tmp_path):
                                     "within the sensor range -200..200 µm"),
     (["--setpoint-um", "4"], "--setpoint-um needs 2 values"),
     (["--plant", "dspace"], "--plant = 'dspace' is invalid: use simulated or shm"),
-    (["--law", "observer"], "--law = 'observer' is invalid: use ida-pbc or collocated"),
+    (["--law", "lqr"], "--law = 'lqr' is invalid: use ida-pbc, collocated or observer"),
+    (["--law", "observer", "--modal-gain", "-1"],
+     "--modal-gain = -1 1/s is invalid: it must be finite and >= 0 (1/s)"),
+    (["--law", "observer", "--modal-gain", "nan"], "--modal-gain = nan 1/s is invalid"),
+    (["--law", "observer", "--observer-elements", "0"],
+     "--observer-elements = '0' is invalid: it must be an integer in 1..200"),
+    (["--law", "observer", "--observer-elements", "201"],
+     "--observer-elements = '201' is invalid: it must be an integer in 1..200"),
+    (["--modal-gain", "50"], "--modal-gain is only for --law observer (the law is ida-pbc)"),
+    (["--law", "collocated", "--observer-elements", "20"],
+     "--observer-elements is only for --law observer (the law is collocated)"),
     (["--elements", "0"], "--elements = '0' is invalid: it must be an integer in 1..100"),
     (["--priority", "100"], "--priority = '100' is invalid: it must be an integer in 1..99"),
     (["--gains", "-1", "0.1"], "--gains: EmbeddedControllerConfig.Kt = -1 is invalid: it must "
