@@ -17,6 +17,7 @@
 #                libraries at run time).
 #   phrod_rt     C++17 library (Linux): the real-time runner's timeline, scheduling, period log,
 #                loop and plant backends (simulated, POSIX shared memory); links phrod_core.
+#   phrod_rt_iio phrod-rt's libiio DAQ backend (PHROD_WITH_IIO: on when libiio-dev is found).
 #   phrod-rt     the real-time runner's executable (cpp/apps/phrod_rt.cpp), installed into bin/.
 #   phrod_test_* GoogleTest executables run by ctest (-DPHROD_BUILD_TESTS=ON).
 #   bench_*      benchmark executables (-DPHROD_BUILD_BENCHMARKS=ON).
@@ -113,11 +114,15 @@ file(GLOB PHROD_CORE_SOURCES CONFIGURE_DEPENDS
 list(REMOVE_ITEM PHROD_CORE_SOURCES ${_phrod_src}/rig/hardware_shim.cpp)
 # The real-time runner's parts (phrod_rt, Linux only): cpp/rt/.
 file(GLOB PHROD_RT_SOURCES CONFIGURE_DEPENDS ${_phrod_src}/rt/*.cpp)
+# Its libiio DAQ backend is a library of its own (phrod_rt_iio, PHROD_WITH_IIO), so that only
+# phrod-rt links libiio, not phrod_rt's other users (the Python module).
+set(PHROD_RT_IIO_SOURCES ${_phrod_src}/rt/iio_plant_io.cpp)
+list(REMOVE_ITEM PHROD_RT_SOURCES ${PHROD_RT_IIO_SOURCES})
 # Executables' mains (cpp/apps/: phrod-rt) belong to no library.
 file(GLOB PHROD_APP_SOURCES CONFIGURE_DEPENDS ${_phrod_src}/apps/*.cpp)
 file(GLOB_RECURSE _phrod_all_sources CONFIGURE_DEPENDS ${_phrod_src}/*.cpp)
 list(REMOVE_ITEM _phrod_all_sources ${PHROD_EMBEDDED_SOURCES} ${PHROD_CORE_SOURCES}
-  ${PHROD_RT_SOURCES} ${PHROD_APP_SOURCES})
+  ${PHROD_RT_SOURCES} ${PHROD_RT_IIO_SOURCES} ${PHROD_APP_SOURCES})
 if(_phrod_all_sources)
   message(FATAL_ERROR
     "These sources are in neither phrod_embedded nor phrod_core: ${_phrod_all_sources}. "
@@ -160,6 +165,37 @@ if(NOT PHROD_EMBEDDED_ONLY AND CMAKE_SYSTEM_NAME STREQUAL "Linux")
   target_link_libraries(phrod_rt PUBLIC phrod_core Threads::Threads rt)
   add_executable(phrod-rt ${_phrod_src}/apps/phrod_rt.cpp)
   target_link_libraries(phrod-rt PRIVATE phrod_rt)
+  # The DAQ backend over libiio (phrod-rt --plant iio): built when libiio's header and library
+  # are found (Debian: libiio-dev); PHROD_WITH_IIO=ON without them is an error.
+  find_path(PHROD_IIO_INCLUDE_DIR iio.h)
+  find_library(PHROD_IIO_LIBRARY iio)
+  if(PHROD_IIO_INCLUDE_DIR AND PHROD_IIO_LIBRARY)
+    set(_phrod_iio_found ON)
+  else()
+    set(_phrod_iio_found OFF)
+  endif()
+  option(PHROD_WITH_IIO "Build phrod-rt's libiio DAQ backend (--plant iio; needs libiio-dev)"
+    ${_phrod_iio_found})
+  if(PHROD_WITH_IIO)
+    if(NOT _phrod_iio_found)
+      message(FATAL_ERROR
+        "PHROD_WITH_IIO=ON needs libiio and found no iio.h or libiio (PHROD_IIO_INCLUDE_DIR = "
+        "'${PHROD_IIO_INCLUDE_DIR}', PHROD_IIO_LIBRARY = '${PHROD_IIO_LIBRARY}'). On Debian: "
+        "apt-get install libiio-dev.")
+    endif()
+    add_library(phrod_rt_iio STATIC ${PHROD_RT_IIO_SOURCES})
+    phrod_library_settings(phrod_rt_iio)
+    target_include_directories(phrod_rt_iio PRIVATE ${PHROD_IIO_INCLUDE_DIR})
+    target_link_libraries(phrod_rt_iio PUBLIC phrod_rt ${PHROD_IIO_LIBRARY})
+    target_compile_definitions(phrod_rt_iio PUBLIC PHROD_HAVE_IIO=1)
+    target_link_libraries(phrod-rt PRIVATE phrod_rt_iio)
+    message(STATUS "phrod: phrod-rt's libiio DAQ backend (--plant iio) with ${PHROD_IIO_LIBRARY}")
+  elseif(_phrod_iio_found)
+    message(STATUS "phrod: phrod-rt without its libiio DAQ backend (PHROD_WITH_IIO=OFF)")
+  else()
+    message(STATUS "phrod: phrod-rt without its libiio DAQ backend (--plant iio): libiio was not "
+                   "found (on Debian: apt-get install libiio-dev)")
+  endif()
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(phrod-rt PRIVATE -Wall -Wextra -Wpedantic)
   endif()

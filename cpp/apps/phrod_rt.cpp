@@ -20,6 +20,9 @@
 #include <string>
 #include <vector>
 
+#ifdef PHROD_HAVE_IIO
+#include "phrod/rt/iio_plant_io.hpp"
+#endif
 #include "phrod/rt/monotonic_clock.hpp"
 #include "phrod/rt/observer_law.hpp"
 #include "phrod/rt/period_log.hpp"
@@ -36,11 +39,11 @@ volatile std::sig_atomic_t g_stop = 0;  // the signal that asked to stop (0: non
 extern "C" void on_signal(int number) { g_stop = number; }
 
 constexpr const char* kUsage =
-    "usage: phrod-rt [--plant simulated|shm] [--rate-hz R] [--duration S] [--setpoint-um X Y]\n"
+    "usage: phrod-rt [--plant simulated|shm|iio] [--rate-hz R] [--duration S] [--setpoint-um X Y]\n"
     "                [--gains KT BT] [--law ida-pbc|collocated|observer] [--modal-gain G]\n"
     "                [--observer-elements N] [--elements N] [--log FILE]\n"
     "                [--shm-name NAME] [--peer-timeout-periods N] [--peer-wait S]\n"
-    "                [--max-stale-periods N]\n"
+    "                [--max-stale-periods N] [--iio-config FILE]\n"
     "                [--priority P] [--no-realtime] [--json]\n"
     "       phrod-rt --serve-plant [--shm-name NAME] [--elements N] [--peer-wait S]\n"
     "                [--priority P] [--no-realtime] [--json]\n";
@@ -50,8 +53,9 @@ constexpr const char* kHelp =
     "the collocated law with the observer's damping of the first bending mode) at a fixed rate on "
     "an absolute CLOCK_MONOTONIC timeline (clock_nanosleep TIMER_ABSTIME), with\n"
     "SCHED_FIFO and mlockall when the system permits them (a warning when not).\n\n"
-    "  --plant simulated|shm   the fibre on the tube simulated in-process (default), or a plant\n"
-    "                          process on POSIX shared memory (--shm-name)\n"
+    "  --plant simulated|shm|iio  the fibre on the tube simulated in-process (default), a plant\n"
+    "                          process on POSIX shared memory (--shm-name), or a DAQ through\n"
+    "                          libiio (--iio-config; only when built with libiio)\n"
     "  --rate-hz R             control rate, 1..100000 Hz (default 10000)\n"
     "  --duration S            run time, (0, 1e6] s (default 1)\n"
     "  --setpoint-um X Y       p* of x and y, µm (default 4 0: the thesis's 4 µm step)\n"
@@ -68,6 +72,9 @@ constexpr const char* kHelp =
     "                          FILE.partial, renamed to FILE when the run ends; removed if the\n"
     "                          log fails)\n"
     "  --shm-name NAME         the shared-memory segment (default /phrod-rt)\n"
+    "  --iio-config FILE       --plant iio: the libiio context and the six channels (tip_x,\n"
+    "                          tip_y, tube_x, tube_y inputs; drive_x, drive_y outputs) with\n"
+    "                          their conversions, `key = value` lines (docs/model.md)\n"
     "  --peer-timeout-periods N  a peer whose heartbeat stops for N periods is dead: the\n"
     "                          runner goes safe (0 V) and exits 1 (1..1000000, default 20)\n"
     "  --max-stale-periods N   periods without a new sample before the controller's stale-sensor\n"
@@ -98,6 +105,7 @@ struct Arguments {
   int elements = 10;
   std::string log_path;
   std::string shm_name = "/phrod-rt";
+  std::string iio_config;
   int peer_timeout_periods = 20;
   int max_stale_periods = 10;
   double peer_wait = 5.0;
@@ -156,8 +164,8 @@ Arguments parse(int argc, char** argv) {
     seen.push_back(flag);
     if (flag == "--plant") {
       args.plant = argv[values(1)];
-      if (args.plant != "simulated" && args.plant != "shm") {
-        throw UsageError("--plant = '" + args.plant + "' is invalid: use simulated or shm");
+      if (args.plant != "simulated" && args.plant != "shm" && args.plant != "iio") {
+        throw UsageError("--plant = '" + args.plant + "' is invalid: use simulated, shm or iio");
       }
     } else if (flag == "--rate-hz") {
       args.rate_hz = number("--rate-hz", argv[values(1)]);
@@ -189,6 +197,9 @@ Arguments parse(int argc, char** argv) {
     } else if (flag == "--log") {
       args.log_path = argv[values(1)];
       if (args.log_path.empty()) throw UsageError("--log = '' is invalid: give a file name");
+    } else if (flag == "--iio-config") {
+      args.iio_config = argv[values(1)];
+      if (args.iio_config.empty()) throw UsageError("--iio-config = '' is invalid: give a file");
     } else if (flag == "--shm-name") {
       args.shm_name = argv[values(1)];
     } else if (flag == "--peer-timeout-periods") {
@@ -212,6 +223,12 @@ Arguments parse(int argc, char** argv) {
     } else {
       throw UsageError("unknown option '" + flag + "' (phrod-rt --help lists them)");
     }
+  }
+  if (args.plant == "iio" && args.iio_config.empty()) {
+    throw UsageError("--plant iio needs --iio-config FILE (the context and its six channels)");
+  }
+  if (args.plant != "iio" && !args.iio_config.empty()) {
+    throw UsageError("--iio-config is only for --plant iio (the plant is " + args.plant + ")");
   }
   if (args.law != "observer" && (args.modal_gain_given || args.observer_elements_given)) {
     throw UsageError(std::string(args.modal_gain_given ? "--modal-gain" : "--observer-elements") +
@@ -358,6 +375,14 @@ int run(const Arguments& args) {
       SimulatedPlantOptions plant;
       plant.elements = args.elements;
       io = std::make_unique<SimulatedPlantIo>(plant, options.controller.sample_period);
+    } else if (args.plant == "iio") {
+#ifdef PHROD_HAVE_IIO
+      io = std::make_unique<IioPlantIo>(read_iio_config(args.iio_config), options.controller);
+#else
+      throw UsageError(
+          "--plant = 'iio' is invalid: this phrod-rt was built without libiio (install "
+          "libiio-dev and configure again: PHROD_WITH_IIO)");
+#endif
     } else {
       auto link = std::make_unique<ShmPlantIo>(args.shm_name, options.controller.sample_period,
                                                options.controller.amplifier_gain,

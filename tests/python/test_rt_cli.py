@@ -332,3 +332,90 @@ def test_a_signal_while_waiting_for_the_peer_stops_it():
     assert summary["stopped_by"] == "SIGINT" and summary["ticks"] == 0
     assert summary["output_after_stop_V"] == [0, 0]
     assert not Path("/dev/shm" + name).exists()
+
+
+# ---- --plant iio (phrod-rt's libiio backend; tests/cpp/test_rt_iio_plant_io.cpp has the rest) --
+
+IIO_DTD = (
+    "<!DOCTYPE context [<!ELEMENT context (device)*><!ELEMENT device (channel|attribute)*>"
+    "<!ELEMENT channel (scan-element?,attribute*)><!ELEMENT attribute EMPTY>"
+    "<!ELEMENT scan-element EMPTY><!ATTLIST context name CDATA #REQUIRED description CDATA "
+    "#IMPLIED><!ATTLIST device id CDATA #REQUIRED name CDATA #IMPLIED><!ATTLIST channel id "
+    "CDATA #REQUIRED type (input|output) #REQUIRED name CDATA #IMPLIED><!ATTLIST scan-element "
+    "index CDATA #REQUIRED format CDATA #REQUIRED scale CDATA #IMPLIED><!ATTLIST attribute name "
+    "CDATA #REQUIRED filename CDATA #IMPLIED value CDATA #IMPLIED>]>")
+
+
+def iio_rig(tmp_path, **changes):
+    """An XML context with a 4-channel ADC and a 2-channel DAC, and the configuration file
+    mapping the six signals onto it (``changes``: key -> value lines replaced), in a new
+    folder under ``tmp_path``."""
+    tmp_path = tmp_path / f"rig{len(list(tmp_path.glob('rig*')))}"
+    tmp_path.mkdir()
+    channels = "".join(f'<channel id="voltage{c}" type="input"><attribute name="raw" '
+                       f'filename="in_voltage{c}_raw"/></channel>' for c in range(4))
+    outputs = "".join(f'<channel id="voltage{c}" type="output"><attribute name="raw" '
+                      f'filename="out_voltage{c}_raw"/></channel>' for c in range(2))
+    xml = tmp_path / "rig.xml"
+    xml.write_text(f'<?xml version="1.0" encoding="utf-8"?>\n{IIO_DTD}\n<context name="xml">'
+                   f'<device id="iio:device0" name="adc">{channels}</device>'
+                   f'<device id="iio:device1" name="dac">{outputs}</device></context>\n')
+    keys = {"context": f"xml:{xml}"}
+    for c, name in enumerate(("tip_x", "tip_y", "tube_x", "tube_y")):
+        keys[name] = f"adc:voltage{c}"
+        keys[f"{name}.m_per_count"] = "1e-9"
+    for c, name in enumerate(("drive_x", "drive_y")):
+        keys.update({name: f"dac:voltage{c}", f"{name}.counts_per_volt": "3276.7",
+                     f"{name}.zero_counts": "32768", f"{name}.min_counts": "0",
+                     f"{name}.max_counts": "65535"})
+    keys.update(changes)
+    config = tmp_path / "rig.conf"
+    config.write_text("".join(f"{key} = {value}\n" for key, value in keys.items()))
+    return config
+
+
+def iio_built():
+    done = run("--plant", "iio", "--iio-config", "/nonexistent")
+    return "built without libiio" not in done.stderr
+
+
+def test_the_iio_plant_needs_its_configuration_and_refuses_a_bad_one(tmp_path):
+    if not iio_built():
+        done = run("--plant", "iio", "--iio-config", str(iio_rig(tmp_path)))
+        assert done.returncode == 2
+        assert "--plant = 'iio' is invalid: this phrod-rt was built without libiio" in done.stderr
+        pytest.skip("phrod-rt was built without libiio (PHROD_WITH_IIO)")
+    for argv, message in [
+        (["--plant", "iio"], "--plant iio needs --iio-config FILE"),
+        (["--iio-config", "x.conf"], "--iio-config is only for --plant iio (the plant is "
+                                     "simulated)"),
+        (["--plant", "iio", "--iio-config", str(tmp_path / "none.conf")],
+         f"--iio-config = '{tmp_path / 'none.conf'}' is invalid: the file cannot be read"),
+        (["--plant", "iio", "--iio-config", str(iio_rig(tmp_path, **{"tip_x": "scope:v0"}))],
+         "tip_x = 'scope:v0' is invalid: the context 'xml:"),
+        (["--plant", "iio", "--iio-config",
+          str(iio_rig(tmp_path, **{"drive_y.max_counts": "40000"}))],
+         "drive_y.counts_per_volt = 3276.7 is invalid: the controller's command 10 V (its "
+         "voltage limit 200 V over the amplifier's gain 20) is code 65535, outside the DAC's "
+         "range 0..40000"),
+    ]:
+        done = run(*argv)
+        assert done.returncode == 2, (argv, done.stderr)
+        assert f"phrod-rt: error: {message}" in done.stderr, done.stderr
+        assert done.stdout == ""
+
+
+def test_an_iio_context_that_cannot_convert_ends_the_run_safely(tmp_path):
+    """An XML context resolves the channels but cannot read them: the first tick's read fails,
+    the runner writes the safe command and exits 1 naming the signal, the channel and the
+    error."""
+    if not iio_built():
+        pytest.skip("phrod-rt was built without libiio (PHROD_WITH_IIO)")
+    done = run("--plant", "iio", "--iio-config", str(iio_rig(tmp_path)), "--rate-hz", "2000",
+               "--duration", "1", "--json", "--no-realtime")
+    assert done.returncode == 1, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["plant"] == "iio" and summary["ticks"] == 1
+    assert summary["fault"].startswith("iio: reading tip_x (adc:voltage0) failed: Function not "
+                                       "implemented")
+    assert "the actuator was driven to 0 V" in done.stderr
