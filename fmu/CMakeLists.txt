@@ -24,6 +24,14 @@ if(CMAKE_SIZEOF_VOID_P EQUAL 8)
 else()
   set(PHROD_FMU_PLATFORM ${_fmu_os}32)
 endif()
+# FMI 3.0's platform tuple (<arch>-<os>): x86_64-linux and aarch64-linux named here.
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64)$")
+  set(PHROD_FMU3_PLATFORM x86_64-linux)
+elseif(CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CMAKE_SYSTEM_PROCESSOR MATCHES "^(aarch64|arm64)$")
+  set(PHROD_FMU3_PLATFORM aarch64-linux)
+else()
+  set(PHROD_FMU3_PLATFORM "")
+endif()
 
 set(_fmu_common ${CMAKE_CURRENT_SOURCE_DIR}/common)
 set(_fmu_common_files fmu/common/fmi2_instance.cpp fmu/common/fmi2_instance.hpp
@@ -95,7 +103,48 @@ function(phrod_add_fmu name dir library)
   set(PHROD_FMU_FILES ${PHROD_FMU_FILES} ${_fmu} PARENT_SCOPE)
 endfunction()
 
+# The FMI 3.0 variant of the controller (phrod_controller_fmi3.fmu, binary only): the same
+# model hooks and table behind fmu/common/fmi3_instance.cpp; its modelDescription.xml from the
+# same writer (--fmi3). Built when the importer's FMI 3.0 headers are beside the FMI 2.0 ones.
+function(phrod_add_fmu3 name dir library)
+  set(_src ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
+  set(_stage ${CMAKE_CURRENT_BINARY_DIR}/${name}_fmi3)
+  add_library(${name}_fmu3 SHARED ${_src}/${name}_fmu.cpp ${_fmu_common}/fmi2_instance.cpp
+    ${_fmu_common}/fmi3_instance.cpp)
+  target_include_directories(${name}_fmu3 PRIVATE ${PHROD_FMI_INCLUDE_DIR} ${_src} ${_fmu_common})
+  target_compile_definitions(${name}_fmu3 PRIVATE PHROD_FMU_FMI3=1)
+  target_link_libraries(${name}_fmu3 PRIVATE ${library})
+  set_target_properties(${name}_fmu3 PROPERTIES
+    OUTPUT_NAME ${name} PREFIX ""
+    CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON
+    LIBRARY_OUTPUT_DIRECTORY ${_stage}/binaries/${PHROD_FMU3_PLATFORM}
+    RUNTIME_OUTPUT_DIRECTORY ${_stage}/binaries/${PHROD_FMU3_PLATFORM})
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(${name}_fmu3 PRIVATE -Wall -Wextra -Wpedantic)
+  endif()
+  if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+    target_link_options(${name}_fmu3 PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+  endif()
+  add_custom_command(OUTPUT ${_stage}/modelDescription.xml
+    COMMAND phrod_fmu_${name}_description --fmi3 ${_stage}/modelDescription.xml
+    DEPENDS phrod_fmu_${name}_description VERBATIM)
+  set(_fmu ${CMAKE_BINARY_DIR}/${name}_fmi3.fmu)
+  add_custom_command(OUTPUT ${_fmu}
+    COMMAND ${CMAKE_COMMAND} -E tar cf ${_fmu} --format=zip modelDescription.xml binaries
+    WORKING_DIRECTORY ${_stage}
+    DEPENDS ${name}_fmu3 ${_stage}/modelDescription.xml
+    COMMENT "Zipping ${name}_fmi3.fmu" VERBATIM)
+  set(PHROD_FMU_FILES ${PHROD_FMU_FILES} ${_fmu} PARENT_SCOPE)
+endfunction()
+
 phrod_add_fmu(phrod_controller controller phrod_embedded control core)
+if(EXISTS ${PHROD_FMI_INCLUDE_DIR}/fmi3Functions.h AND PHROD_FMU3_PLATFORM)
+  phrod_add_fmu3(phrod_controller controller phrod_embedded)
+  message(STATUS "phrod: the controller FMU's FMI 3.0 variant (phrod_controller_fmi3.fmu)")
+else()
+  message(STATUS "phrod: no FMI 3.0 controller FMU (no fmi3Functions.h in the FMI headers' "
+                 "folder, or no FMI 3.0 platform name for this system)")
+endif()
 if(TARGET phrod_core)
   phrod_add_fmu(phrod_plant plant phrod_core core control rod integrators actuator loop rig)
 endif()

@@ -199,6 +199,7 @@ void set_starts(InstanceBase* instance) {
 
 namespace {
 
+#ifndef PHROD_FMU_FMI3
 // fmi2Instantiate's refusal: logged (when there is a logger), nullptr returned.
 fmi2Component refuse_instantiation(const fmi2CallbackFunctions* functions, fmi2String name,
                                    const char* text) {
@@ -208,6 +209,7 @@ fmi2Component refuse_instantiation(const fmi2CallbackFunctions* functions, fmi2S
   }
   return nullptr;
 }
+#endif
 
 // Whether the variable may be set in the instance's current mode; a sentence if not.
 const char* settable(const InstanceBase* instance, const Variable& v) {
@@ -271,6 +273,33 @@ fmi2Status get_values(fmi2Component component, const fmi2ValueReference referenc
   return fmi2OK;
 }
 
+}  // namespace
+
+fmi2Status set_reals(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                     const fmi2Real value[], const char* function) {
+  const fmi2Status status = set_values(c, vr, nvr, value, Type::kReal, function);
+  if (status != fmi2OK) return status;
+  return on_reals_set(as_base(c), vr, nvr, function);
+}
+
+fmi2Status set_integers(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                        const fmi2Integer value[], const char* function) {
+  return set_values(c, vr, nvr, value, Type::kInteger, function);
+}
+
+fmi2Status get_reals(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[],
+                     const char* function) {
+  return get_values(c, vr, nvr, value, Type::kReal, function);
+}
+
+fmi2Status get_integers(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                        fmi2Integer value[], const char* function) {
+  return get_values(c, vr, nvr, value, Type::kInteger, function);
+}
+
+#ifndef PHROD_FMU_FMI3
+namespace {
+
 fmi2Status unsupported(fmi2Component component, const char* function) {
   InstanceBase* instance = as_base(component);
   if (!instance) return fmi2Error;
@@ -279,8 +308,12 @@ fmi2Status unsupported(fmi2Component component, const char* function) {
 }
 
 }  // namespace
+#endif
 }  // namespace phrod::fmu
 
+// The FMI 2.0 functions themselves; an FMI 3.0 binary (fmi3_instance.cpp, PHROD_FMU_FMI3) uses
+// the helpers above and exports its own.
+#ifndef PHROD_FMU_FMI3
 using phrod::fmu::as_base;
 using phrod::fmu::fail;
 using phrod::fmu::InstanceBase;
@@ -417,12 +450,12 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-  return phrod::fmu::get_values(c, vr, nvr, value, Type::kReal, "fmi2GetReal");
+  return phrod::fmu::get_reals(c, vr, nvr, value, "fmi2GetReal");
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
-  return phrod::fmu::get_values(c, vr, nvr, value, Type::kInteger, "fmi2GetInteger");
+  return phrod::fmu::get_integers(c, vr, nvr, value, "fmi2GetInteger");
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference[], size_t nvr, fmi2Boolean[]) {
@@ -437,14 +470,12 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference[], size_t nvr
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-  const fmi2Status status = phrod::fmu::set_values(c, vr, nvr, value, Type::kReal, "fmi2SetReal");
-  if (status != fmi2OK) return status;
-  return phrod::fmu::on_reals_set(as_base(c), vr, nvr, "fmi2SetReal");
+  return phrod::fmu::set_reals(c, vr, nvr, value, "fmi2SetReal");
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-  return phrod::fmu::set_values(c, vr, nvr, value, Type::kInteger, "fmi2SetInteger");
+  return phrod::fmu::set_integers(c, vr, nvr, value, "fmi2SetInteger");
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference[], size_t nvr,
@@ -522,3 +553,4 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind, fmi2String
 }
 
 }  // extern "C"
+#endif  // PHROD_FMU_FMI3

@@ -47,6 +47,18 @@ fmi2Status fail(InstanceBase* instance, const char* format, const char* function
 void* allocate(const fmi2CallbackFunctions* callbacks, std::size_t size);
 void release(const fmi2CallbackFunctions* callbacks, void* memory);
 
+/// The value accessors of fmi2Get/SetReal/Integer (and of the FMI 3.0 binary's Float64/Int32):
+/// the references, the mode and each value checked (a refused call changes nothing; fail's
+/// message names `function`); set_reals then calls the model's on_reals_set.
+fmi2Status set_reals(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                     const fmi2Real value[], const char* function);
+fmi2Status set_integers(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                        const fmi2Integer value[], const char* function);
+fmi2Status get_reals(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[],
+                     const char* function);
+fmi2Status get_integers(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                        fmi2Integer value[], const char* function);
+
 /// Every variable at its start value (the table's, or the resources' start_values.txt).
 void set_starts(InstanceBase* instance);
 

@@ -46,6 +46,11 @@ struct Variable {
 
 constexpr double kNone = 0.0;
 
+/// FMI 3.0 has one value-reference space for every type: an FMU's FMI 3.0 binary and
+/// description give an Integer (Int32) row its FMI 2.0 reference plus this base (every table's
+/// Reals stay below it).
+constexpr std::uint32_t kInt32ReferenceBase = 1000;
+
 /// One FMU: its table and what its modelDescription.xml says besides the variables.
 struct Model {
   const char* identifier;  ///< modelName and modelIdentifier (the binary's name).

@@ -188,7 +188,7 @@ fmi2Status do_step(InstanceBase* base, double currentCommunicationPoint,
     const double target = r[vr::kRefX + a];
     if (!std::isfinite(target)) {
       log_message(&instance->base, fmi2Warning, "logStatusWarning",
-                  "fmi2DoStep: ref_%c = %g is not finite; the last setpoint is kept", "xy"[a],
+                  "%s: ref_%c = %g is not finite; the last setpoint is kept", function, "xy"[a],
                   target);
       status = fmi2Warning;
     } else {
