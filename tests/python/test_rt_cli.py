@@ -141,7 +141,7 @@ def test_the_observer_law_settles_the_step_and_equals_the_offline_rig(tmp_path):
     (["--setpoint-um", "0", "250"], "--setpoint-um y = 250 µm is invalid: it must be finite and "
                                     "within the sensor range -200..200 µm"),
     (["--setpoint-um", "4"], "--setpoint-um needs 2 values"),
-    (["--plant", "dspace"], "--plant = 'dspace' is invalid: use simulated or shm"),
+    (["--plant", "dspace"], "--plant = 'dspace' is invalid: use simulated, shm or iio"),
     (["--law", "lqr"], "--law = 'lqr' is invalid: use ida-pbc, collocated or observer"),
     (["--law", "observer", "--modal-gain", "-1"],
      "--modal-gain = -1 1/s is invalid: it must be finite and >= 0 (1/s)"),
