@@ -9,7 +9,9 @@
 #include <vector>
 
 #include "bindings.hpp"
+#include "phrod/control/bouc_wen.hpp"
 #include "phrod/control/creep.hpp"
+#include "phrod/control/dielectric_relaxation.hpp"
 #include "phrod/control/hysteresis.hpp"
 #include "phrod/control/tube_nonlinearity.hpp"
 #include "phrod/core/validation.hpp"
@@ -156,27 +158,96 @@ void bind_tube_nonlinearity(py::module_& module) {
       py::arg("gamma"), py::arg("t0"), py::arg("t_min"), py::arg("t_max"), py::arg("term_count"),
       "Relaxation terms fitted to the logarithmic creep law y0 (1 + gamma log10(t / t0)).");
 
+  py::class_<BoucWenParams>(
+      module, "BoucWenParams",
+      "A Bouc-Wen element: dh/dt = a dV/dt - beta |dV/dt| |h|^(n-1) h - gamma dV/dt |h|^n (h in "
+      "V; beta, gamma in V^-n), subtracted from the PI output. The default (a = 0) is off.")
+      .def(py::init([](double a, double beta, double gamma, double exponent) {
+             BoucWenParams params{a, beta, gamma, exponent};
+             params.validate();
+             return params;
+           }),
+           py::kw_only(), py::arg("a") = 0.0, py::arg("beta") = 0.0, py::arg("gamma") = 0.0,
+           py::arg("exponent") = 1.0)
+      .def_readonly("a", &BoucWenParams::a)
+      .def_readonly("beta", &BoucWenParams::beta)
+      .def_readonly("gamma", &BoucWenParams::gamma)
+      .def_readonly("exponent", &BoucWenParams::exponent)
+      .def_property_readonly("is_off", &BoucWenParams::is_off)
+      .def_property_readonly("bound", &BoucWenParams::bound)
+      .def("__repr__", [](const BoucWenParams& p) {
+        return "BoucWenParams(a=" + format_value(p.a) + ", beta=" + format_value(p.beta) +
+               ", gamma=" + format_value(p.gamma) + ", exponent=" + format_value(p.exponent) + ")";
+      });
+
+  py::class_<BoucWen>(module, "BoucWen", "A Bouc-Wen element with its state h (V).")
+      .def(py::init<const BoucWenParams&, double>(), py::arg("params"),
+           py::arg("initial_input") = 0.0)
+      .def("step", &BoucWen::step, py::arg("input"))
+      .def(
+          "run",
+          [](BoucWen& self, const Eigen::VectorXd& inputs) {
+            Eigen::VectorXd outputs(inputs.size());
+            for (Eigen::Index k = 0; k < inputs.size(); ++k) outputs[k] = self.step(inputs[k]);
+            return outputs;
+          },
+          py::arg("inputs"), "Steps through a sequence; returns h after each sample.")
+      .def_property_readonly("hysteretic_voltage", &BoucWen::hysteretic_voltage)
+      .def_property_readonly("dissipated_energy", &BoucWen::dissipated_energy);
+
+  py::class_<DielectricRelaxationParams>(
+      module, "DielectricRelaxationParams",
+      "The tube's dielectric relaxation: a fraction c of the response builds up with the time "
+      "constant tau (s). The default (fraction = 0) is off.")
+      .def(py::init([](double fraction, double time_constant) {
+             DielectricRelaxationParams params{fraction, time_constant};
+             params.validate();
+             return params;
+           }),
+           py::kw_only(), py::arg("fraction") = 0.0, py::arg("time_constant") = 0.0)
+      .def_readonly("fraction", &DielectricRelaxationParams::fraction)
+      .def_readonly("time_constant", &DielectricRelaxationParams::time_constant)
+      .def_property_readonly("is_off", &DielectricRelaxationParams::is_off)
+      .def("__repr__", [](const DielectricRelaxationParams& p) {
+        return "DielectricRelaxationParams(fraction=" + format_value(p.fraction) +
+               ", time_constant=" + format_value(p.time_constant) + ")";
+      });
+
   py::class_<TubeNonlinearityParams>(
       module, "TubeNonlinearityParams",
       "The tube's voltage -> effective-voltage map: hysteresis (PI), creep, axis gain. The "
       "default is the identity (the thesis's linear tube).")
       .def(py::init([](const PrandtlIshlinskiiParams& hysteresis, const CreepParams& creep,
-                       double gain) {
-             TubeNonlinearityParams params{hysteresis, creep, gain};
+                       double gain, const BoucWenParams& bouc_wen,
+                       const DielectricRelaxationParams& relaxation) {
+             TubeNonlinearityParams params{hysteresis, creep, gain, bouc_wen, relaxation};
              params.validate();
              return params;
            }),
            py::kw_only(), py::arg("hysteresis") = PrandtlIshlinskiiParams{},
-           py::arg("creep") = CreepParams{}, py::arg("gain") = 1.0)
+           py::arg("creep") = CreepParams{}, py::arg("gain") = 1.0,
+           py::arg("bouc_wen") = BoucWenParams{},
+           py::arg("relaxation") = DielectricRelaxationParams{})
       .def_readonly("hysteresis", &TubeNonlinearityParams::hysteresis)
       .def_readonly("creep", &TubeNonlinearityParams::creep)
       .def_readonly("gain", &TubeNonlinearityParams::gain)
+      .def_readonly("bouc_wen", &TubeNonlinearityParams::bouc_wen)
+      .def_readonly("relaxation", &TubeNonlinearityParams::relaxation)
       .def_property_readonly("is_identity", &TubeNonlinearityParams::is_identity)
+      .def_property_readonly("has_rate_dependent_part",
+                             &TubeNonlinearityParams::has_rate_dependent_part)
       .def("__repr__", [](const TubeNonlinearityParams& p) {
-        return "TubeNonlinearityParams(hysteresis=" +
-               py::repr(py::cast(p.hysteresis)).cast<std::string>() +
-               ", creep=" + py::repr(py::cast(p.creep)).cast<std::string>() +
-               ", gain=" + py::repr(py::cast(p.gain)).cast<std::string>() + ")";
+        std::string text = "TubeNonlinearityParams(hysteresis=" +
+                           py::repr(py::cast(p.hysteresis)).cast<std::string>() +
+                           ", creep=" + py::repr(py::cast(p.creep)).cast<std::string>() +
+                           ", gain=" + py::repr(py::cast(p.gain)).cast<std::string>();
+        if (!p.bouc_wen.is_off()) {
+          text += ", bouc_wen=" + py::repr(py::cast(p.bouc_wen)).cast<std::string>();
+        }
+        if (!p.relaxation.is_off()) {
+          text += ", relaxation=" + py::repr(py::cast(p.relaxation)).cast<std::string>();
+        }
+        return text + ")";
       });
 
   py::class_<TubeNonlinearity>(module, "TubeNonlinearity",
@@ -189,7 +260,17 @@ void bind_tube_nonlinearity(py::module_& module) {
       .def_property_readonly("effective_voltage", &TubeNonlinearity::effective_voltage)
       .def_property_readonly("voltage", &TubeNonlinearity::voltage)
       .def_property_readonly("dissipated_energy", &TubeNonlinearity::dissipated_energy)
-      .def_property_readonly("params", &TubeNonlinearity::params);
+      .def_property_readonly("params", &TubeNonlinearity::params)
+      .def(
+          "run",
+          [](TubeNonlinearity& self, const Eigen::VectorXd& voltages) {
+            Eigen::VectorXd outputs(voltages.size());
+            for (Eigen::Index k = 0; k < voltages.size(); ++k) {
+              outputs[k] = self.step(voltages[k]);
+            }
+            return outputs;
+          },
+          py::arg("voltages"), "Steps through a sequence; returns the held effective voltages.");
 
   module.def(
       "tube_nonlinearity_response",

@@ -146,6 +146,14 @@ const char* EmbeddedController::check_compensation(const TubeNonlinearityParams&
                   error.what());
     return check_message;
   }
+  if (model.has_rate_dependent_part()) {
+    std::snprintf(check_message, sizeof(check_message),
+                  "EmbeddedControllerConfig.compensation: bouc_wen.a = %.6g and "
+                  "relaxation.fraction = %.6g are invalid: they must be 0 (the compensation "
+                  "inverts the PI operator, the creep and the gain only)",
+                  model.bouc_wen.a, model.relaxation.fraction);
+    return check_message;
+  }
   return "";
 }
 

@@ -19,6 +19,14 @@ void validate_map(const char* name, const TubeNonlinearityParams& map) {
   } catch (const std::invalid_argument& error) {
     throw std::invalid_argument(std::string(name) + ": " + error.what());
   }
+  if (map.has_rate_dependent_part()) {
+    throw std::invalid_argument(
+        std::string(name) + ": bouc_wen.a = " + format_value(map.bouc_wen.a) +
+        " and relaxation.fraction = " + format_value(map.relaxation.fraction) +
+        " are invalid: they must be 0 (the continuous loop models the "
+        "PI operator, the creep and the gain; the sampled rig models "
+        "the Bouc-Wen element and the relaxation)");
+  }
 }
 
 // The play of threshold r with memory m moved by x (its straight path): clamp(m, x - r, x + r).

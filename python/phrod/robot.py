@@ -63,7 +63,10 @@ PRESET_FOLDER = Path(__file__).resolve().parent / "robots"
 #: amplifier dynamics (docs/model.md, "Actuator nonlinearities").
 ACTUATOR_PRESETS = {"nonlinear": "pt230_nonlinear.toml"}
 #: The tables of [actuator] an actuator file (``--actuator FILE``) may hold.
-ACTUATOR_FILE_TABLES = ("hysteresis", "creep", "amplifier", "coupling")
+ACTUATOR_FILE_TABLES = ("hysteresis", "creep", "bouc_wen", "dielectric_relaxation", "amplifier",
+                        "coupling")
+#: The optional [actuator] tables of the tube's map, in the order written.
+TUBE_MAP_TABLES = ("hysteresis", "creep", "bouc_wen", "dielectric_relaxation")
 #: Comments in a written file wrap at this column.
 COMMENT_WIDTH = 96
 
@@ -232,6 +235,31 @@ class CreepSection:
 
 
 @dataclass(frozen=True)
+class BoucWenSection:
+    """[actuator.bouc_wen] (optional): a Bouc-Wen hysteresis element beside the PI operator,
+    dh/dt = a dV/dt - beta |dV/dt| |h|^(n-1) h - gamma dV/dt |h|^n, V_eff = PI[V] - h (a
+    rate-independent hysteresis: its path, not its speed, matters; docs/model.md). The simulated
+    rig's tube only: the compensation and the continuous loop refuse it. Absent: none."""
+
+    a: float = key("A: dh/dV at h = 0 (0: off)", interval=Interval(0.0, 10.0))
+    beta: float = key("beta (> 0 when a > 0, >= |gamma|)", unit="1/V^n", interval=NON_NEGATIVE)
+    gamma: float = key("gamma, in (-beta, beta]", unit="1/V^n", default=0.0)
+    exponent: float = key("n: the exponent", default=1.0, interval=Interval(1.0, 8.0))
+
+
+@dataclass(frozen=True)
+class DielectricRelaxationSection:
+    """[actuator.dielectric_relaxation] (optional): the tube's rate-dependent part, a
+    Debye-type relaxation: a fraction of the response builds up with a time constant,
+    V_eff -= fraction (V - z), dz/dt = (V - z) / tau (docs/model.md). The simulated rig's tube
+    only: the compensation and the continuous loop refuse it. Absent: none."""
+
+    fraction: float = key("c: the part of the response that relaxes, in [0, 1) (0: off)",
+                          interval=Interval(0.0, 1.0, upper_open=True))
+    time_constant_s: float = key("tau: its time constant", unit="s", interval=POSITIVE)
+
+
+@dataclass(frozen=True)
 class CouplingSection:
     """[actuator.coupling] (optional): the tube's x-y coupling, d = R(theta) C diag(g) v from the
     two electrode inputs v to the displacement d in the sensors' axes (unequal gains per axis,
@@ -267,12 +295,22 @@ class ActuatorSection:
     amplifier: AmplifierSection = field(default_factory=AmplifierSection)
     hysteresis: Optional[HysteresisSection] = None
     creep: Optional[CreepSection] = None
+    bouc_wen: Optional[BoucWenSection] = None
+    dielectric_relaxation: Optional[DielectricRelaxationSection] = None
     coupling: Optional[CouplingSection] = None
 
     @property
     def is_nonlinear(self) -> bool:
-        """True when the tube has hysteresis or creep (the simulated rig models them)."""
-        return self.hysteresis is not None or self.creep is not None
+        """True when the tube has hysteresis, creep, a Bouc-Wen element or a relaxation (the
+        simulated rig models them)."""
+        return (self.hysteresis is not None or self.creep is not None
+                or self.has_rate_dependent_part)
+
+    @property
+    def has_rate_dependent_part(self) -> bool:
+        """True with [actuator.bouc_wen] or [actuator.dielectric_relaxation]: parts the
+        simulated rig models and neither the compensation nor the continuous loop does."""
+        return self.bouc_wen is not None or self.dielectric_relaxation is not None
 
     @property
     def is_coupled(self) -> bool:
@@ -538,6 +576,12 @@ CORE_FIELD_KEYS = {
     "CreepParams.time_constants": "actuator.creep.time_constants_s",
     "CreepParams:": "actuator.creep",
     "TubeNonlinearityParams.gain": "actuator.creep.gain",
+    "BoucWenParams.a": "actuator.bouc_wen.a",
+    "BoucWenParams.beta": "actuator.bouc_wen.beta",
+    "BoucWenParams.gamma": "actuator.bouc_wen.gamma",
+    "BoucWenParams.exponent": "actuator.bouc_wen.exponent",
+    "DielectricRelaxationParams.fraction": "actuator.dielectric_relaxation.fraction",
+    "DielectricRelaxationParams.time_constant": "actuator.dielectric_relaxation.time_constant_s",
     "AxisCoupling.axis_gains": "actuator.coupling.axis_gains",
     "AxisCoupling.coupling": "actuator.coupling.matrix",
     "AxisCoupling.sensor_rotation": "actuator.coupling.sensor_rotation_rad",
@@ -758,14 +802,16 @@ class Robot:
             "actuator.amplifier", source))
         optional = {}
         for name, section_class in (("hysteresis", HysteresisSection),
-                                    ("creep", CreepSection), ("coupling", CouplingSection)):
+                                    ("creep", CreepSection), ("bouc_wen", BoucWenSection),
+                                    ("dielectric_relaxation", DielectricRelaxationSection),
+                                    ("coupling", CouplingSection)):
             if name in actuator_table:
                 optional[name] = section_class(**_section(
                     section_class, _table(actuator_table, name, source, "actuator"),
                     f"actuator.{name}", source))
         actuator = ActuatorSection(amplifier=amplifier, **optional, **_section(
             ActuatorSection, actuator_table, "actuator", source,
-            subtables=("amplifier", "hysteresis", "creep", "coupling")))
+            subtables=("amplifier", *TUBE_MAP_TABLES, "coupling")))
         robot = cls(
             rod=RodSection(**_section(RodSection, _table(data, "rod", source), "rod", source)),
             actuator=actuator,
@@ -840,7 +886,9 @@ class Robot:
         lines += _section_lines("actuator", self.actuator)
         lines += _section_lines("actuator.amplifier", self.actuator.amplifier)
         for name, section_class in (("hysteresis", HysteresisSection),
-                                    ("creep", CreepSection), ("coupling", CouplingSection)):
+                                    ("creep", CreepSection), ("bouc_wen", BoucWenSection),
+                                    ("dielectric_relaxation", DielectricRelaxationSection),
+                                    ("coupling", CouplingSection)):
             section = getattr(self.actuator, name)
             if section is not None:
                 lines += _section_lines(f"actuator.{name}", section)
@@ -899,16 +947,33 @@ class Robot:
                        else amplifier.slew_rate_v_per_s))
 
     def tube_nonlinearity(self) -> _core.TubeNonlinearityParams:
-        """The tube's voltage -> effective-voltage map (hysteresis, creep, gain); the identity
-        (the thesis's linear tube) when the robot has neither table."""
+        """The tube's voltage -> effective-voltage map (hysteresis, creep, gain, and the
+        optional Bouc-Wen element and dielectric relaxation); the identity (the thesis's linear
+        tube) when the robot has none of those tables."""
         hysteresis, creep = self.actuator.hysteresis, self.actuator.creep
+        bouc_wen, relaxation = self.actuator.bouc_wen, self.actuator.dielectric_relaxation
         return _core.TubeNonlinearityParams(
             hysteresis=(_core.PrandtlIshlinskiiParams() if hysteresis is None else
                         _core.PrandtlIshlinskiiParams(list(hysteresis.thresholds_v),
                                                       list(hysteresis.weights))),
             creep=(_core.CreepParams() if creep is None else
                    _core.CreepParams(list(creep.weights), list(creep.time_constants_s))),
-            gain=1.0 if creep is None else creep.gain)
+            gain=1.0 if creep is None else creep.gain,
+            bouc_wen=(_core.BoucWenParams() if bouc_wen is None else _core.BoucWenParams(
+                a=bouc_wen.a, beta=bouc_wen.beta, gamma=bouc_wen.gamma,
+                exponent=bouc_wen.exponent)),
+            relaxation=(_core.DielectricRelaxationParams() if relaxation is None else
+                        _core.DielectricRelaxationParams(
+                            fraction=relaxation.fraction,
+                            time_constant=relaxation.time_constant_s)))
+
+    def compensation_map(self) -> _core.TubeNonlinearityParams:
+        """The part of the tube's map a compensation inverts: tube_nonlinearity() without the
+        Bouc-Wen element and the dielectric relaxation (no exact inverse of them is modelled:
+        a compensation of their tube inverts its PI operator, creep and gain only)."""
+        full = self.tube_nonlinearity()
+        return _core.TubeNonlinearityParams(hysteresis=full.hysteresis, creep=full.creep,
+                                            gain=full.gain)
 
     def axis_coupling(self) -> _core.AxisCoupling:
         """The tube's x-y coupling ([actuator.coupling]); the identity when the robot has none."""
@@ -933,7 +998,7 @@ class Robot:
         return _core.LoopActuatorOptions(
             tube=self.tube_nonlinearity(),
             amplifier_bandwidth=float("inf") if bandwidth is None else bandwidth,
-            compensation=(compensation_model or self.tube_nonlinearity()) if compensate else None)
+            compensation=(compensation_model or self.compensation_map()) if compensate else None)
 
     def with_compensation(self) -> Robot:
         """A copy whose controller compensates the tube (``controller.compensate_actuator``
@@ -1061,7 +1126,7 @@ class Robot:
             if not self.actuator.is_nonlinear:
                 raise ValueError("compensate = True is invalid: the robot's tube has neither "
                                  "[actuator.hysteresis] nor [actuator.creep] to compensate")
-            config.compensation = self.tube_nonlinearity()
+            config.compensation = self.compensation_map()
         return config
 
     def first_mode_band_hz(self) -> Tuple[float, float]:

@@ -11,7 +11,7 @@ include(GoogleTest)
 # others link phrod_core (which links phrod_embedded).
 set(PHROD_EMBEDDED_TESTS test_params test_trajectory test_hysteresis test_creep test_axis_coupling
   test_tube_nonlinearity test_interruption test_c_api_harness test_sample_log test_learning_buffer
-  test_mode_estimator)
+  test_mode_estimator test_bouc_wen)
 
 file(GLOB PHROD_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(_source ${PHROD_TEST_SOURCES})

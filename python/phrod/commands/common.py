@@ -145,7 +145,7 @@ def compensation_model(args: argparse.Namespace, robot: Robot):
     path = getattr(args, "compensation_model", None)
     if not path:
         return None
-    return robot.with_actuator(path).tube_nonlinearity()
+    return robot.with_actuator(path).compensation_map()
 
 
 def load_robot(args: argparse.Namespace) -> Robot:

@@ -70,7 +70,7 @@ def open_loop_commands(robot: Robot, wanted_voltage: np.ndarray, *, compensate: 
     robot's own tube map) applied to it."""
     if not compensate:
         return np.asarray(wanted_voltage, dtype=float)
-    model = compensation_model or robot.tube_nonlinearity()
+    model = compensation_model or robot.compensation_map()
     period = 1.0 / robot.sensors.sample_rate_hz
     return np.asarray(_core.tube_nonlinearity_inverse_response(model, period, wanted_voltage))
 
