@@ -14,7 +14,7 @@ from ..records import read_record, trim_record
 from .common import add_robot_arguments, figure_file, load_robot, output_file, record_outputs
 
 #: ``phrod identify piezo --model``: the linear step fit and the nonlinear tube maps.
-MODELS = ("linear", *identification.HYSTERESIS_MODELS)
+MODELS = ("linear", *identification.HYSTERESIS_MODELS, identification.BOUC_WEN_MODEL)
 
 
 def _bounded_int(flag: str, low: int, high: int):
@@ -50,10 +50,12 @@ def register(subparsers) -> None:
         "--model hysteresis / hysteresis+creep: fit the weights of the tube's "
         "Prandtl-Ishlinskii operator (and creep terms) in front of the robot's linear tube to "
         "voltage and stroke records (triangles at several amplitudes and rates, and a step held "
-        "for seconds for the creep), jointly; each record's offset and drift are estimated.")
+        "for seconds for the creep), jointly; each record's offset and drift are estimated. "
+        "--model bouc-wen: fit the map w0 V - h[V], h a Bouc-Wen element (a, beta, gamma; "
+        "the exponent held), to the same records.")
     piezo.add_argument("--model", choices=MODELS, default="linear",
                        help="linear: today's step fit; hysteresis: g PI[V]; hysteresis+creep: "
-                       "g C[PI[V]] (default linear)")
+                       "g C[PI[V]]; bouc-wen: w0 V - h[V] (default linear)")
     piezo.add_argument("--data", required=True, nargs="+", action="extend", metavar="FILE",
                        help="record (CSV with voltage_V): one step for --model linear; one or "
                        "more (repeat --data or list them) for the nonlinear models")
@@ -73,13 +75,17 @@ def register(subparsers) -> None:
     piezo.add_argument("--creep-time-range", type=float, nargs=2, default=None,
                        metavar=("T_MIN", "T_MAX"), help="s (default: 0.01 s to the longest "
                        "record's duration: slower terms are unobservable)")
+    piezo.add_argument("--bouc-wen-exponent", type=float, default=1.0, metavar="N",
+                       help="the Bouc-Wen element's exponent n, held, in [1, 8] (--model "
+                       "bouc-wen; default 1)")
     piezo.add_argument("--no-drift", action="store_true", help="the sensor does not drift: "
                        "no linear drift per record (default: estimated)")
     add_robot_arguments(piezo)
     piezo.add_argument("--out", type=output_file, metavar="FILE",
                        help="write the robot with the fitted "
                        "parameters (a robot file; their standard errors in its top comment; "
-                       "the nonlinear models write [actuator.hysteresis] and [actuator.creep])")
+                       "the nonlinear models write [actuator.hysteresis] and [actuator.creep], "
+                       "bouc-wen [actuator.hysteresis] and [actuator.bouc_wen])")
     piezo.add_argument("--json", action="store_true", help="print one JSON object")
     piezo.add_argument("--plot", type=figure_file, metavar="FILE",
                        help="measured against fitted, and residuals")
@@ -200,6 +206,12 @@ def _run_piezo_hysteresis(args: argparse.Namespace) -> int:
     robot = load_robot(args)
     records = [read_record(path) for path in args.data]
     held_out = [read_record(path) for path in args.validate]
+    if args.model == identification.BOUC_WEN_MODEL:
+        result = identification.fit_piezo_bouc_wen(
+            records, robot=robot, exponent=args.bouc_wen_exponent, drift=not args.no_drift,
+            validate=held_out)
+        return _report(args, result, records, held_out, "piezo",
+                       f"PT230.94 {args.model} fit (V_eff = w0 V - h)", robot)
     result = identification.fit_piezo_hysteresis(
         records, model=args.model, robot=robot, play_count=args.plays,
         creep_terms=args.creep_terms, creep_time_range=args.creep_time_range,
@@ -231,7 +243,8 @@ def _data_text(args) -> str:
 def _write_fitted(args, result, robot, target: str) -> None:
     title = (f"phrod identify {target}: {robot.name or robot.source} fitted to "
              f"{_data_text(args)} (read it with --robot {args.out})")
-    if isinstance(result, identification.HysteresisFitResult):
+    if isinstance(result, (identification.HysteresisFitResult,
+                           identification.BoucWenFitResult)):
         try:
             fitted = identification.fitted_tube_robot(robot, result)
         except ValueError as error:

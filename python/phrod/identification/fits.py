@@ -61,6 +61,7 @@ PARAMETER_UNITS = {
     "stiffness": "N/m", "damping": "N s/m", "force_factor": "V/N", "mass": "kg",
     "bse_x": "N s/m^2", "bse_y": "N s/m^2", "bse_z": "N s/m^2",
     "bbt_x": "N s", "bbt_y": "N s", "bbt_z": "N s",
+    "beta": "1/V^n", "gamma": "1/V^n",
 }
 
 PIEZO_PARAMETERS = ("stiffness", "damping", "force_factor", "mass")

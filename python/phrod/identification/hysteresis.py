@@ -85,15 +85,18 @@ from .. import _core
 from ..analysis.hysteresis import REVERSAL_DEADBAND, hysteresis_metrics, turning_points
 from ..records import Record, nrmse
 from ..robot import Robot, robot_or_preset
-from .fits import FitResult, uncertainty, verdicts
+from .fits import PARAMETER_UNITS, FitResult, uncertainty, verdicts
 
 __all__ = [
+    "BOUC_WEN_MODEL",
     "CREEP_TERM_RANGE",
     "HYSTERESIS_MODELS",
     "INITIAL_STATES",
     "MIN_WINDOW_SAMPLES",
     "PLAY_COUNT_RANGE",
+    "BoucWenFitResult",
     "HysteresisFitResult",
+    "fit_piezo_bouc_wen",
     "fit_piezo_hysteresis",
     "fitted_tube_robot",
     "hysteresis_fit_comment",
@@ -103,6 +106,8 @@ __all__ = [
 
 #: The nonlinear tube models ``fit_piezo_hysteresis`` fits.
 HYSTERESIS_MODELS = ("hysteresis", "hysteresis+creep")
+#: The Bouc-Wen tube model ``fit_piezo_bouc_wen`` fits (``identify piezo --model bouc-wen``).
+BOUC_WEN_MODEL = "bouc-wen"
 #: How a record's initial state is treated (see the module's docstring).
 INITIAL_STATES = ("unknown", "rest")
 #: Plays and creep terms the C++ operators hold (kMaxPlayOperators, kMaxCreepTerms).
@@ -262,7 +267,7 @@ def _check_record(record: Record, model: str) -> Tuple[float, List[int]]:
         raise ValueError(f"{where}: the voltage is constant ({record.voltage[0]:g} V): there "
                          "is no hysteresis to identify")
     reversals = turning_points(record.voltage, REVERSAL_DEADBAND * span)
-    if model == "hysteresis" and not reversals:
+    if model in ("hysteresis", BOUC_WEN_MODEL) and not reversals:
         raise ValueError(f"{where}: the voltage never reverses (fewer than one full cycle): "
                          "the plays' weights need the voltage to rise and fall; a step record "
                          "informs only the creep (model 'hysteresis+creep')")
@@ -572,7 +577,215 @@ def fit_piezo_hysteresis(records: Union[Record, Sequence[Record]], *,
     return result
 
 
-def rate_dependence(result: HysteresisFitResult, records: Sequence[Record]) -> Dict[str, dict]:
+@dataclass
+class BoucWenFitResult(FitResult):
+    """A FitResult of ``fit_piezo_bouc_wen``: the map V_eff = w0 V - h[V], h the Bouc-Wen
+    element of parameters a, beta, gamma (``parameters`` w0, a, beta, gamma; beta and gamma in
+    V^-n) and the fixed exponent n. The other attributes as HysteresisFitResult's."""
+
+    model: str = BOUC_WEN_MODEL
+    exponent: float = 1.0
+    latency_periods: int = 0
+    initial_state: str = "unknown"
+    drift: bool = True
+    validation: Dict[str, float] = field(default_factory=dict)
+    records: Dict[str, dict] = field(default_factory=dict)
+    piezo: Optional[_core.PiezoParams] = None
+
+    def bouc_wen_params(self) -> _core.BoucWenParams:
+        p = self.parameters
+        return _core.BoucWenParams(a=p["a"], beta=p["beta"], gamma=p["gamma"],
+                                   exponent=self.exponent)
+
+    def tube_nonlinearity(self) -> _core.TubeNonlinearityParams:
+        """The fitted map: one play of weight w0 (the gain) and the Bouc-Wen element."""
+        return _core.TubeNonlinearityParams(
+            hysteresis=_core.PrandtlIshlinskiiParams([0.0], [self.parameters["w0"]]),
+            bouc_wen=self.bouc_wen_params())
+
+    def actuator_tables(self) -> dict:
+        """The robot file's [actuator.hysteresis] (one play: the gain w0) and
+        [actuator.bouc_wen] tables of the fitted map."""
+        p = self.parameters
+        return {"hysteresis": {"thresholds_v": [0.0], "weights": [float(p["w0"])]},
+                "bouc_wen": {"a": float(p["a"]), "beta": float(p["beta"]),
+                             "gamma": float(p["gamma"]), "exponent": float(self.exponent)}}
+
+    def summary(self) -> dict:
+        data = super().summary()
+        data.update({
+            "model": self.model, "exponent": float(self.exponent),
+            "latency_periods": int(self.latency_periods),
+            "initial_state": self.initial_state, "drift": bool(self.drift),
+            "validation": dict(self.validation),
+            "records": {source: dict(info) for source, info in self.records.items()},
+        })
+        return data
+
+
+#: The Bouc-Wen fit's bounds: a in [_A_BOUNDS], beta > 0, gamma = ratio beta with the ratio in
+#: [-_GAMMA_RATIO_LIMIT, 1] (the element's condition -beta < gamma <= beta, kept off the edge).
+_A_BOUNDS = (1e-6, 10.0)
+_GAMMA_RATIO_LIMIT = 0.999
+
+
+def _bouc_wen_column(design: _Design, record: Record, piezo: _core.PiezoParams, latency: int,
+                     params: _core.BoucWenParams) -> np.ndarray:
+    """R[h] on the design's window: the linear tube's response to the element's h (from rest
+    at the record's first voltage)."""
+    voltage = np.asarray(record.voltage, dtype=float)
+    times = np.asarray(record.time, dtype=float) - float(record.time[0])
+    first = int(design.rows[0]) - latency
+    h = np.asarray(_core.BoucWen(params, float(voltage[0])).run(voltage))
+    return np.asarray(_core.PiezoTube(piezo).voltage_response(times, h))[
+        first:first + len(design.rows)]
+
+
+def fit_piezo_bouc_wen(records: Union[Record, Sequence[Record]], *,
+                       robot: Optional[Robot] = None, piezo: Optional[_core.PiezoParams] = None,
+                       exponent: float = 1.0, validate: Sequence[Record] = (),
+                       initial_state: str = "unknown", latency_periods: Optional[int] = None,
+                       drift: bool = True) -> BoucWenFitResult:
+    """Fit the tube map V_eff = w0 V - h[V] with a Bouc-Wen element h (bouc_wen.hpp: a, beta,
+    gamma; the exponent n held) to voltage and stroke records, jointly, behind the robot's
+    linear tube (held fixed), as ``fit_piezo_hysteresis`` does for the PI operator (the same
+    records, windows, latency, nuisances: offset, drift, the tube's free response).
+
+    Method: w0 is linear (projected out with the nuisances); (a, beta, gamma / beta) by SciPy
+    ``least_squares`` (trust-region reflective, bounded: a in [1e-6, 10], beta > 0,
+    -0.999 <= gamma / beta <= 1); standard errors s^2 (J'J)^-1 from the central-difference
+    Jacobian in (w0, a, beta, gamma) at the optimum with the nuisances projected out, s^2 over
+    the residual's degrees of freedom; the verdicts as every phrod fit (relative standard error
+    below 0.1; gamma, possibly 0, against max(|gamma|, 0.01 beta)).
+
+    Raises:
+        ValueError: a bad record (naming its source), an exponent outside [1, 8], repeated
+            sources, records of both axes.
+    """
+    started = _time.perf_counter()
+    if initial_state not in INITIAL_STATES:
+        raise ValueError(f"initial_state = {initial_state!r} is invalid: use one of "
+                         + ", ".join(INITIAL_STATES))
+    exponent = float(exponent)
+    if not (np.isfinite(exponent) and 1.0 <= exponent <= 8.0):
+        raise ValueError(f"exponent = {exponent} is invalid: must lie in [1, 8]")
+    fit_records = [records] if isinstance(records, Record) else list(records)
+    if not fit_records:
+        raise ValueError("records is empty: give at least one record to fit")
+    held_out = list(validate)
+    sources = [item.source for item in fit_records + held_out]
+    repeated = sorted({source for source in sources if sources.count(source) > 1})
+    if repeated:
+        raise ValueError(f"records share the source name(s) {repeated}: give each record its "
+                         "own source (a file name)")
+    if len({item.axis for item in fit_records}) > 1:
+        raise ValueError("the fit records are of both axes: fit each axis separately")
+    robot = robot_or_preset(robot)
+    piezo = piezo or robot.piezo_params()
+    latency = (robot.sensors.latency_periods if latency_periods is None else
+               _check_count("latency_periods", latency_periods, (0, 15)))
+    options = dict(model=BOUC_WEN_MODEL, thresholds=np.zeros(1), time_constants=np.zeros(0),
+                   piezo=piezo, latency=latency, initial_state=initial_state, drift=bool(drift))
+    designs = [_design(item, **options) for item in fit_records]
+    checks = [_design(item, **options) for item in held_out]
+    scale = float(np.ptp(designs[0].measured)) or 1.0
+    bases = [np.linalg.qr(d.nuisance / np.max(np.abs(d.nuisance), axis=0))[0] for d in designs]
+
+    def project(basis, values):
+        return values - basis @ (basis.T @ values)
+
+    linear = np.concatenate([project(b, d.plays[:, 0]) for b, d in zip(bases, designs)]) / scale
+    measured = np.concatenate([project(b, d.measured) for b, d in zip(bases, designs)]) / scale
+    runs = [0]
+
+    def element(a, beta, gamma):
+        return _core.BoucWenParams(a=float(a), beta=float(beta), gamma=float(gamma),
+                                   exponent=exponent)
+
+    def hysteretic(a, beta, gamma):
+        runs[0] += 2 * len(designs)
+        params = element(a, beta, gamma)
+        return np.concatenate([
+            project(b, _bouc_wen_column(d, item, piezo, latency, params))
+            for b, d, item in zip(bases, designs, fit_records)]) / scale
+
+    def residuals(theta):
+        a, beta, ratio = theta
+        h = hysteretic(a, beta, ratio * beta)
+        # model = w0 L - H: w0 by least squares on the projected columns.
+        w0 = float(linear @ (measured + h)) / float(linear @ linear)
+        return measured - (w0 * linear - h)
+
+    voltage_max = max(float(np.max(np.abs(item.voltage))) for item in fit_records)
+    a0 = 0.2
+    beta0 = a0 / (0.1 * voltage_max) ** exponent / 1.5
+    solution = least_squares(residuals, np.array([a0, beta0, 0.5]), method="trf",
+                             jac="2-point",
+                             bounds=([_A_BOUNDS[0], 1e-12 * beta0, -_GAMMA_RATIO_LIMIT],
+                                     [_A_BOUNDS[1], np.inf, 1.0]),
+                             x_scale=np.array([a0, beta0, 0.5]), xtol=1e-12, ftol=1e-12,
+                             gtol=1e-12, max_nfev=300)
+    a, beta, ratio = solution.x
+    gamma = ratio * beta
+    h = hysteretic(a, beta, gamma)
+    w0 = float(linear @ (measured + h)) / float(linear @ linear)
+    residual = measured - (w0 * linear - h)
+
+    # The Jacobian of the model in (w0, a, beta, gamma), central differences for the element.
+    values = np.array([w0, a, beta, gamma])
+    steps = 1e-5 * np.array([1.0, a, beta, max(abs(gamma), 0.01 * beta)])
+    columns = [linear]
+    for k in (1, 2, 3):
+        up, down = values.copy(), values.copy()
+        up[k] += steps[k]
+        down[k] -= steps[k]
+        columns.append(-(hysteretic(*up[1:]) - hysteretic(*down[1:])) / (2 * steps[k]))
+    names = ["w0", "a", "beta", "gamma"]
+    scales = np.array([abs(w0), a, beta, max(abs(gamma), 0.01 * beta)])
+    jacobian = np.column_stack(columns) * scales
+    samples = len(measured)
+    nuisances = sum(d.nuisance.shape[1] for d in designs)
+    dof = max(samples - len(names) - nuisances, 1)
+    stand_in = residual * np.sqrt(max(samples - len(names), 1) / dof)
+    errors, _, correlations, singular, rank, condition = uncertainty(jacobian, stand_in, scales)
+    judged = verdicts(names, values, errors)
+    # gamma may be 0: its verdict against max(|gamma|, 0.01 beta) (as a coupling's against 0.01).
+    judged["identifiable"]["gamma"] = bool(np.isfinite(errors[3])
+                                           and errors[3] < 0.1 * scales[3])
+
+    params = element(a, beta, gamma)
+    fitted, scores, nuisance, infos, validation = {}, {}, {}, {}, {}
+    for role, group, source_records in (("fit", designs, fit_records),
+                                        ("validation", checks, held_out)):
+        for design, item in zip(group, source_records):
+            model = w0 * design.plays[:, 0] - _bouc_wen_column(design, item, piezo, latency,
+                                                               params)
+            coefficients, *_ = np.linalg.lstsq(design.nuisance, design.measured - model,
+                                               rcond=None)
+            signal = model + design.nuisance @ coefficients
+            full = np.full(len(item.time), np.nan)
+            full[design.rows] = signal
+            fitted[design.source] = full
+            scores[design.source] = nrmse(design.measured, signal)
+            if role == "validation":
+                validation[design.source] = scores[design.source]
+            for name, value in zip(design.nuisance_names, coefficients):
+                if name in ("offset_m", "drift_m_per_s"):
+                    nuisance[f"{name} [{design.source}]"] = float(value)
+            infos[design.source] = {"role": role, **design.info}
+    result = BoucWenFitResult(
+        **judged, correlations=correlations, names=names, singular_values=singular,
+        rank=rank, condition_number=condition, nrmse=scores, nuisance=nuisance,
+        evaluations=int(solution.nfev), simulations=runs[0], wall_time_s=0.0,
+        simulation_time_s=0.0, fitted=fitted, exponent=exponent, latency_periods=latency,
+        initial_state=initial_state, drift=bool(drift), validation=validation, records=infos,
+        piezo=piezo)
+    result.wall_time_s = _time.perf_counter() - started
+    return result
+
+
+def rate_dependence(result: Union[HysteresisFitResult, BoucWenFitResult],
+                    records: Sequence[Record]) -> Dict[str, dict]:
     """The fitted model's nrmse on each record (its own offset, drift and, with an unknown
     initial state, tube state fitted; nothing else), with the record's rate, sorted by rate:
     source -> {frequency_hz (None without two reversals), voltage_amplitude_v, nrmse}.
@@ -581,16 +794,29 @@ def rate_dependence(result: HysteresisFitResult, records: Sequence[Record]) -> D
     synthetic tube's only rate dependence: on a synthetic tube the nrmse stays at the noise
     level at every rate. Growth with the rate on measured records is the real tube's own rate
     dependence (or a wrong tube model: mass, stiffness, damping, latency)."""
-    if not isinstance(result, HysteresisFitResult):
-        raise ValueError("rate_dependence needs the result of fit_piezo_hysteresis")
-    options = dict(model=result.model, thresholds=result.thresholds,
-                   time_constants=result.time_constants, piezo=result.piezo,
-                   latency=result.latency_periods, initial_state=result.initial_state,
-                   drift=result.drift)
+    if isinstance(result, BoucWenFitResult):
+        options = dict(model=BOUC_WEN_MODEL, thresholds=np.zeros(1),
+                       time_constants=np.zeros(0))
+    elif isinstance(result, HysteresisFitResult):
+        options = dict(model=result.model, thresholds=result.thresholds,
+                       time_constants=result.time_constants)
+    else:
+        raise ValueError("rate_dependence needs the result of fit_piezo_hysteresis or "
+                         "fit_piezo_bouc_wen")
+    options.update(piezo=result.piezo, latency=result.latency_periods,
+                   initial_state=result.initial_state, drift=result.drift)
     rows = []
     for item in records:
         design = _design(item, **options)
-        signal, _ = _profiled(design, result.weights, result.creep_weights)
+        if isinstance(result, BoucWenFitResult):
+            model = (result.parameters["w0"] * design.plays[:, 0]
+                     - _bouc_wen_column(design, item, result.piezo, result.latency_periods,
+                                        result.bouc_wen_params()))
+            coefficients, *_ = np.linalg.lstsq(design.nuisance, design.measured - model,
+                                               rcond=None)
+            signal = model + design.nuisance @ coefficients
+        else:
+            signal, _ = _profiled(design, result.weights, result.creep_weights)
         rows.append((design.info["frequency_hz"], design.source, {
             "frequency_hz": design.info["frequency_hz"],
             "voltage_amplitude_v": 0.5 * (design.info["voltage_max_v"]
@@ -600,7 +826,8 @@ def rate_dependence(result: HysteresisFitResult, records: Sequence[Record]) -> D
     return {source: entry for _, source, entry in rows}
 
 
-def fitted_tube_robot(robot: Robot, result: HysteresisFitResult) -> Robot:
+def fitted_tube_robot(robot: Robot,
+                      result: Union[HysteresisFitResult, BoucWenFitResult]) -> Robot:
     """``robot`` with the fitted [actuator.hysteresis] (and [actuator.creep]) tables, checked
     as a robot file is (``Robot.updated``). Fitting the hysteresis alone replaces a creep table
     the robot had (the fitted model has none). Raises the robot's error (a ValueError) when its
@@ -609,7 +836,7 @@ def fitted_tube_robot(robot: Robot, result: HysteresisFitResult) -> Robot:
     if "creep" not in tables and robot.actuator.creep is not None:
         data = robot.as_dict()
         data["actuator"].pop("creep", None)
-        data["actuator"]["hysteresis"] = tables["hysteresis"]
+        data["actuator"].update(tables)
         return Robot.from_dict(data, source=robot.source or "<updated>")
     return robot.updated({"actuator": tables})
 
@@ -617,6 +844,20 @@ def fitted_tube_robot(robot: Robot, result: HysteresisFitResult) -> Robot:
 def hysteresis_fit_comment(result: HysteresisFitResult, title: str) -> str:
     """Comment lines (``# ...``) for the top of a fitted robot file: each weight = value +-
     standard error, its verdict, the fixed thresholds and time constants, the NRMSEs."""
+    if isinstance(result, BoucWenFitResult):
+        lines = [f"# {title}",
+                 f"# Fitted tube map (bouc-wen: V_eff = w0 V - h, exponent n held at "
+                 f"{result.exponent:g}; value +- standard error):"]
+        for name, value in result.parameters.items():
+            verdict = "identifiable" if result.identifiable[name] else "NOT identifiable"
+            lines.append(f"#   {name} = {value:.9g} +- {result.standard_errors[name]:.3g} "
+                         f"{PARAMETER_UNITS.get(name, '')} ({verdict})")
+        lines.append(f"#   rank {result.rank} of {len(result.names)}, condition "
+                     f"{result.condition_number:.3g}")
+        for source, score in result.nrmse.items():
+            role = "validation" if source in result.validation else "fit"
+            lines.append(f"#   NRMSE {score:.3e} on {source} ({role})")
+        return "\n".join(lines) + "\n"
     lines = [f"# {title}",
              f"# Fitted tube map ({result.model}; gain g held at {result.gain:g}, thresholds and "
              "time constants fixed; value +- standard error):"]
