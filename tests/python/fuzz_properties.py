@@ -106,9 +106,11 @@ def check_actuator_bytes(data: bytes, folder: Path) -> None:
 FIBRE_LINES = Robot.preset("fiber").to_toml().splitlines()
 VALUE_LINES = [k for k, line in enumerate(FIBRE_LINES)
                if "=" in line and not line.lstrip().startswith("#")]
-ACTUATOR_TABLES = ("[actuator.hysteresis]", "[actuator.creep]", "[actuator.amplifier]")
+ACTUATOR_TABLES = ("[actuator.hysteresis]", "[actuator.creep]", "[actuator.amplifier]",
+                   "[actuator.bouc_wen]", "[actuator.dielectric_relaxation]")
 ACTUATOR_KEYS = ("thresholds_v", "weights", "time_constants_s", "gain", "output_min_v",
-                 "output_max_v", "bandwidth_hz", "slew_rate_v_per_s", "unknown_key")
+                 "output_max_v", "bandwidth_hz", "slew_rate_v_per_s", "unknown_key", "a", "beta",
+                 "gamma", "exponent", "fraction")
 
 
 def mutated_fibre(changes) -> str:

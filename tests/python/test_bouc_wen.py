@@ -219,3 +219,20 @@ def test_a_bouc_wen_fit_refuses_a_record_that_never_reverses():
                     column="actuator_x_um", source="ramp")
     with pytest.raises(ValueError, match="ramp: the voltage never reverses"):
         identification.fit_piezo_bouc_wen(record)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--model", "hysteresis", "--bouc-wen-exponent", "2"],
+     "--bouc-wen-exponent is for --model bouc-wen"),
+    (["--model", "bouc-wen", "--bouc-wen-exponent", "nan"],
+     "--bouc-wen-exponent nan is invalid: must lie in [1, 8]"),
+])
+def test_the_exponent_flag_is_refused_where_it_means_nothing(tmp_path, capsys, argv, fragment):
+    times = np.arange(3000) * PERIOD
+    voltage = 100.0 * np.sin(2 * np.pi * 5.0 * times)
+    path = tmp_path / "r.csv"
+    path.write_text("t_s,actuator_x_um,voltage_V\n" + "".join(
+        f"{float(t)!r},{0.3 * float(v)!r},{float(v)!r}\n" for t, v in zip(times, voltage)))
+    code = main(["identify", "piezo", "--data", str(path), *argv])
+    assert code == 2
+    assert fragment in capsys.readouterr().err

@@ -75,7 +75,7 @@ def register(subparsers) -> None:
     piezo.add_argument("--creep-time-range", type=float, nargs=2, default=None,
                        metavar=("T_MIN", "T_MAX"), help="s (default: 0.01 s to the longest "
                        "record's duration: slower terms are unobservable)")
-    piezo.add_argument("--bouc-wen-exponent", type=float, default=1.0, metavar="N",
+    piezo.add_argument("--bouc-wen-exponent", type=float, default=None, metavar="N",
                        help="the Bouc-Wen element's exponent n, held, in [1, 8] (--model "
                        "bouc-wen; default 1)")
     piezo.add_argument("--no-drift", action="store_true", help="the sensor does not drift: "
@@ -187,6 +187,9 @@ def _finite_or_none(mapping):
 def run_piezo(args: argparse.Namespace) -> int:
     if args.model != "linear":
         return _run_piezo_hysteresis(args)
+    if args.bouc_wen_exponent is not None:
+        raise ValueError("--bouc-wen-exponent is for --model bouc-wen: --model linear has no "
+                         "Bouc-Wen element")
     if len(args.data) != 1:
         raise ValueError(f"--model linear fits one step record: give one --data FILE (got "
                          f"{len(args.data)})")
@@ -200,6 +203,12 @@ def run_piezo(args: argparse.Namespace) -> int:
 
 
 def _run_piezo_hysteresis(args: argparse.Namespace) -> int:
+    if args.bouc_wen_exponent is not None and args.model != identification.BOUC_WEN_MODEL:
+        raise ValueError(f"--bouc-wen-exponent is for --model bouc-wen: --model {args.model} "
+                         "has no Bouc-Wen element")
+    exponent = args.bouc_wen_exponent
+    if exponent is not None and not (math.isfinite(exponent) and 1.0 <= exponent <= 8.0):
+        raise ValueError(f"--bouc-wen-exponent {exponent} is invalid: must lie in [1, 8]")
     if args.free_mass:
         raise ValueError(f"--free-mass is for --model linear: --model {args.model} holds the "
                          "robot's linear tube (mass, stiffness, damping, force factor) fixed")
@@ -207,8 +216,9 @@ def _run_piezo_hysteresis(args: argparse.Namespace) -> int:
     records = [read_record(path) for path in args.data]
     held_out = [read_record(path) for path in args.validate]
     if args.model == identification.BOUC_WEN_MODEL:
+        exponent = 1.0 if args.bouc_wen_exponent is None else args.bouc_wen_exponent
         result = identification.fit_piezo_bouc_wen(
-            records, robot=robot, exponent=args.bouc_wen_exponent, drift=not args.no_drift,
+            records, robot=robot, exponent=exponent, drift=not args.no_drift,
             validate=held_out)
         return _report(args, result, records, held_out, "piezo",
                        f"PT230.94 {args.model} fit (V_eff = w0 V - h)", robot)

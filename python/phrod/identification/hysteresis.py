@@ -735,11 +735,17 @@ def fit_piezo_bouc_wen(records: Union[Record, Sequence[Record]], *,
     values = np.array([w0, a, beta, gamma])
     steps = 1e-5 * np.array([1.0, a, beta, max(abs(gamma), 0.01 * beta)])
     columns = [linear]
+
+    def valid(point) -> bool:  # the element's condition -beta < gamma <= beta
+        return -point[2] < point[3] <= point[2]
+
     for k in (1, 2, 3):
         up, down = values.copy(), values.copy()
         up[k] += steps[k]
         down[k] -= steps[k]
-        columns.append(-(hysteretic(*up[1:]) - hysteretic(*down[1:])) / (2 * steps[k]))
+        # At the edge gamma = beta (or within a step of it): one-sided, inwards.
+        up, down = (up if valid(up) else values), (down if valid(down) else values)
+        columns.append(-(hysteretic(*up[1:]) - hysteretic(*down[1:])) / (up[k] - down[k]))
     names = ["w0", "a", "beta", "gamma"]
     scales = np.array([abs(w0), a, beta, max(abs(gamma), 0.01 * beta)])
     jacobian = np.column_stack(columns) * scales
