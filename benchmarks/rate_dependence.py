@@ -10,8 +10,10 @@ triangles) behind the robot's linear tube, then scored on each rate (validation 
 record's offset, drift and initial tube state fitted, nothing else) and on its noiseless twin
 (the same synth with ideal sensors: no noise, no quantisation; the model's own error). The
 noise floor is each record's nrmse against its noiseless twin. A model "stops fitting" at
-the first rate where its own error exceeds the floor (the sensor would see it). Prints the
-table; ``--figure FILE`` draws it.
+the first rate where its own error exceeds the floor (the sensor would see it). A third model,
+PI with creep terms from 1 ms (a linear relaxation: rate-dependent), fitted on the 1 Hz
+records and a 20 Hz one, checks whether linear dynamics restore the fit. Prints the table;
+``--figure FILE`` draws it.
 
     python benchmarks/rate_dependence.py                    # ~3 min on 2 cores
     python benchmarks/rate_dependence.py --figure docs/figures/rate_dependence.png
@@ -46,6 +48,9 @@ a = 0.352
 beta = 0.00511
 gamma = 0.00255
 """
+#: The rate-dependent model of the check: creep terms one per decade over this range, s.
+FAST_CREEP_S = (1e-3, 1.0)
+FAST_LABEL = "PI+creep*"
 
 
 def relaxation_table(time_constant_s: float) -> str:
@@ -91,6 +96,9 @@ def study(folder: Path) -> dict:
         actuator.write_text(table)
         fits = [read_record(synth(folder, actuator, f"t{index}_fit_{a:g}", a, 1.0, 100 + k))
                 for k, a in enumerate((AMPLITUDE_V, 90.0))]
+        # The rate-dependent check: PI + creep terms from 1 ms (a linear relaxation), fitted
+        # on the 1 Hz records and one at 20 Hz.
+        fast = read_record(synth(folder, actuator, f"t{index}_fit_fast", AMPLITUDE_V, 20.0, 150))
         rates, cleans, floors = [], [], {}
         for k, rate in enumerate(RATES_HZ):
             name = f"t{index}_rate_{rate:g}"
@@ -106,8 +114,10 @@ def study(folder: Path) -> dict:
         started = time.perf_counter()
         bouc_wen = identification.fit_piezo_bouc_wen(fits)
         bw_time = time.perf_counter() - started
+        relaxing = identification.fit_piezo_hysteresis(
+            [*fits, fast], model="hysteresis+creep", creep_time_range=FAST_CREEP_S)
         scores, errors = {}, {}
-        for label, result in (("PI", pi), ("Bouc-Wen", bouc_wen)):
+        for label, result in (("PI", pi), ("Bouc-Wen", bouc_wen), (FAST_LABEL, relaxing)):
             by_source = identification.rate_dependence(result, rates)
             scores[label] = {rate: by_source[record.source]["nrmse"]
                              for rate, record in zip(RATES_HZ, rates)}
@@ -134,10 +144,15 @@ def stops_at(errors: dict, floors: dict) -> str:
     return "-"
 
 
+NOTE = (f"{FAST_LABEL}: PI (8 plays) + creep terms at 1, 10, 100, 1000 ms (a linear relaxation), "
+        "fitted at 1 Hz (180 V, 90 V) and 20 Hz (180 V)")
+
+
 def report(results: dict) -> None:
     print("models fitted at 1 Hz (180 V + 90 V triangles), scored on 180 V triangles at each "
           "rate (nrmse of the stroke range): 'nrmse' on the noisy record (validation), "
-          "'error' on its noiseless twin (the model's own error); floor = the noise alone")
+          "'error' on its noiseless twin (the model's own error); floor = the noise alone; "
+          + NOTE)
     header = f"{'tube':22s} {'model':16s} " + " ".join(f"{rate:>8g}" for rate in RATES_HZ)
     print(header + "   model error > floor from")
     for tube, data in results.items():
@@ -168,19 +183,21 @@ def figure(results: dict, path: str) -> None:
         tubes = [tube for tube in results if tube.split(" +")[0] == family]
         for colour, tube in zip(("C0", "C1", "C3"), tubes):
             data = results[tube]
-            for marker, model in (("o", "PI"), ("s", "Bouc-Wen")):
+            for marker, model, style in (("o", "PI", "-"), ("s", "Bouc-Wen", "--"),
+                                         ("^", FAST_LABEL, "-.")):
                 axis.loglog(RATES_HZ, [data["errors"][model][r] for r in RATES_HZ],
-                            marker=marker, color=colour,
-                            linestyle="-" if model == "PI" else "--",
+                            marker=marker, color=colour, linestyle=style, markersize=4,
                             label=f"{model} model, tube {tube}")
             axis.loglog(RATES_HZ, [data["floor"][r] for r in RATES_HZ], ":", color=colour,
                         label=f"noise floor, tube {tube}")
         axis.set_xlabel("triangle rate (Hz)")
-        axis.set_title(f"tubes with {family} hysteresis; models fitted at 1 Hz", fontsize=9)
+        axis.set_title(f"tubes with {family} hysteresis; PI and Bouc-Wen fitted at 1 Hz",
+                       fontsize=9)
         axis.grid(True, which="both", alpha=0.3)
-        axis.legend(fontsize=6.5)
+        axis.legend(fontsize=5.5, ncol=2)
     axes[0].set_ylabel("NRMSE on the noiseless record (of the stroke range)")
-    fig.suptitle("Rate dependence: where the rate-independent hysteresis models stop fitting")
+    fig.suptitle("Rate dependence: where the rate-independent hysteresis models stop fitting\n"
+                 + NOTE, fontsize=10)
     fig.savefig(path, dpi=120)
     print(f"figure -> {path}")
 
