@@ -8,10 +8,11 @@
 //                            and Radau at rtol 1e-4 for n = 20: CVODE's accuracy at 1e-6)
 //   bench_phs_rod --smoke    n = 10, 0.05 s, every integrator (well under a second)
 //   bench_phs_rod --orders   CVODE with max_order 1..5 at n = 20 over 0.3 s
-//   bench_phs_rod --only METHOD N [RTOL] [--reference] [--klu]   one run (for profiling and
-//                            tolerance studies), with the accuracy against the reference on
-//                            request; --klu: KLU instead of the default linear solver (for
-//                            Radau the banded LU)
+//   bench_phs_rod --only METHOD N [RTOL] [--reference] [--klu] [--full-newton]   one run (for
+//                            profiling and tolerance studies), with the accuracy against the
+//                            reference on request; --klu: KLU instead of the default linear
+//                            solver (for Radau the banded LU); --full-newton: Radau's Newton
+//                            matrices on the whole Jacobian, not the decoupled planes
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -24,6 +25,10 @@
 #include "phrod/rod/phs_rod.hpp"
 
 namespace {
+
+// --full-newton: Radau IIA's Newton matrices on the full Jacobian pattern (not the rod's
+// decoupled planar subsystems).
+bool full_newton_matrices = false;
 
 phrod::PhsReleaseOptions release_options(
     int n, double duration, phrod::IntegratorMethod method, double rtol, int max_order,
@@ -38,6 +43,7 @@ phrod::PhsReleaseOptions release_options(
   options.integrator.max_order = max_order;
   options.integrator.max_steps = max_steps;
   options.integrator.linear_solver = solver;
+  options.integrator.decoupled_newton = !full_newton_matrices;
   return options;
 }
 
@@ -75,11 +81,12 @@ void run(int n, double duration, phrod::IntegratorMethod method, int max_order,
     std::printf("%-10s n=%4d  rtol %.0e  wall %8.4f s  RTF %8.2f  wall/sim-s/n %8.2e  steps %7ld  "
                 "rhs %7ld  "
                 "jac %5ld  setups %5ld  newton %7ld  ncf %3ld  etf %4ld  h_last %.2e  "
-                "tip error (RMS/amplitude) %.1e  balance %.1e\n",
+                "fallbacks %ld  tip error (RMS/amplitude) %.1e  balance %.1e\n",
                 name.c_str(), n, rtol, r.wall_time_s, duration / r.wall_time_s,
                 r.wall_time_s / duration / n, s.steps, s.rhs_evaluations, s.jacobian_evaluations,
                 s.linear_setups, s.nonlinear_iterations, s.nonlinear_convergence_failures,
-                s.error_test_failures, s.last_step, error, r.energy_balance_residual);
+                s.error_test_failures, s.last_step, s.newton_matrix_fallbacks, error,
+                r.energy_balance_residual);
   } catch (const std::exception& error) {
     std::printf("%-10s n=%4d ord<=%d  FAILED: %s\n", name.c_str(), n, max_order, error.what());
   }
@@ -108,6 +115,7 @@ int main(int argc, char** argv) {
     for (int i = 4; i < argc; ++i) {
       with_reference = with_reference || std::strcmp(argv[i], "--reference") == 0;
       klu = klu || std::strcmp(argv[i], "--klu") == 0;
+      full_newton_matrices = full_newton_matrices || std::strcmp(argv[i], "--full-newton") == 0;
     }
     run(n, 1.5, phrod::parse_integrator_method(argv[2]), 2,
         with_reference ? reference_tip(n, 1.5) : std::nullopt, 3000000, rtol,

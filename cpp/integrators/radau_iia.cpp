@@ -9,7 +9,9 @@
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 #include <type_traits>
+#include <vector>
 
 namespace phrod {
 
@@ -100,6 +102,12 @@ constexpr double kMaxDecrease = 5.0;           // h_new >= h / 5
 constexpr double kReuseJacobianTheta = 0.001;  // Newton contraction below which J is kept
 constexpr double kKeepStepLow = 1.0;           // keep h (and the LUs) if h_new / h is in this range
 constexpr double kKeepStepHigh = 1.2;
+// The remembered contraction (faccon) is kept unchanged over this many steps at most while the
+// Newton matrix stays the same; past it, or after a new matrix, RADAU5's decay applies.
+// Measured on the fibre release (n = 20, rtol 1e-6): 10 steps took 1509 Newton iterations and
+// 201 factorisations, no limit 1482 and 226 (more steps with a stale contraction end in a
+// refactorisation), RADAU5's decay at every step 1760 and 186.
+constexpr int kContractionMemorySteps = 10;
 
 }  // namespace
 
@@ -110,6 +118,16 @@ struct RadauIIA::Impl {
   int n = 0, quad_size = 0;
   Eigen::SparseMatrix<double> jac, e1;
   ComplexSparse e2;
+  // The Newton matrices' pattern: the Jacobian's, or the system's newton_pattern() while
+  // `decoupled`; newton_source[p] is the index into jac's values of the pattern's entry p.
+  Eigen::SparseMatrix<double> newton_pattern;
+  std::vector<int> newton_source;
+  bool decoupled = false;
+  // The Newton contraction is remembered (faccon) across steps: `factorisation_count` counts
+  // factor() calls, `contraction_factorisation` is its value when the contraction was last
+  // measured, `contraction_age` the steps since.
+  long factorisation_count = 0, contraction_factorisation = -1;
+  int contraction_age = 0;
   // The Newton matrices' LUs (banded or KLU, options.linear_solver), built once the pattern is
   // known.
   std::unique_ptr<internal::NewtonLu<double>> lu1;
@@ -147,11 +165,12 @@ struct RadauIIA::Impl {
                                     std::to_string(col));
       }
     }
-    e1 = jac;
-    e2 = jac.cast<Complex>();
-    e2.makeCompressed();
-    lu1 = std::make_unique<internal::NewtonLu<double>>(jac, options.linear_solver);
-    lu2 = std::make_unique<internal::NewtonLu<Complex>>(jac, options.linear_solver);
+    const Eigen::SparseMatrix<double>* sub = system.newton_pattern();
+    if (options.decoupled_newton && sub != nullptr) {
+      check_sub_pattern(*sub);
+      decoupled = sub->nonZeros() < jac.nonZeros();
+    }
+    build_newton_matrices(decoupled ? *sub : jac);
     Z.setZero(n, 3);
     W.setZero(n, 3);
     F.setZero(n, 3);
@@ -174,6 +193,66 @@ struct RadauIIA::Impl {
     atol = (options.atol.size() == n ? options.atol
                                      : Eigen::VectorXd::Constant(n, options.atol_scalar)) *
            (rtol / options.rtol);
+  }
+
+  // A newton_pattern() must lie inside the Jacobian's pattern and keep its diagonal.
+  void check_sub_pattern(const Eigen::SparseMatrix<double>& sub) const {
+    if (sub.rows() != n || sub.cols() != n || !sub.isCompressed()) {
+      throw std::invalid_argument("Radau IIA: the system's newton_pattern() is not a compressed " +
+                                  std::to_string(n) + " x " + std::to_string(n) + " pattern");
+    }
+    for (int col = 0; col < n; ++col) {
+      bool has_diagonal = false;
+      for (Eigen::SparseMatrix<double>::InnerIterator it(sub, col); it; ++it) {
+        if (it.row() == col) has_diagonal = true;
+        if (!jac_has(static_cast<int>(it.row()), col)) {
+          throw std::invalid_argument("Radau IIA: the newton_pattern() entry (" +
+                                      std::to_string(it.row()) + ", " + std::to_string(col) +
+                                      ") is outside the Jacobian pattern");
+        }
+      }
+      if (!has_diagonal) {
+        throw std::invalid_argument("Radau IIA: the newton_pattern() lacks the diagonal entry " +
+                                    std::to_string(col));
+      }
+    }
+  }
+
+  bool jac_has(int row, int col) const { return value_index(row, col) >= 0; }
+  // The index of entry (row, col) in jac's values, or -1.
+  int value_index(int row, int col) const {
+    const int* inner = jac.innerIndexPtr();
+    const int* begin = inner + jac.outerIndexPtr()[col];
+    const int* end = inner + jac.outerIndexPtr()[col + 1];
+    const int* found = std::lower_bound(begin, end, row);
+    return found != end && *found == row ? static_cast<int>(found - inner) : -1;
+  }
+
+  // The Newton matrices and their LUs on `pattern` (jac's or a sub-pattern of it).
+  void build_newton_matrices(const Eigen::SparseMatrix<double>& pattern) {
+    newton_pattern = pattern;
+    newton_pattern.makeCompressed();
+    newton_source.resize(static_cast<std::size_t>(newton_pattern.nonZeros()));
+    for (int col = 0; col < n; ++col) {
+      for (int p = newton_pattern.outerIndexPtr()[col]; p < newton_pattern.outerIndexPtr()[col + 1];
+           ++p) {
+        newton_source[static_cast<std::size_t>(p)] =
+            value_index(newton_pattern.innerIndexPtr()[p], col);
+      }
+    }
+    e1 = newton_pattern;
+    e2 = newton_pattern.cast<Complex>();
+    e2.makeCompressed();
+    lu1 = std::make_unique<internal::NewtonLu<double>>(newton_pattern, options.linear_solver);
+    lu2 = std::make_unique<internal::NewtonLu<Complex>>(newton_pattern, options.linear_solver);
+    factored = false;
+  }
+
+  // Leaves the decoupled Newton matrices for the full Jacobian pattern (for good).
+  void use_full_newton_matrices(IntegratorStats& stats) {
+    decoupled = false;
+    build_newton_matrices(jac);
+    ++stats.newton_matrix_fallbacks;
   }
 
   void rhs(double t, const Eigen::VectorXd& x, Eigen::Ref<Eigen::VectorXd> out,
@@ -200,8 +279,9 @@ struct RadauIIA::Impl {
     const double* values = jac.valuePtr();
     double* real_values = e1.valuePtr();
     Complex* complex_values = e2.valuePtr();
-    const int* outer = jac.outerIndexPtr();
-    const int* inner = jac.innerIndexPtr();
+    const int* outer = newton_pattern.outerIndexPtr();
+    const int* inner = newton_pattern.innerIndexPtr();
+    const int* source = newton_source.data();
     const double real_shift = tab.gamma / h;
     const Complex complex_shift(tab.alpha / h, tab.beta / h);
     // D E D^-1 entry by entry: (D)_row / (D)_col = scale_col / scale_row (one division per
@@ -211,7 +291,7 @@ struct RadauIIA::Impl {
       for (int p = outer[col]; p < outer[col + 1]; ++p) {
         const int row = inner[p];
         const double ratio = column_scale * equilibration[row];
-        const double entry = -values[p] * ratio;
+        const double entry = -values[source[p]] * ratio;
         real_values[p] = entry;
         complex_values[p] = Complex(entry, 0.0);
         if (row == col) {
@@ -223,6 +303,7 @@ struct RadauIIA::Impl {
     const bool real_ok = lu1->factor(e1);
     const bool complex_ok = lu2->factor(e2);
     ++stats.linear_setups;
+    ++factorisation_count;
     factored = real_ok && complex_ok;
     factored_step = h;
     return factored;
@@ -252,6 +333,7 @@ struct RadauIIA::Impl {
       h = next_step;
     } else {
       faccon = 1.0;
+      contraction_factorisation = -1;
       h_accepted = 0.0;
       error_accepted = 1e-2;
       factored = false;
@@ -305,7 +387,15 @@ struct RadauIIA::Impl {
                                   IntegratorStats& stats) {
     const Tableau& tab = tableau();
     const double eps = std::numeric_limits<double>::epsilon();
-    faccon = std::pow(std::max(faccon, eps), 0.8);
+    // RADAU5 lets the remembered contraction decay (faccon^0.8) at every step, so that a
+    // second iteration re-measures it every few steps. While the Newton matrix is the one the
+    // contraction was measured with, it is kept instead (the contraction changes only through
+    // the drift of the Jacobian, which the rule of kReuseJacobianTheta watches): on the fibre
+    // release one step in three took a second iteration at theta ~ 1e-4 for this decay alone.
+    if (contraction_factorisation != factorisation_count ||
+        ++contraction_age > kContractionMemorySteps) {
+      faccon = std::pow(std::max(faccon, eps), 0.8);
+    }
     theta = std::abs(kReuseJacobianTheta);
     double previous_norm = 1.0, previous_ratio = 1.0;
     iterations = 0;
@@ -339,6 +429,8 @@ struct RadauIIA::Impl {
         previous_ratio = ratio;
         if (theta < 0.99) {
           faccon = theta / (1.0 - theta);
+          contraction_factorisation = factorisation_count;
+          contraction_age = 0;
           const double predicted = faccon * norm *
                                    std::pow(theta, kNewtonMaxIterations - 1 - iterations) /
                                    newton_tolerance;
@@ -488,6 +580,13 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
     int newton = 0;
     const Impl::NewtonOutcome outcome =
         s.solve_collocation(t, x, h, newton_tolerance, newton, theta, stats);
+    // On a fresh Jacobian the full Newton matrix contracts by far less than 1e-3 (the rule that
+    // keeps J): a poorer contraction, or a failure, with the decoupled matrix is the dropped
+    // couplings' doing, so the full matrix takes over (its factorisation at the next attempt).
+    if (s.decoupled && jacobian_fresh &&
+        (outcome != Impl::NewtonOutcome::kConverged || theta > kReuseJacobianTheta)) {
+      s.use_full_newton_matrices(stats);
+    }
     if (outcome != Impl::NewtonOutcome::kConverged) {
       ++stats.nonlinear_convergence_failures;
       if (outcome == Impl::NewtonOutcome::kDiverged) h *= 0.5;  // unexpected: halve the step

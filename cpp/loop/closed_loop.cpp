@@ -117,6 +117,30 @@ ClosedLoop::ClosedLoop(const RodParams& rod, const ClosedLoopOptions& options)
   pattern_.setFromTriplets(entries.begin(), entries.end(), [](double a, double) { return a; });
   pattern_.makeCompressed();
   for (int k = 0; k < pattern_.nonZeros(); ++k) pattern_.valuePtr()[k] = 0.0;
+  // The Newton pattern: the rod's block at rest, everything else as in pattern_.
+  const Eigen::SparseMatrix<double>& rod_rest = rod_.rest_jacobian_pattern();
+  std::vector<Eigen::Triplet<double>> kept;
+  std::vector<char> at_rest(static_cast<std::size_t>(n_rod), 0);  // rows of one rod column
+  for (int column = 0; column < pattern_.outerSize(); ++column) {
+    if (column < n_rod) {
+      for (Eigen::SparseMatrix<double>::InnerIterator it(rod_rest, column); it; ++it)
+        at_rest[static_cast<std::size_t>(it.row())] = 1;
+    }
+    for (Eigen::SparseMatrix<double>::InnerIterator it(pattern_, column); it; ++it) {
+      const bool in_rod_block = it.row() < n_rod && column < n_rod;
+      if (!in_rod_block || at_rest[static_cast<std::size_t>(it.row())]) {
+        kept.emplace_back(it.row(), column, 1.0);
+      }
+    }
+    if (column < n_rod) {
+      for (Eigen::SparseMatrix<double>::InnerIterator it(rod_rest, column); it; ++it)
+        at_rest[static_cast<std::size_t>(it.row())] = 0;
+    }
+  }
+  newton_pattern_.resize(size, size);
+  newton_pattern_.setFromTriplets(kept.begin(), kept.end());
+  newton_pattern_.makeCompressed();
+  for (int k = 0; k < newton_pattern_.nonZeros(); ++k) newton_pattern_.valuePtr()[k] = 0.0;
 }
 
 PhsInput ClosedLoop::rod_input(const Eigen::Ref<const Eigen::VectorXd>& state) const {

@@ -100,6 +100,19 @@ PhsRod::PhsRod(const RodParams& rod, const PhsRodOptions& options) : rod_(rod), 
     }
   }
   std::fill(pattern_.valuePtr(), pattern_.valuePtr() + pattern_.nonZeros(), 0.0);
+
+  // The rest pattern: the entries of df/dx at x = 0 that are not exactly zero, and the diagonal.
+  const Eigen::SparseMatrix<double> at_rest = jacobian(zero, PhsInput::Zero());
+  std::vector<Eigen::Triplet<double>> rest;
+  for (int col = 0; col < at_rest.outerSize(); ++col) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(at_rest, col); it; ++it) {
+      if (it.value() != 0.0 || it.row() == it.col()) rest.emplace_back(it.row(), it.col(), 1.0);
+    }
+  }
+  rest_pattern_.resize(state_size(), state_size());
+  rest_pattern_.setFromTriplets(rest.begin(), rest.end());
+  rest_pattern_.makeCompressed();
+  std::fill(rest_pattern_.valuePtr(), rest_pattern_.valuePtr() + rest_pattern_.nonZeros(), 0.0);
 }
 
 void PhsRod::check_state(const Eigen::Ref<const Eigen::VectorXd>& x) const {

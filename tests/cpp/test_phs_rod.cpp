@@ -6,9 +6,11 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <vector>
 
 #include "phrod/core/constants.hpp"
 #include "phrod/integrators/integrator.hpp"
@@ -504,6 +506,106 @@ TEST(PhsRod, BendingFrequenciesConvergeToTheTimoshenkoCantilever) {
     }
     EXPECT_LT(previous[0], 1e-3) << name;
   }
+}
+
+TEST(PhsRod, RestPatternSplitsIntoTheFourPlanarSubsystems) {
+  // The straight fibre's df/dx at rest couples the states of four groups only: in-plane x
+  // (v_x, p_x, u_y, pi_y), out-of-plane y (v_y, p_y, u_x, pi_x), axial (v_z, p_z) and
+  // torsional (u_z, pi_z): the connected components of the symmetrised rest pattern.
+  const int n = 6;
+  PhsRodOptions options;
+  options.elements = n;
+  const PhsRod phs(RodParams::fiber(), options);
+  const Eigen::SparseMatrix<double>& rest = phs.rest_jacobian_pattern();
+  const Eigen::SparseMatrix<double>& full = phs.jacobian_pattern();
+  EXPECT_LT(rest.nonZeros(), full.nonZeros() / 3);
+  std::vector<int> group(phs.state_size(), -1);
+  std::vector<std::vector<int>> neighbours(phs.state_size());
+  for (int col = 0; col < rest.outerSize(); ++col) {
+    bool diagonal = false;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(rest, col); it; ++it) {
+      const int row = static_cast<int>(it.row());
+      diagonal = diagonal || row == col;
+      bool in_full = false;
+      for (Eigen::SparseMatrix<double>::InnerIterator f(full, col); f; ++f)
+        in_full = in_full || f.row() == row;
+      EXPECT_TRUE(in_full) << "rest entry (" << row << ", " << col << ") outside the pattern";
+      neighbours[row].push_back(col);
+      neighbours[col].push_back(row);
+    }
+    EXPECT_TRUE(diagonal) << col;
+  }
+  int groups = 0;
+  std::vector<int> sizes;
+  for (int seed = 0; seed < phs.state_size(); ++seed) {
+    if (group[seed] >= 0) continue;
+    std::vector<int> stack{seed};
+    group[seed] = groups;
+    int size = 0;
+    while (!stack.empty()) {
+      const int node = stack.back();
+      stack.pop_back();
+      ++size;
+      for (int other : neighbours[node]) {
+        if (group[other] < 0) {
+          group[other] = groups;
+          stack.push_back(other);
+        }
+      }
+    }
+    sizes.push_back(size);
+    ++groups;
+  }
+  ASSERT_EQ(groups, 4);
+  std::sort(sizes.begin(), sizes.end());
+  EXPECT_EQ(sizes, (std::vector<int>{2 * n, 2 * n, 4 * n, 4 * n}));
+  // g(k, part, c): the group of component c of part 0..3 (x1..x4) at grid index k.
+  auto g = [&](int k, int part, int c) { return group[PhsRod::index(k, part) + c]; };
+  for (int k = 1; k <= n; ++k) {
+    EXPECT_EQ(g(k, 0, 0), g(1, 0, 0));  // v_x
+    EXPECT_EQ(g(k, 1, 0), g(1, 0, 0));  // p_x
+    EXPECT_EQ(g(k, 2, 1), g(1, 0, 0));  // u_y
+    EXPECT_EQ(g(k, 3, 1), g(1, 0, 0));  // pi_y
+    EXPECT_EQ(g(k, 1, 2), g(1, 0, 2));  // p_z with v_z
+    EXPECT_EQ(g(k, 3, 2), g(1, 2, 2));  // pi_z with u_z
+  }
+  EXPECT_NE(g(1, 0, 0), g(1, 0, 1));
+  EXPECT_NE(g(1, 0, 2), g(1, 2, 2));
+}
+
+TEST(PhsRod, RadauWithDecoupledNewtonMatricesMatchesTheFullNewtonRelease) {
+  // The fibre release (n = 8, 0.1 s, rtol 1e-6) with the Newton matrices of the four planar
+  // subsystems and with the full ones, against a tight reference (rtol 1e-10, full matrices):
+  // the same accuracy, and the decoupled matrices kept throughout (no fallback).
+  auto release = [](double rtol, bool decoupled) {
+    PhsReleaseOptions options;
+    options.tip_force = Eigen::Vector3d(-1.6396e-6, 0.0, 0.0);
+    options.elements = 8;
+    options.duration = 0.1;
+    options.output_dt = 1e-3;
+    options.integrator.method = IntegratorMethod::kRadau;
+    options.integrator.rtol = rtol;
+    options.integrator.decoupled_newton = decoupled;
+    return simulate_phs_release(RodParams::fiber(), options);
+  };
+  const PhsReleaseResult reference = release(1e-10, false);
+  const PhsReleaseResult full = release(1e-6, false);
+  const PhsReleaseResult decoupled = release(1e-6, true);
+  const double amplitude = std::abs(reference.tip_position(0, 0));
+  auto rms_error = [&](const PhsReleaseResult& r) {
+    const Eigen::VectorXd d = r.tip_position.col(0) - reference.tip_position.col(0);
+    return std::sqrt(d.squaredNorm() / static_cast<double>(d.size())) / amplitude;
+  };
+  const double full_error = rms_error(full), decoupled_error = rms_error(decoupled);
+  std::printf("tip RMS error / amplitude: full %.3e, decoupled %.3e; Newton %ld vs %ld, "
+              "factorisations %ld vs %ld\n",
+              full_error, decoupled_error, full.stats.nonlinear_iterations,
+              decoupled.stats.nonlinear_iterations, full.stats.linear_setups,
+              decoupled.stats.linear_setups);
+  EXPECT_LT(full_error, 3e-5);
+  EXPECT_LT(decoupled_error, 1.25 * full_error);
+  EXPECT_EQ(decoupled.stats.newton_matrix_fallbacks, 0);
+  EXPECT_LE(decoupled.stats.nonlinear_iterations, full.stats.nonlinear_iterations * 6 / 5);
 }
 
 TEST(PhsRod, RejectsBadInput) {

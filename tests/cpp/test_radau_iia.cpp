@@ -3,7 +3,9 @@
 // steps, continuation across calls, the quadrature rule, and failures with diagnostics.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
+#include <complex>
 #include <stdexcept>
 #include <string>
 
@@ -177,6 +179,107 @@ TEST(RadauIIA, FailureRaisesWithTimeAndStep) {
     // The step size collapses at the blow-up time t = 1 (an implicit stage can straddle the
     // pole: the last accepted time lies within a few 1e-6 of it, measured 2.8e-6 past).
     EXPECT_NEAR(integrator.stats().time_reached, 1.0, 1e-5) << what;
+  }
+}
+
+// x' = A x (2 x 2) offering the diagonal as its newton_pattern(): the off-diagonal entries are
+// the couplings a decoupled Newton matrix leaves out.
+class CoupledPair : public OdeSystem {
+ public:
+  explicit CoupledPair(const Eigen::Matrix2d& a) : a_(a) {
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 2; ++c) pattern_.insert(r, c) = 0.0;
+    pattern_.makeCompressed();
+    diagonal_.insert(0, 0) = 0.0;
+    diagonal_.insert(1, 1) = 0.0;
+    diagonal_.makeCompressed();
+  }
+  int size() const override { return 2; }
+  void rhs(double, const Eigen::Ref<const Eigen::VectorXd>& x,
+           Eigen::Ref<Eigen::VectorXd> xdot) override {
+    xdot = a_ * x;
+  }
+  const Eigen::SparseMatrix<double>& jacobian_pattern() const override { return pattern_; }
+  void jacobian(double, const Eigen::Ref<const Eigen::VectorXd>&,
+                Eigen::SparseMatrix<double>& jac) override {
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 2; ++c) jac.coeffRef(r, c) = a_(r, c);
+  }
+  const Eigen::SparseMatrix<double>* newton_pattern() const override {
+    return wrong_ ? &wrong_size_ : &diagonal_;
+  }
+  // A newton_pattern() of the wrong size (3 x 3 for the 2 states).
+  void offer_a_pattern_of_the_wrong_size() {
+    wrong_size_.resize(3, 3);
+    for (int i = 0; i < 3; ++i) wrong_size_.insert(i, i) = 0.0;
+    wrong_size_.makeCompressed();
+    wrong_ = true;
+  }
+
+ private:
+  Eigen::Matrix2d a_;
+  Eigen::SparseMatrix<double> pattern_{2, 2}, diagonal_{2, 2}, wrong_size_;
+  bool wrong_ = false;
+};
+
+// The exact solution exp(A t) x0 of CoupledPair.
+Eigen::Vector2d coupled_pair_exact(const Eigen::Matrix2d& a, const Eigen::Vector2d& x0, double t) {
+  Eigen::EigenSolver<Eigen::Matrix2d> eigen(a);
+  const Eigen::Matrix2cd v = eigen.eigenvectors();
+  const Eigen::Vector2cd lambda = eigen.eigenvalues();
+  const Eigen::Vector2cd c = v.inverse() * x0.cast<std::complex<double>>();
+  Eigen::Vector2cd result = Eigen::Vector2cd::Zero();
+  for (int k = 0; k < 2; ++k) result += c[k] * std::exp(lambda[k] * t) * v.col(k);
+  return result.real();
+}
+
+TEST(RadauIIA, DecoupledNewtonMatrixIsKeptForWeakCouplingsAndLeftForStrongOnes) {
+  const Eigen::Vector2d x0(1.0, 0.5);
+  // Weak: couplings 1e-4 of the diagonal. Strong: an oscillator at 50 rad/s, damped at 1 1/s,
+  // whose diagonal alone is a poor Newton matrix once h * 50 is not small.
+  Eigen::Matrix2d weak, strong;
+  weak << -1.0, 1e-4, -1e-4, -20.0;
+  strong << -1.0, 50.0, -50.0, -1.0;
+  for (const bool strong_case : {false, true}) {
+    const Eigen::Matrix2d& a = strong_case ? strong : weak;
+    Eigen::Vector2d ends[2];
+    IntegratorStats stats[2];
+    for (const bool decoupled : {true, false}) {
+      CoupledPair system(a);
+      IntegratorOptions options = radau_options(1e-8);
+      options.decoupled_newton = decoupled;
+      Integrator integrator(system, options);
+      ends[decoupled] = integrator.integrate(0.0, x0, {2.0});
+      stats[decoupled] = integrator.stats();
+    }
+    const Eigen::Vector2d exact = coupled_pair_exact(a, x0, 2.0);
+    for (int k = 0; k < 2; ++k) {
+      // The same answer to the tolerance (the decoupled run against the exact solution, and
+      // as close to it as the full Newton matrix gets).
+      EXPECT_NEAR(ends[1][k], exact[k], 1e-7) << "strong " << strong_case << " component " << k;
+      EXPECT_NEAR(ends[0][k], exact[k], 1e-7) << "strong " << strong_case << " component " << k;
+    }
+    EXPECT_EQ(stats[0].newton_matrix_fallbacks, 0);  // none offered without the option
+    if (strong_case) {
+      EXPECT_EQ(stats[1].newton_matrix_fallbacks, 1) << "the diagonal alone contracts poorly";
+    } else {
+      EXPECT_EQ(stats[1].newton_matrix_fallbacks, 0) << "weak couplings keep the diagonal";
+      // A simplified Newton on the diagonal converges about as fast as on the full matrix.
+      EXPECT_LE(stats[1].nonlinear_iterations, stats[0].nonlinear_iterations * 11 / 10 + 2);
+    }
+  }
+}
+
+TEST(RadauIIA, NewtonPatternOfTheWrongSizeIsRefused) {
+  CoupledPair system(Eigen::Matrix2d::Identity() * -1.0);
+  system.offer_a_pattern_of_the_wrong_size();
+  IntegratorOptions options = radau_options(1e-6);
+  try {
+    Integrator integrator(system, options);
+    integrator.integrate(0.0, Eigen::Vector2d(1.0, 1.0), {1.0});
+    ADD_FAILURE() << "expected std::invalid_argument";
+  } catch (const std::invalid_argument& error) {
+    EXPECT_NE(std::string(error.what()).find("newton_pattern"), std::string::npos) << error.what();
   }
 }
 

@@ -47,6 +47,14 @@ class OdeSystem {
   /// Writes df/dx at (t, x) into `jacobian`, which has the pattern of jacobian_pattern().
   virtual void jacobian(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
                         Eigen::SparseMatrix<double>& jacobian) = 0;
+  /// Optional: a sub-pattern of jacobian_pattern() (compressed, with the diagonal) holding the
+  /// entries of df/dx that are not small couplings, or null (the default: none). The rod's is
+  /// the pattern of df/dx at rest, where its in-plane, out-of-plane, axial and torsional states
+  /// decouple (at the fibre's strains the dropped couplings are ~1e-4 of the kept entries).
+  /// Radau IIA builds its Newton matrices on it (IntegratorOptions::decoupled_newton): a
+  /// simplified Newton iteration with an approximate matrix converges to the same collocation
+  /// solution, a little slower; it takes the full pattern when the contraction is poor.
+  virtual const Eigen::SparseMatrix<double>* newton_pattern() const { return nullptr; }
   /// Number of quadratures (0 by default).
   virtual int quadrature_size() const { return 0; }
   /// q' = r(t, x), shape (quadrature_size()).
@@ -120,6 +128,11 @@ struct IntegratorOptions {
   /// 1 / (rtol |x| + atol), is below this value.
   double newton_tolerance = 1e-6;
   int newton_max_iterations = 12;  ///< Implicit midpoint: iterations per attempt.
+  /// Radau IIA: Newton matrices on the system's newton_pattern() when it offers one (fewer
+  /// flops per factorisation and solve), falling back to the full Jacobian pattern for the
+  /// rest of the run when a Newton iteration on a fresh Jacobian contracts by more than 1e-3
+  /// per iteration or fails. false: always the full pattern.
+  bool decoupled_newton = true;
 
   /// Throws std::invalid_argument naming the invalid field.
   void validate(int system_size) const;
@@ -134,6 +147,9 @@ struct IntegratorStats {
   long nonlinear_iterations = 0;
   long nonlinear_convergence_failures = 0;
   long error_test_failures = 0;
+  /// Radau IIA: 1 when it left the decoupled Newton matrices for the full ones (0 when it kept
+  /// them, or had none). Not in the Python bindings' stats.
+  long newton_matrix_fallbacks = 0;
   double last_step = 0.0;  ///< s.
   int last_order = 0;
   double time_reached = 0.0;  ///< s.

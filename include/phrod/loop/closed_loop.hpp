@@ -170,6 +170,10 @@ class ClosedLoop {
   void jacobian(const Eigen::Ref<const Eigen::VectorXd>& state, const Eigen::Vector2d& target,
                 Eigen::SparseMatrix<double>& jacobian) const;
   const Eigen::SparseMatrix<double>& jacobian_pattern() const { return pattern_; }
+  /// jacobian_pattern() with the rod's block reduced to its rest pattern
+  /// (PhsRod::rest_jacobian_pattern: the four planar subsystems), for Radau IIA's decoupled
+  /// Newton matrices; the tube, observer and actuator entries are all kept.
+  const Eigen::SparseMatrix<double>& newton_pattern() const { return newton_pattern_; }
 
   /// The rod's boundary input for this state: base velocity (q_pzt, 0), everything else zero.
   PhsInput rod_input(const Eigen::Ref<const Eigen::VectorXd>& state) const;
@@ -250,7 +254,7 @@ class ClosedLoop {
   mutable ActuatorAxisMemory memory_[2];
   ReducedModel models_[2];
   ObserverGain observer_gains_[2];
-  Eigen::SparseMatrix<double> pattern_;
+  Eigen::SparseMatrix<double> pattern_, newton_pattern_;
   mutable Eigen::SparseMatrix<double> rod_jacobian_;
   mutable Eigen::VectorXd scratch_;
 };
@@ -268,6 +272,9 @@ class ClosedLoopSystem final : public OdeSystem {
   }
   void jacobian(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
                 Eigen::SparseMatrix<double>& jacobian) override;
+  const Eigen::SparseMatrix<double>* newton_pattern() const override {
+    return &loop_.newton_pattern();
+  }
   /// 2 (dissipated, supplied), 3 with an actuator (+ the electrode power's energy).
   int quadrature_size() const override { return loop_.actuator().is_linear() ? 2 : 3; }
   bool has_step_memory() const override { return !loop_.actuator().is_linear(); }

@@ -127,6 +127,11 @@ class PhsRod {
 
   /// Fixed pattern of df/dx (dense 3x3 blocks, includes the diagonal).
   const Eigen::SparseMatrix<double>& jacobian_pattern() const { return pattern_; }
+  /// The pattern of df/dx at rest (x = 0, zero inputs): its nonzero entries and the diagonal.
+  /// For a straight rod with diagonal section matrices it splits into the four planar
+  /// subsystems (in-plane, out-of-plane, axial, torsional); the entries it leaves out are
+  /// proportional to the strains and momenta (the cross products of eqs. 29-32).
+  const Eigen::SparseMatrix<double>& rest_jacobian_pattern() const { return rest_pattern_; }
   /// Analytic df/dx written into `jacobian`, which must have jacobian_pattern()'s pattern
   /// (gravity's non-local term excluded, see the file comment).
   void jacobian(const Eigen::Ref<const Eigen::VectorXd>& x, const PhsInput& u,
@@ -180,7 +185,7 @@ class PhsRod {
   double h_;
   double rho_a_;
   Eigen::Matrix3d Kse_, Kbt_, Kse_inverse_, Kbt_inverse_, rho_j_inverse_, Bse_, Bbt_;
-  Eigen::SparseMatrix<double> pattern_;
+  Eigen::SparseMatrix<double> pattern_, rest_pattern_;
   std::vector<int> block_slots_;  ///< Offsets into the value array, 9 per Jacobian block.
   mutable std::vector<Eigen::Matrix3d> rotation_scratch_;
 };
@@ -198,6 +203,10 @@ class PhsRodSystem : public OdeSystem {
   }
   void jacobian(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
                 Eigen::SparseMatrix<double>& jacobian) override;
+  /// The rod's rest_jacobian_pattern(): Radau IIA's decoupled Newton matrices.
+  const Eigen::SparseMatrix<double>* newton_pattern() const override {
+    return &rod_.rest_jacobian_pattern();
+  }
   int quadrature_size() const override { return 2; }
   void quadrature(double t, const Eigen::Ref<const Eigen::VectorXd>& x,
                   Eigen::Ref<Eigen::VectorXd> qdot) override;
