@@ -81,7 +81,7 @@ void run(int n, double duration, phrod::IntegratorMethod method, int max_order,
     std::printf("%-10s n=%4d  rtol %.0e  wall %8.4f s  RTF %8.2f  wall/sim-s/n %8.2e  steps %7ld  "
                 "rhs %7ld  "
                 "jac %5ld  setups %5ld  newton %7ld  ncf %3ld  etf %4ld  h_last %.2e  "
-                "fallbacks %ld  tip error (RMS/amplitude) %.1e  balance %.1e\n",
+                "fallbacks %ld  tip error (RMS/amplitude) %.2e  balance %.1e\n",
                 name.c_str(), n, rtol, r.wall_time_s, duration / r.wall_time_s,
                 r.wall_time_s / duration / n, s.steps, s.rhs_evaluations, s.jacobian_evaluations,
                 s.linear_setups, s.nonlinear_iterations, s.nonlinear_convergence_failures,

@@ -582,10 +582,13 @@ Eigen::VectorXd RadauIIA::integrate(double t0, const Eigen::VectorXd& x0,
         s.solve_collocation(t, x, h, newton_tolerance, newton, theta, stats);
     // On a fresh Jacobian the full Newton matrix contracts by far less than 1e-3 (the rule that
     // keeps J): a poorer contraction, or a failure, with the decoupled matrix is the dropped
-    // couplings' doing, so the full matrix takes over (its factorisation at the next attempt).
+    // couplings' doing, so the full matrix takes over and the step is redone with it (its
+    // factorisation at the top of the loop; the error estimate needs it too).
     if (s.decoupled && jacobian_fresh &&
         (outcome != Impl::NewtonOutcome::kConverged || theta > kReuseJacobianTheta)) {
       s.use_full_newton_matrices(stats);
+      last = false;
+      continue;
     }
     if (outcome != Impl::NewtonOutcome::kConverged) {
       ++stats.nonlinear_convergence_failures;

@@ -240,34 +240,38 @@ TEST(RadauIIA, DecoupledNewtonMatrixIsKeptForWeakCouplingsAndLeftForStrongOnes) 
   Eigen::Matrix2d weak, strong;
   weak << -1.0, 1e-4, -1e-4, -20.0;
   strong << -1.0, 50.0, -50.0, -1.0;
-  for (const bool strong_case : {false, true}) {
-    const Eigen::Matrix2d& a = strong_case ? strong : weak;
-    Eigen::Vector2d ends[2];
-    IntegratorStats stats[2];
-    for (const bool decoupled : {true, false}) {
-      CoupledPair system(a);
-      IntegratorOptions options = radau_options(1e-8);
-      options.decoupled_newton = decoupled;
-      Integrator integrator(system, options);
-      ends[decoupled] = integrator.integrate(0.0, x0, {2.0});
-      stats[decoupled] = integrator.stats();
+  // Both linear solvers: KLU's solve needs a factorisation, so a step finished with a
+  // matrix that was never factorised would fail here.
+  for (const LinearSolverKind solver : {LinearSolverKind::kAuto, LinearSolverKind::kKlu})
+    for (const bool strong_case : {false, true}) {
+      const Eigen::Matrix2d& a = strong_case ? strong : weak;
+      Eigen::Vector2d ends[2];
+      IntegratorStats stats[2];
+      for (const bool decoupled : {true, false}) {
+        CoupledPair system(a);
+        IntegratorOptions options = radau_options(1e-8);
+        options.linear_solver = solver;
+        options.decoupled_newton = decoupled;
+        Integrator integrator(system, options);
+        ends[decoupled] = integrator.integrate(0.0, x0, {2.0});
+        stats[decoupled] = integrator.stats();
+      }
+      const Eigen::Vector2d exact = coupled_pair_exact(a, x0, 2.0);
+      for (int k = 0; k < 2; ++k) {
+        // The same answer to the tolerance (the decoupled run against the exact solution, and
+        // as close to it as the full Newton matrix gets).
+        EXPECT_NEAR(ends[1][k], exact[k], 1e-7) << "strong " << strong_case << " component " << k;
+        EXPECT_NEAR(ends[0][k], exact[k], 1e-7) << "strong " << strong_case << " component " << k;
+      }
+      EXPECT_EQ(stats[0].newton_matrix_fallbacks, 0);  // none offered without the option
+      if (strong_case) {
+        EXPECT_EQ(stats[1].newton_matrix_fallbacks, 1) << "the diagonal alone contracts poorly";
+      } else {
+        EXPECT_EQ(stats[1].newton_matrix_fallbacks, 0) << "weak couplings keep the diagonal";
+        // A simplified Newton on the diagonal converges about as fast as on the full matrix.
+        EXPECT_LE(stats[1].nonlinear_iterations, stats[0].nonlinear_iterations * 11 / 10 + 2);
+      }
     }
-    const Eigen::Vector2d exact = coupled_pair_exact(a, x0, 2.0);
-    for (int k = 0; k < 2; ++k) {
-      // The same answer to the tolerance (the decoupled run against the exact solution, and
-      // as close to it as the full Newton matrix gets).
-      EXPECT_NEAR(ends[1][k], exact[k], 1e-7) << "strong " << strong_case << " component " << k;
-      EXPECT_NEAR(ends[0][k], exact[k], 1e-7) << "strong " << strong_case << " component " << k;
-    }
-    EXPECT_EQ(stats[0].newton_matrix_fallbacks, 0);  // none offered without the option
-    if (strong_case) {
-      EXPECT_EQ(stats[1].newton_matrix_fallbacks, 1) << "the diagonal alone contracts poorly";
-    } else {
-      EXPECT_EQ(stats[1].newton_matrix_fallbacks, 0) << "weak couplings keep the diagonal";
-      // A simplified Newton on the diagonal converges about as fast as on the full matrix.
-      EXPECT_LE(stats[1].nonlinear_iterations, stats[0].nonlinear_iterations * 11 / 10 + 2);
-    }
-  }
 }
 
 TEST(RadauIIA, NewtonPatternOfTheWrongSizeIsRefused) {
