@@ -679,6 +679,17 @@ PhsReleaseResult simulate_phs_release(const RodParams& rod, const PhsReleaseOpti
     const double scale = energy0 > 0.0 ? energy0 : 1e-12 * rod.Kbt()(0, 0) / rod.length;
     integrator_options.atol = energy_scaled_atol(phs, integrator_options.rtol, scale);
   }
+  // The decoupled Newton matrices (the rest pattern) leave out couplings proportional to the
+  // bending: measured on the undamped steel rod released from 0.21 rad (0.5 N), they fell back
+  // to the full matrices after ~700 steps and changed its step sequence, on the fibre (2.2e-3
+  // rad) they never did. Above 0.02 rad of held bending the full matrices are used from the
+  // start.
+  double bend_angle = 0.0;
+  for (int k = 1; k <= phs.elements(); ++k) {
+    bend_angle =
+        std::max(bend_angle, x0.segment<3>(PhsRod::index(k, 2)).head<2>().norm() * rod.length);
+  }
+  if (bend_angle > 0.02) integrator_options.decoupled_newton = false;
   PhsRodSystem system(phs);
   Integrator integrator(system, integrator_options);
 
