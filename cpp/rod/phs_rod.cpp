@@ -681,9 +681,9 @@ PhsReleaseResult simulate_phs_release(const RodParams& rod, const PhsReleaseOpti
   }
   // The decoupled Newton matrices (the rest pattern) leave out couplings proportional to the
   // bending: measured on the undamped steel rod released from 0.21 rad (0.5 N), they fell back
-  // to the full matrices after ~700 steps and changed its step sequence, on the fibre (2.2e-3
-  // rad) they never did. Above 0.02 rad of held bending the full matrices are used from the
-  // start.
+  // to the full matrices after 718 steps that measured a contraction, and changed its step
+  // sequence, on the fibre (2.2e-3 rad) they never did. Above 0.02 rad of held bending the full
+  // matrices are used from the start.
   double bend_angle = 0.0;
   for (int k = 1; k <= phs.elements(); ++k) {
     bend_angle =
