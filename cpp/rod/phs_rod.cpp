@@ -100,6 +100,19 @@ PhsRod::PhsRod(const RodParams& rod, const PhsRodOptions& options) : rod_(rod), 
     }
   }
   std::fill(pattern_.valuePtr(), pattern_.valuePtr() + pattern_.nonZeros(), 0.0);
+
+  // The rest pattern: the entries of df/dx at x = 0 that are not exactly zero, and the diagonal.
+  const Eigen::SparseMatrix<double> at_rest = jacobian(zero, PhsInput::Zero());
+  std::vector<Eigen::Triplet<double>> rest;
+  for (int col = 0; col < at_rest.outerSize(); ++col) {
+    for (Eigen::SparseMatrix<double>::InnerIterator it(at_rest, col); it; ++it) {
+      if (it.value() != 0.0 || it.row() == it.col()) rest.emplace_back(it.row(), it.col(), 1.0);
+    }
+  }
+  rest_pattern_.resize(state_size(), state_size());
+  rest_pattern_.setFromTriplets(rest.begin(), rest.end());
+  rest_pattern_.makeCompressed();
+  std::fill(rest_pattern_.valuePtr(), rest_pattern_.valuePtr() + rest_pattern_.nonZeros(), 0.0);
 }
 
 void PhsRod::check_state(const Eigen::Ref<const Eigen::VectorXd>& x) const {
@@ -666,6 +679,17 @@ PhsReleaseResult simulate_phs_release(const RodParams& rod, const PhsReleaseOpti
     const double scale = energy0 > 0.0 ? energy0 : 1e-12 * rod.Kbt()(0, 0) / rod.length;
     integrator_options.atol = energy_scaled_atol(phs, integrator_options.rtol, scale);
   }
+  // The decoupled Newton matrices (the rest pattern) leave out couplings proportional to the
+  // bending: measured on the undamped steel rod released from 0.21 rad (0.5 N), they fell back
+  // to the full matrices after 718 steps that measured a contraction, and changed its step
+  // sequence, on the fibre (2.2e-3 rad) they never did. Above 0.02 rad of held bending the full
+  // matrices are used from the start.
+  double bend_angle = 0.0;
+  for (int k = 1; k <= phs.elements(); ++k) {
+    bend_angle =
+        std::max(bend_angle, x0.segment<3>(PhsRod::index(k, 2)).head<2>().norm() * rod.length);
+  }
+  if (bend_angle > 0.02) integrator_options.decoupled_newton = false;
   PhsRodSystem system(phs);
   Integrator integrator(system, integrator_options);
 
