@@ -38,6 +38,17 @@ set(_fmu_common_files fmu/common/fmi2_instance.cpp fmu/common/fmi2_instance.hpp
   fmu/common/variable_table.hpp)
 set(PHROD_FMU_FILES)
 
+# The FMU binaries' link options: no phrod or dependency symbol exported, and every symbol
+# resolved inside the FMU, except in a Clang sanitizer build: Clang links its sanitizer runtimes
+# into executables only, so a sanitized FMU takes them from its host.
+set(PHROD_FMU_LINK_OPTIONS)
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  list(APPEND PHROD_FMU_LINK_OPTIONS -Wl,--exclude-libs,ALL)
+  if(NOT (CMAKE_CXX_COMPILER_ID MATCHES "Clang" AND CMAKE_CXX_FLAGS MATCHES "-fsanitize"))
+    list(APPEND PHROD_FMU_LINK_OPTIONS -Wl,--no-undefined)
+  endif()
+endif()
+
 # phrod_add_fmu(NAME DIR LIBRARY LAYERS...): the FMU NAME.fmu from fmu/DIR/NAME_fmu.cpp (its
 # table fmu/DIR/variables.hpp, its writer fmu/DIR/model_description.cpp) linked with LIBRARY,
 # its source FMU holding the .cpp and .hpp/.h files of the cpp/ and include/phrod/ LAYERS.
@@ -58,14 +69,7 @@ function(phrod_add_fmu name dir library)
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(${name}_fmu PRIVATE -Wall -Wextra -Wpedantic)
   endif()
-  if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
-    target_link_options(${name}_fmu PRIVATE -Wl,--exclude-libs,ALL)
-    # Every symbol resolved inside the FMU, except in a Clang sanitizer build: Clang links its
-    # sanitizer runtimes into executables only, so a sanitized FMU takes them from its host.
-    if(NOT (CMAKE_CXX_COMPILER_ID MATCHES "Clang" AND CMAKE_CXX_FLAGS MATCHES "-fsanitize"))
-      target_link_options(${name}_fmu PRIVATE -Wl,--no-undefined)
-    endif()
-  endif()
+  target_link_options(${name}_fmu PRIVATE ${PHROD_FMU_LINK_OPTIONS})
 
   # The source FMU's files, under sources/ as in the repository; the .cpp ones are listed in
   # the model description's <SourceFiles>.
@@ -127,9 +131,7 @@ function(phrod_add_fmu3 name dir library)
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(${name}_fmu3 PRIVATE -Wall -Wextra -Wpedantic)
   endif()
-  if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
-    target_link_options(${name}_fmu3 PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
-  endif()
+  target_link_options(${name}_fmu3 PRIVATE ${PHROD_FMU_LINK_OPTIONS})
   add_custom_command(OUTPUT ${_stage}/modelDescription.xml
     COMMAND phrod_fmu_${name}_description --fmi3 ${_stage}/modelDescription.xml
     DEPENDS phrod_fmu_${name}_description VERBATIM)
