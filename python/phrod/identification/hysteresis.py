@@ -368,6 +368,28 @@ def _regressors(design: _Design) -> np.ndarray:
                       design.creep.transpose(0, 2, 1).reshape(samples, plays * terms)])
 
 
+def _scored_records(designs, checks, fit_records, held_out, signal_of):
+    """Each record's fitted signal on its full time grid (NaN where the design skipped rows),
+    nrmse, offset/drift nuisances and role, for the fit's records and the held-out ones;
+    ``signal_of(design, record)`` gives (signal on the design's rows, nuisance coefficients)."""
+    fitted, scores, nuisance, infos, validation = {}, {}, {}, {}, {}
+    for role, group, source_records in (("fit", designs, fit_records),
+                                        ("validation", checks, held_out)):
+        for design, item in zip(group, source_records):
+            signal, coefficients = signal_of(design, item)
+            full = np.full(len(item.time), np.nan)
+            full[design.rows] = signal
+            fitted[design.source] = full
+            scores[design.source] = nrmse(design.measured, signal)
+            if role == "validation":
+                validation[design.source] = scores[design.source]
+            for name, value in zip(design.nuisance_names, coefficients):
+                if name in ("offset_m", "drift_m_per_s"):
+                    nuisance[f"{name} [{design.source}]"] = float(value)
+            infos[design.source] = {"role": role, **design.info}
+    return fitted, scores, nuisance, infos, validation
+
+
 def _profiled(design: _Design, weights: np.ndarray, creep_weights: np.ndarray):
     """The model with the record's own nuisances fitted (least squares): (fitted signal on
     the window, nuisance coefficients)."""
@@ -546,21 +568,9 @@ def fit_piezo_hysteresis(records: Union[Record, Sequence[Record]], *,
     errors, _, correlations, singular, rank, condition = uncertainty(
         jacobian, stand_in, np.ones(len(names)))
 
-    fitted, scores, nuisance, infos, validation = {}, {}, {}, {}, {}
-    for role, group, source_records in (("fit", designs, fit_records),
-                                        ("validation", checks, held_out)):
-        for design, item in zip(group, source_records):
-            signal, coefficients = _profiled(design, weights, creep_weights)
-            full = np.full(len(item.time), np.nan)
-            full[design.rows] = signal
-            fitted[design.source] = full
-            scores[design.source] = nrmse(design.measured, signal)
-            if role == "validation":
-                validation[design.source] = scores[design.source]
-            for name, value in zip(design.nuisance_names, coefficients):
-                if name in ("offset_m", "drift_m_per_s"):
-                    nuisance[f"{name} [{design.source}]"] = float(value)
-            infos[design.source] = {"role": role, **design.info}
+    fitted, scores, nuisance, infos, validation = _scored_records(
+        designs, checks, fit_records, held_out,
+        lambda design, item: _profiled(design, weights, creep_weights))
     result = HysteresisFitResult(
         **verdicts(names, values, errors),
         correlations=correlations, names=names, singular_values=singular, rank=rank,
@@ -760,25 +770,13 @@ def fit_piezo_bouc_wen(records: Union[Record, Sequence[Record]], *,
                                            and errors[3] < 0.1 * scales[3])
 
     params = element(a, beta, gamma)
-    fitted, scores, nuisance, infos, validation = {}, {}, {}, {}, {}
-    for role, group, source_records in (("fit", designs, fit_records),
-                                        ("validation", checks, held_out)):
-        for design, item in zip(group, source_records):
-            model = w0 * design.plays[:, 0] - _bouc_wen_column(design, item, piezo, latency,
-                                                               params)
-            coefficients, *_ = np.linalg.lstsq(design.nuisance, design.measured - model,
-                                               rcond=None)
-            signal = model + design.nuisance @ coefficients
-            full = np.full(len(item.time), np.nan)
-            full[design.rows] = signal
-            fitted[design.source] = full
-            scores[design.source] = nrmse(design.measured, signal)
-            if role == "validation":
-                validation[design.source] = scores[design.source]
-            for name, value in zip(design.nuisance_names, coefficients):
-                if name in ("offset_m", "drift_m_per_s"):
-                    nuisance[f"{name} [{design.source}]"] = float(value)
-            infos[design.source] = {"role": role, **design.info}
+    def bouc_wen_signal(design, item):
+        model = w0 * design.plays[:, 0] - _bouc_wen_column(design, item, piezo, latency, params)
+        coefficients, *_ = np.linalg.lstsq(design.nuisance, design.measured - model, rcond=None)
+        return model + design.nuisance @ coefficients, coefficients
+
+    fitted, scores, nuisance, infos, validation = _scored_records(
+        designs, checks, fit_records, held_out, bouc_wen_signal)
     result = BoucWenFitResult(
         **judged, correlations=correlations, names=names, singular_values=singular,
         rank=rank, condition_number=condition, nrmse=scores, nuisance=nuisance,
